@@ -1,0 +1,47 @@
+//! Typed errors of the engine. Every message names the file, tensor or argument at fault.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in attt2m.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// No GPU adapter (not even lavapipe) was found.
+    #[error("no GPU adapter found{0}. On Linux install the software Vulkan driver: `apt-get install -y mesa-vulkan-drivers libvulkan1`")]
+    NoAdapter(String),
+    /// A device-side failure (request_device, validation, out of memory, ...).
+    #[error("GPU error: {0}")]
+    Gpu(String),
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    /// A file exists but its content is not what was expected.
+    #[error("{path}: {msg}")]
+    Format { path: PathBuf, msg: String },
+    /// A weights file does not match the schema (missing, unexpected or mis-shaped tensors).
+    #[error("{path}: invalid weights:\n{}", problems.join("\n"))]
+    Schema { path: PathBuf, problems: Vec<String> },
+    /// A tensor has the wrong shape or dtype.
+    #[error("tensor `{name}`: expected {expected}, got {got}")]
+    Shape { name: String, expected: String, got: String },
+    /// A bad argument or input value.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Result alias used throughout the crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// Wraps an io error with the path it concerns.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io { path: path.into(), source }
+    }
+    /// A format error about `path`.
+    pub fn format(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
+        Error::Format { path: path.into(), msg: msg.into() }
+    }
+    /// An invalid-argument error.
+    pub fn invalid(msg: impl Into<String>) -> Self {
+        Error::Invalid(msg.into())
+    }
+}
