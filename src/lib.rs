@@ -4,8 +4,12 @@
 //! launchers (one per `shaders/*.wgsl`), [`reference`] the scalar CPU reference of every op,
 //! [`model`] the paper's stages, [`io`] files in and out.
 
+pub mod backend;
 pub mod error;
+pub mod gpu;
 pub mod io;
+pub mod ops;
+pub mod reference;
 pub mod tensor;
 
 pub use error::{Error, Result};

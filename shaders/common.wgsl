@@ -1,0 +1,34 @@
+// Shared by every kernel (prepended by the runtime): workgroup size, linear ids over 2-D folded
+// dispatches, and the activations PyTorch uses.
+
+const WG: u32 = 64u;
+
+// Dispatches over 65535 groups are folded into 2-D; this rebuilds the linear invocation id.
+fn linear_id(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
+    return (wid.y * nwg.x + wid.x) * WG + lid;
+}
+
+// erf with |error| < 1.2e-7 (Numerical Recipes erfc, Chebyshev fit), enough for exact-erf GELU.
+fn erf_f32(x: f32) -> f32 {
+    let z = abs(x);
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t * exp(-z * z - 1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 +
+        t * (-0.18628806 + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 +
+        t * (-0.82215223 + t * 0.17087277)))))))));
+    let e = 1.0 - r;
+    return select(-e, e, x >= 0.0);
+}
+
+const ACT_NONE: u32 = 0u;
+const ACT_RELU: u32 = 1u;
+const ACT_GELU: u32 = 2u;
+const ACT_QUICK_GELU: u32 = 3u;
+
+fn activate(v: f32, act: u32) -> f32 {
+    switch act {
+        case 1u: { return max(v, 0.0); }
+        case 2u: { return 0.5 * v * (1.0 + erf_f32(v * 0.70710678118654752)); }
+        case 3u: { return v / (1.0 + exp(-1.702 * v)); }
+        default: { return v; }
+    }
+}

@@ -1,0 +1,97 @@
+// 1-D temporal convolution over time-major activations x[b, t, cin] -> out[b, t, cout].
+// Weights are PyTorch's [cout, cin, k] permuted at upload to [cout, k, cin4] (cin4 = cin padded
+// to 4) so both operands stream contiguously in cin. Register-blocked CV_TT time steps x CV_TN
+// output channels per invocation. Fused: ReLU on the input (pre-activation residual blocks),
+// nearest upsampling of the input by `up`, bias, ReLU on the output, and (RESIDUAL) a residual add.
+
+const CV_TT: u32 = 4u;
+const CV_TN: u32 = 4u;
+
+struct Params {
+    batch: u32, t_in: u32, t_out: u32, cin: u32, cout: u32, ksize: u32,
+    stride: u32, pad: u32, dil: u32, up: u32, cin4: u32, w_stride4: u32,
+    act: u32, x_relu: u32,
+}
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+#ifdef W_F16
+@group(0) @binding(2) var<storage, read> w: array<vec2<u32>>;
+fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(unpack2x16float(v.x), unpack2x16float(v.y)); }
+#else
+@group(0) @binding(2) var<storage, read> w: array<vec4<f32>>;
+fn w4(i: u32) -> vec4<f32> { return w[i]; }
+#endif
+@group(0) @binding(3) var<storage, read> bias: array<f32>;
+#ifdef RESIDUAL
+@group(0) @binding(4) var<storage, read> res: array<f32>;
+@group(0) @binding(5) var<storage, read_write> out: array<f32>;
+#else
+@group(0) @binding(4) var<storage, read_write> out: array<f32>;
+#endif
+
+// Input row feeding output step `t` through tap `j`, or -1 when it falls in the zero padding.
+fn src_row(t: u32, j: u32) -> i32 {
+    let r = i32(t * p.stride + j * p.dil) - i32(p.pad);
+    if (t >= p.t_out || r < 0 || r >= i32(p.t_in * p.up)) { return -1; }
+    return r / i32(p.up);
+}
+
+fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
+    if (row < 0) { return vec4<f32>(0.0); }
+    let base = (b * p.t_in + u32(row)) * p.cin;
+    var v: vec4<f32>;
+    if (c0 + 4u <= p.cin) {
+        v = vec4<f32>(x[base + c0], x[base + c0 + 1u], x[base + c0 + 2u], x[base + c0 + 3u]);
+    } else {
+        v = vec4<f32>(0.0);
+        for (var i = 0u; i < 4u; i++) { if (c0 + i < p.cin) { v[i] = x[base + c0 + i]; } }
+    }
+    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    return v;
+}
+
+fn store(b: u32, t: u32, co: u32, acc: f32) {
+    if (t >= p.t_out || co >= p.cout) { return; }
+    var v = activate(acc + bias[co], p.act);
+    let o = (b * p.t_out + t) * p.cout + co;
+#ifdef RESIDUAL
+    v += res[o];
+#endif
+    out[o] = v;
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let id = linear_id(wid, nwg, lid);
+    let tiles_n = (p.cout + CV_TN - 1u) / CV_TN;
+    let tiles_t = (p.t_out + CV_TT - 1u) / CV_TT;
+    if (id >= tiles_n * tiles_t * p.batch) { return; }
+    let b = id / (tiles_n * tiles_t);
+    let rem = id % (tiles_n * tiles_t);
+    let t0 = (rem / tiles_n) * CV_TT;
+    let n0 = (rem % tiles_n) * CV_TN;
+    let c0 = min(n0, p.cout - 1u) * p.w_stride4; let c1 = min(n0 + 1u, p.cout - 1u) * p.w_stride4;
+    let c2 = min(n0 + 2u, p.cout - 1u) * p.w_stride4; let c3 = min(n0 + 3u, p.cout - 1u) * p.w_stride4;
+    var a0 = vec4<f32>(0.0); var a1 = vec4<f32>(0.0); var a2 = vec4<f32>(0.0); var a3 = vec4<f32>(0.0);
+    let nb = p.cin4 / 4u;
+    for (var j = 0u; j < p.ksize; j++) {
+        let s0 = src_row(t0, j); let s1 = src_row(t0 + 1u, j);
+        let s2 = src_row(t0 + 2u, j); let s3 = src_row(t0 + 3u, j);
+        let wj = j * nb;
+        for (var cb = 0u; cb < nb; cb++) {
+            let w0 = w4(c0 + wj + cb); let w1 = w4(c1 + wj + cb);
+            let w2 = w4(c2 + wj + cb); let w3 = w4(c3 + wj + cb);
+            let x0 = xload(b, s0, cb * 4u); let x1 = xload(b, s1, cb * 4u);
+            let x2 = xload(b, s2, cb * 4u); let x3 = xload(b, s3, cb * 4u);
+            a0 += vec4<f32>(dot(x0, w0), dot(x0, w1), dot(x0, w2), dot(x0, w3));
+            a1 += vec4<f32>(dot(x1, w0), dot(x1, w1), dot(x1, w2), dot(x1, w3));
+            a2 += vec4<f32>(dot(x2, w0), dot(x2, w1), dot(x2, w2), dot(x2, w3));
+            a3 += vec4<f32>(dot(x3, w0), dot(x3, w1), dot(x3, w2), dot(x3, w3));
+        }
+    }
+    store(b, t0, n0, a0.x); store(b, t0, n0 + 1u, a0.y); store(b, t0, n0 + 2u, a0.z); store(b, t0, n0 + 3u, a0.w);
+    store(b, t0 + 1u, n0, a1.x); store(b, t0 + 1u, n0 + 1u, a1.y); store(b, t0 + 1u, n0 + 2u, a1.z); store(b, t0 + 1u, n0 + 3u, a1.w);
+    store(b, t0 + 2u, n0, a2.x); store(b, t0 + 2u, n0 + 1u, a2.y); store(b, t0 + 2u, n0 + 2u, a2.z); store(b, t0 + 2u, n0 + 3u, a2.w);
+    store(b, t0 + 3u, n0, a3.x); store(b, t0 + 3u, n0 + 1u, a3.y); store(b, t0 + 3u, n0 + 2u, a3.z); store(b, t0 + 3u, n0 + 3u, a3.w);
+}

@@ -1,0 +1,25 @@
+// Embedding lookup: out[r, c] = table[ids[ids_offset + r], c], table stored like a weight matrix
+// (rows padded to 4, f32 or W_F16 packed pairs).
+
+struct Params { rows: u32, c: u32, stride: u32, ids_offset: u32, n_ids: u32 }
+@group(0) @binding(0) var<uniform> p: Params;
+#ifdef W_F16
+@group(0) @binding(1) var<storage, read> table: array<u32>;
+fn tval(i: u32) -> f32 { let v = unpack2x16float(table[i / 2u]); return select(v.x, v.y, (i & 1u) == 1u); }
+#else
+@group(0) @binding(1) var<storage, read> table: array<f32>;
+fn tval(i: u32) -> f32 { return table[i]; }
+#endif
+@group(0) @binding(2) var<storage, read> ids: array<u32>;
+@group(0) @binding(3) var<storage, read_write> out: array<f32>;
+
+@compute @workgroup_size(WG)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let i = linear_id(wid, nwg, lid);
+    if (i >= p.rows * p.c) { return; }
+    let r = i / p.c;
+    let c = i % p.c;
+    let id = min(ids[p.ids_offset + r], p.n_ids - 1u);
+    out[i] = tval(id * p.stride + c);
+}

@@ -1,0 +1,67 @@
+// Decode-shaped linear layer (a few rows, GEMV_MAX_M at most): one invocation per output column
+// streams that weight row once, contiguously, and reuses it for every input row. On llvmpipe this
+// per-invocation contiguous read pattern is the fast one. Same params and variants as matmul.wgsl.
+
+const GEMV_MAX_M: u32 = 8u;
+
+struct Params {
+    m: u32, n: u32, k: u32, w_stride4: u32,
+    act: u32, has_bias: u32, x_relu: u32,
+    x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
+}
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+#ifdef W_F16
+@group(0) @binding(2) var<storage, read> w: array<vec2<u32>>;
+fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(unpack2x16float(v.x), unpack2x16float(v.y)); }
+#else
+@group(0) @binding(2) var<storage, read> w: array<vec4<f32>>;
+fn w4(i: u32) -> vec4<f32> { return w[i]; }
+#endif
+@group(0) @binding(3) var<storage, read> bias: array<f32>;
+#ifdef RESIDUAL
+@group(0) @binding(4) var<storage, read> res: array<f32>;
+@group(0) @binding(5) var<storage, read_write> out: array<f32>;
+#else
+@group(0) @binding(4) var<storage, read_write> out: array<f32>;
+#endif
+
+fn xv(row: u32, k0: u32) -> vec4<f32> {
+    let b = p.x_offset + row * p.x_stride;
+    var v: vec4<f32>;
+    if (k0 + 4u <= p.k) {
+        v = vec4<f32>(x[b + k0], x[b + k0 + 1u], x[b + k0 + 2u], x[b + k0 + 3u]);
+    } else {
+        v = vec4<f32>(0.0);
+        for (var i = 0u; i < 4u; i++) { if (k0 + i < p.k) { v[i] = x[b + k0 + i]; } }
+    }
+    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    return v;
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let col = linear_id(wid, nwg, lid);
+    if (col >= p.n) { return; }
+    var acc: array<f32, GEMV_MAX_M>;
+    for (var r = 0u; r < GEMV_MAX_M; r++) { acc[r] = 0.0; }
+    let base = col * p.w_stride4;
+    let kb_n = (p.k + 3u) / 4u;
+    for (var kb = 0u; kb < kb_n; kb++) {
+        let wv = w4(base + kb);
+        for (var r = 0u; r < p.m; r++) {
+            acc[r] += dot(xv(r, kb * 4u), wv);
+        }
+    }
+    for (var r = 0u; r < p.m; r++) {
+        var v = acc[r];
+        if (p.has_bias != 0u) { v += bias[col]; }
+        v = activate(v, p.act);
+        let o = p.out_offset + r * p.out_stride + col;
+#ifdef RESIDUAL
+        v += res[o];
+#endif
+        out[o] = v;
+    }
+}

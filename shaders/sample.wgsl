@@ -1,0 +1,77 @@
+// Token sampling, one invocation per batch row, over logits rows read at offset + row * stride.
+// Greedy: argmax, first index on ties. Otherwise a multinomial draw from softmax(logits / T)
+// restricted to the top-k (0 = all), with uniform u from a counter-based hash of
+// (seed, row, step): the same draw on any device and in the CPU reference. `mask_id` (or
+// 0xffffffff for none) is excluded, e.g. END before the minimum length.
+
+struct Params {
+    rows: u32, vocab: u32, offset: u32, stride: u32,
+    seed_lo: u32, seed_hi: u32, step: u32, greedy: u32,
+    inv_temp: f32, top_k: u32, mask_id: u32,
+}
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> logits: array<f32>;
+@group(0) @binding(2) var<storage, read_write> ids: array<u32>;
+
+fn pcg(x: u32) -> u32 {
+    let s = x * 747796405u + 2891336453u;
+    let w = ((s >> ((s >> 28u) + 4u)) ^ s) * 277803737u;
+    return (w >> 22u) ^ w;
+}
+
+fn uniform01(row: u32) -> f32 {
+    let h = pcg(p.seed_lo ^ pcg(p.seed_hi ^ pcg(p.step ^ pcg(row))));
+    return f32(h >> 8u) * (1.0 / 16777216.0);
+}
+
+fn logit(base: u32, i: u32) -> f32 {
+    if (i == p.mask_id) { return -3.4e38; }
+    return logits[base + i] * p.inv_temp;
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let row = linear_id(wid, nwg, lid);
+    if (row >= p.rows) { return; }
+    let base = p.offset + row * p.stride;
+    var mx = -3.4e38;
+    var arg = 0u;
+    for (var i = 0u; i < p.vocab; i++) {
+        let l = logit(base, i);
+        if (l > mx) { mx = l; arg = i; }
+    }
+    if (p.greedy != 0u) { ids[row] = arg; return; }
+    // Top-k threshold: walk down the distinct values until k entries are covered.
+    var thr = -3.4e38;
+    if (p.top_k > 0u && p.top_k < p.vocab) {
+        var cur = 3.4e38;
+        var covered = 0u;
+        loop {
+            var m = -3.4e38;
+            for (var i = 0u; i < p.vocab; i++) { let l = logit(base, i); if (l < cur && l > m) { m = l; } }
+            var c = 0u;
+            for (var i = 0u; i < p.vocab; i++) { if (logit(base, i) == m) { c++; } }
+            covered += c;
+            cur = m;
+            if (covered >= p.top_k || m <= -3.4e38) { break; }
+        }
+        thr = cur;
+    }
+    var total = 0.0;
+    for (var i = 0u; i < p.vocab; i++) {
+        let l = logit(base, i);
+        if (l >= thr && l > -3.4e38) { total += exp(l - mx); }
+    }
+    let goal = uniform01(row) * total;
+    var cum = 0.0;
+    var pick = arg;
+    for (var i = 0u; i < p.vocab; i++) {
+        let l = logit(base, i);
+        if (l >= thr && l > -3.4e38) {
+            cum += exp(l - mx);
+            if (cum > goal) { pick = i; break; }
+        }
+    }
+    ids[row] = pick;
+}

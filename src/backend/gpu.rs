@@ -1,0 +1,225 @@
+//! The WGSL backend: ops record dispatches into a [`Graph`]; [`Backend::fetch`] plans, runs and
+//! reads back once.
+
+use super::{Backend, View};
+use crate::gpu::{BufRef, GTensor, Gpu, GpuWeight, Graph, WeightDType};
+use crate::ops::{self, Act, AttnSpec, ConvOpts, ConvSpec, LinearOpts, SampleSpec, Strides};
+use crate::{Error, Result, Tensor};
+use std::sync::Arc;
+
+/// Records onto the device `gpu`, storing matrices as `dtype`.
+pub struct GpuBackend {
+    /// The device.
+    pub gpu: Arc<Gpu>,
+    /// Storage type for matrix and conv weights (codebooks stay f32).
+    pub dtype: WeightDType,
+    graph: Graph,
+    generation: u64,
+    /// Bytes of weights and states uploaded through this backend.
+    pub persistent_bytes: u64,
+    /// Peak intermediate bytes of the largest pass run so far (from the buffer plan).
+    pub peak_intermediate_bytes: u64,
+    /// Dispatches in the last pass.
+    pub last_dispatches: usize,
+}
+
+/// A device tensor tagged with the pass it belongs to (persistent tensors have no pass).
+#[derive(Clone, Debug)]
+pub struct GpuTensor {
+    t: GTensor,
+    generation: Option<u64>,
+}
+
+impl GpuBackend {
+    /// A backend on `gpu`.
+    pub fn new(gpu: Arc<Gpu>, dtype: WeightDType) -> Self {
+        GpuBackend { gpu, dtype, graph: Graph::new(), generation: 0, persistent_bytes: 0, peak_intermediate_bytes: 0, last_dispatches: 0 }
+    }
+
+    fn wrap(&self, t: GTensor) -> GpuTensor {
+        GpuTensor { generation: Some(self.generation), t }
+    }
+
+    fn get<'a>(&self, t: &'a GpuTensor) -> &'a GTensor {
+        if let Some(g) = t.generation {
+            assert_eq!(g, self.generation, "a per-pass tensor was used after its pass ran");
+        }
+        &t.t
+    }
+
+    /// The recorded, not yet run, pass as a readable plan (`attt2m plan`).
+    pub fn describe_plan(&self, outputs: &[&GpuTensor]) -> String {
+        let outs: Vec<&GTensor> = outputs.iter().map(|t| self.get(t)).collect();
+        self.graph.describe(&outs)
+    }
+
+    /// Peak intermediate bytes the recorded pass would need.
+    pub fn planned_peak(&self, outputs: &[&GpuTensor]) -> u64 {
+        let outs: Vec<&GTensor> = outputs.iter().map(|t| self.get(t)).collect();
+        self.graph.plan(&outs).peak_bytes()
+    }
+
+    fn fixed(&mut self, buf: Arc<wgpu::Buffer>, shape: Vec<usize>) -> GpuTensor {
+        self.persistent_bytes += buf.size();
+        GpuTensor { t: GTensor { buf: BufRef::Fixed(buf), shape }, generation: None }
+    }
+}
+
+fn dims2(label: &str, t: &Tensor) -> Result<(usize, usize)> {
+    if t.shape.len() != 2 {
+        return Err(Error::Shape { name: label.into(), expected: "a 2-D matrix".into(), got: format!("{:?}", t.shape) });
+    }
+    Ok((t.shape[0], t.shape[1]))
+}
+
+impl Backend for GpuBackend {
+    type T = GpuTensor;
+    type W = GpuWeight;
+
+    fn describe(&self) -> String {
+        self.gpu.describe()
+    }
+    fn matrix(&mut self, label: &str, t: &Tensor) -> Result<GpuWeight> {
+        let (n, k) = dims2(label, t)?;
+        let w = self.gpu.weight(label, &t.data, n, k, self.dtype)?;
+        self.persistent_bytes += w.bytes();
+        Ok(w)
+    }
+    fn conv_weight(&mut self, label: &str, t: &Tensor) -> Result<GpuWeight> {
+        if t.shape.len() != 3 {
+            return Err(Error::Shape { name: label.into(), expected: "[cout, cin, k]".into(), got: format!("{:?}", t.shape) });
+        }
+        let w = ops::conv1d::upload_conv_weight(&self.gpu, label, &t.data, t.shape[0], t.shape[1], t.shape[2], self.dtype)?;
+        self.persistent_bytes += w.bytes();
+        Ok(w)
+    }
+    fn codebook(&mut self, label: &str, t: &Tensor) -> Result<GpuWeight> {
+        let (n, k) = dims2(label, t)?;
+        let w = self.gpu.weight(label, &t.data, n, k, WeightDType::F32)?;
+        self.persistent_bytes += w.bytes();
+        Ok(w)
+    }
+    fn constant(&mut self, label: &str, t: &Tensor) -> Result<GpuTensor> {
+        let buf = self.gpu.upload_bytes(label, bytemuck::cast_slice(&t.data))?;
+        Ok(self.fixed(buf, t.shape.clone()))
+    }
+    fn state(&mut self, label: &str, shape: &[usize]) -> Result<GpuTensor> {
+        let buf = self.gpu.zeros(label, shape.iter().product())?;
+        Ok(self.fixed(buf, shape.to_vec()))
+    }
+    fn input(&mut self, t: &Tensor) -> GpuTensor {
+        let g = self.graph.input_f32("input", &t.shape, &t.data);
+        self.wrap(g)
+    }
+    fn input_ids(&mut self, ids: &[u32]) -> GpuTensor {
+        let g = self.graph.input_u32("ids", &[ids.len()], ids);
+        self.wrap(g)
+    }
+    fn shape(&self, t: &GpuTensor) -> Vec<usize> {
+        t.t.shape.clone()
+    }
+    fn reshape(&mut self, t: &GpuTensor, shape: &[usize]) -> GpuTensor {
+        assert_eq!(t.t.numel(), shape.iter().product::<usize>(), "reshape {:?} -> {shape:?}", t.t.shape);
+        GpuTensor { t: GTensor { buf: t.t.buf.clone(), shape: shape.to_vec() }, generation: t.generation }
+    }
+
+    fn linear(&mut self, x: &GpuTensor, w: &GpuWeight, b: Option<&GpuTensor>, opts: LinearOpts, residual: Option<&GpuTensor>) -> GpuTensor {
+        let (x, b, r) = (self.get(x).clone(), b.map(|b| self.get(b).clone()), residual.map(|r| self.get(r).clone()));
+        let out = ops::linear::linear(&mut self.graph, &x, w, b.as_ref(), opts, r.as_ref());
+        self.wrap(out)
+    }
+    fn conv1d(&mut self, x: &GpuTensor, w: &GpuWeight, b: &GpuTensor, spec: ConvSpec, opts: ConvOpts, residual: Option<&GpuTensor>) -> GpuTensor {
+        let (x, b, r) = (self.get(x).clone(), self.get(b).clone(), residual.map(|r| self.get(r).clone()));
+        let cin = x.shape[2];
+        let out = ops::conv1d::conv1d(&mut self.graph, &x, cin, w, &b, spec, opts, r.as_ref());
+        self.wrap(out)
+    }
+    fn layernorm(&mut self, x: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor, eps: f32) -> GpuTensor {
+        let (x, g, b) = (self.get(x).clone(), self.get(gamma).clone(), self.get(beta).clone());
+        let out = ops::layernorm::layernorm(&mut self.graph, &x, &g, &b, eps);
+        self.wrap(out)
+    }
+    fn activation(&mut self, x: &GpuTensor, act: Act) -> GpuTensor {
+        let x = self.get(x).clone();
+        let out = ops::activation::activation(&mut self.graph, &x, act);
+        self.wrap(out)
+    }
+    fn softmax(&mut self, x: &GpuTensor) -> GpuTensor {
+        let x = self.get(x).clone();
+        let out = ops::softmax::softmax(&mut self.graph, &x);
+        self.wrap(out)
+    }
+    fn attention(&mut self, q: View<GpuTensor>, k: View<GpuTensor>, v: View<GpuTensor>, spec: &AttnSpec, mask: Option<&GpuTensor>) -> GpuTensor {
+        let (qt, kt, vt) = (self.get(q.0).clone(), self.get(k.0).clone(), self.get(v.0).clone());
+        let m = mask.map(|m| self.get(m).clone());
+        let out = ops::attention::attention(&mut self.graph, &qt, q.1, &kt, k.1, &vt, v.1, spec, m.as_ref());
+        self.wrap(out)
+    }
+    fn attention_weights(&mut self, q: View<GpuTensor>, k: View<GpuTensor>, spec: &AttnSpec, mask: Option<&GpuTensor>) -> GpuTensor {
+        let (qt, kt) = (self.get(q.0).clone(), self.get(k.0).clone());
+        let m = mask.map(|m| self.get(m).clone());
+        let out = ops::attention::attention_weights(&mut self.graph, &qt, q.1, &kt, k.1, spec, m.as_ref());
+        self.wrap(out)
+    }
+    fn axpby(&mut self, a: &GpuTensor, b: &GpuTensor, alpha: f32, beta: f32) -> GpuTensor {
+        let (a, b) = (self.get(a).clone(), self.get(b).clone());
+        let out = ops::elementwise::axpby(&mut self.graph, &a, &b, alpha, beta);
+        self.wrap(out)
+    }
+    fn gather(&mut self, sources: &[&GpuTensor], map: &[u32], shape: &[usize]) -> GpuTensor {
+        let srcs: Vec<GTensor> = sources.iter().map(|s| self.get(s).clone()).collect();
+        let refs: Vec<&GTensor> = srcs.iter().collect();
+        let m = self.graph.input_u32("gather map", &[map.len()], map);
+        let out = ops::gather::gather(&mut self.graph, &refs, &m, shape);
+        self.wrap(out)
+    }
+    fn embedding(&mut self, table: &GpuWeight, ids: &GpuTensor, offset: usize, rows: usize) -> GpuTensor {
+        let ids = self.get(ids).clone();
+        let out = ops::embedding::embedding(&mut self.graph, table, &ids, offset, rows);
+        self.wrap(out)
+    }
+    fn upsample(&mut self, x: &GpuTensor, factor: usize) -> GpuTensor {
+        let x = self.get(x).clone();
+        let out = ops::upsample::upsample_nearest(&mut self.graph, &x, factor);
+        self.wrap(out)
+    }
+    fn nearest_code(&mut self, x: &GpuTensor, cb: &GpuWeight) -> GpuTensor {
+        let x = self.get(x).clone();
+        let out = ops::codebook::nearest_code(&mut self.graph, &x, cb);
+        self.wrap(out)
+    }
+    fn sample(&mut self, logits: &GpuTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec) -> GpuTensor {
+        let l = self.get(logits).clone();
+        let out = ops::sample::sample(&mut self.graph, &l, rows, vocab, offset, stride, spec);
+        self.wrap(out)
+    }
+    fn copy_into(&mut self, src: &GpuTensor, ss: Strides, dst: &GpuTensor, ds: Strides, batch: usize, rows: usize, cols: usize) {
+        let (s, d) = (self.get(src).clone(), self.get(dst).clone());
+        ops::copy::copy_strided(&mut self.graph, &s, ss, &d, ds, batch, rows, cols);
+    }
+    fn select(&mut self, src: &GpuTensor, ss: Strides, batch: usize, rows: usize, cols: usize) -> GpuTensor {
+        let s = self.get(src).clone();
+        let out = self.graph.temp("select", &[batch, rows, cols]);
+        ops::copy::copy_strided(&mut self.graph, &s, ss, &out, super::strides(0, cols, rows * cols), batch, rows, cols);
+        self.wrap(out)
+    }
+    fn fetch(&mut self, f32s: &[&GpuTensor], ids: &[&GpuTensor]) -> Result<(Vec<Tensor>, Vec<Vec<u32>>)> {
+        let outs: Vec<GTensor> = f32s.iter().chain(ids.iter()).map(|t| self.get(t).clone()).collect();
+        let refs: Vec<&GTensor> = outs.iter().collect();
+        let graph = std::mem::take(&mut self.graph);
+        self.generation += 1;
+        self.last_dispatches = graph.len();
+        self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes());
+        let bytes = graph.run(&self.gpu, &refs)?;
+        let mut f = Vec::new();
+        let mut u = Vec::new();
+        for (i, b) in bytes.into_iter().enumerate() {
+            if i < f32s.len() {
+                f.push(Tensor { shape: outs[i].shape.clone(), data: bytemuck::pod_collect_to_vec(&b) });
+            } else {
+                u.push(bytemuck::pod_collect_to_vec(&b));
+            }
+        }
+        Ok((f, u))
+    }
+}

@@ -1,0 +1,97 @@
+//! The operator set the model code is written against, implemented twice: [`CpuBackend`] runs
+//! the scalar references eagerly, [`GpuBackend`] records WGSL dispatches into a planned graph and
+//! runs it at [`Backend::fetch`]. The same model code therefore drives both paths, and the CPU
+//! path is the reference the GPU path is judged by.
+
+mod cpu;
+mod gpu;
+
+pub use cpu::CpuBackend;
+pub use gpu::GpuBackend;
+
+use crate::ops::{AttnSpec, ConvOpts, ConvSpec, LinearOpts, SampleSpec, Strides};
+use crate::{Result, Tensor};
+
+/// A strided view of an activation tensor.
+pub type View<'a, T> = (&'a T, Strides);
+
+/// Contiguous `[batch, rows, cols]` strides starting at `offset`.
+pub fn strides(offset: usize, row_stride: usize, batch_stride: usize) -> Strides {
+    Strides { offset, row_stride, batch_stride }
+}
+
+/// The engine's operator set.
+pub trait Backend {
+    /// An activation tensor (f32) or id tensor (u32 on the device).
+    type T: Clone;
+    /// A weight matrix in the backend's layout.
+    type W;
+
+    /// Human-readable description of the device.
+    fn describe(&self) -> String;
+
+    /// A `[n, k]` matrix (linear weight, embedding table).
+    fn matrix(&mut self, label: &str, t: &Tensor) -> Result<Self::W>;
+    /// A `[cout, cin, k]` convolution weight.
+    fn conv_weight(&mut self, label: &str, t: &Tensor) -> Result<Self::W>;
+    /// A `[codes, dim]` codebook, always kept in f32.
+    fn codebook(&mut self, label: &str, t: &Tensor) -> Result<Self::W>;
+    /// A persistent f32 tensor (bias, norm parameters, tables, masks).
+    fn constant(&mut self, label: &str, t: &Tensor) -> Result<Self::T>;
+    /// A persistent zero tensor that survives [`Backend::fetch`] (KV caches).
+    fn state(&mut self, label: &str, shape: &[usize]) -> Result<Self::T>;
+
+    /// A per-pass input.
+    fn input(&mut self, t: &Tensor) -> Self::T;
+    /// A per-pass id input.
+    fn input_ids(&mut self, ids: &[u32]) -> Self::T;
+    /// Shape of a tensor.
+    fn shape(&self, t: &Self::T) -> Vec<usize>;
+    /// The same elements under another shape.
+    fn reshape(&mut self, t: &Self::T, shape: &[usize]) -> Self::T;
+
+    /// `act(x W^T + b) (+ residual)` over the last dimension.
+    fn linear(&mut self, x: &Self::T, w: &Self::W, b: Option<&Self::T>, opts: LinearOpts, residual: Option<&Self::T>) -> Self::T;
+    /// 1-D convolution of `[batch, t, cin]`.
+    fn conv1d(&mut self, x: &Self::T, w: &Self::W, b: &Self::T, spec: ConvSpec, opts: ConvOpts, residual: Option<&Self::T>) -> Self::T;
+    /// LayerNorm over the last dimension.
+    fn layernorm(&mut self, x: &Self::T, gamma: &Self::T, beta: &Self::T, eps: f32) -> Self::T;
+    /// Elementwise activation.
+    fn activation(&mut self, x: &Self::T, act: crate::ops::Act) -> Self::T;
+    /// Softmax over the last dimension.
+    fn softmax(&mut self, x: &Self::T) -> Self::T;
+    /// Multi-head attention, output `[batch, q_len, heads * head_dim]`.
+    fn attention(&mut self, q: View<Self::T>, k: View<Self::T>, v: View<Self::T>, spec: &AttnSpec, mask: Option<&Self::T>) -> Self::T;
+    /// Attention weights `[batch, heads, q_len, kv_len]`.
+    fn attention_weights(&mut self, q: View<Self::T>, k: View<Self::T>, spec: &AttnSpec, mask: Option<&Self::T>) -> Self::T;
+    /// `alpha a + beta b`, `b` broadcast over leading dimensions.
+    fn axpby(&mut self, a: &Self::T, b: &Self::T, alpha: f32, beta: f32) -> Self::T;
+    /// Index gather (see [`crate::reference::gather`]).
+    fn gather(&mut self, sources: &[&Self::T], map: &[u32], shape: &[usize]) -> Self::T;
+    /// Rows `ids[offset..offset + rows]` of an embedding table.
+    fn embedding(&mut self, table: &Self::W, ids: &Self::T, offset: usize, rows: usize) -> Self::T;
+    /// Nearest upsampling in time of `[batch, t, c]`.
+    fn upsample(&mut self, x: &Self::T, factor: usize) -> Self::T;
+    /// Nearest codebook id for each row.
+    fn nearest_code(&mut self, x: &Self::T, codebook: &Self::W) -> Self::T;
+    /// One sampled id per logits row (rows at `offset + r * stride`).
+    fn sample(&mut self, logits: &Self::T, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec) -> Self::T;
+    /// Copies a strided block into `dst` in place.
+    #[allow(clippy::too_many_arguments)]
+    fn copy_into(&mut self, src: &Self::T, ss: Strides, dst: &Self::T, ds: Strides, batch: usize, rows: usize, cols: usize);
+    /// A new `[batch, rows, cols]` tensor from a strided block of `src`.
+    fn select(&mut self, src: &Self::T, ss: Strides, batch: usize, rows: usize, cols: usize) -> Self::T;
+
+    /// Runs everything recorded and reads back `f32s` and `ids` in one transfer. Per-pass
+    /// tensors are invalid afterwards; constants and states persist.
+    fn fetch(&mut self, f32s: &[&Self::T], ids: &[&Self::T]) -> Result<(Vec<Tensor>, Vec<Vec<u32>>)>;
+
+    /// [`Backend::fetch`] for f32 tensors only.
+    fn read(&mut self, ts: &[&Self::T]) -> Result<Vec<Tensor>> {
+        Ok(self.fetch(ts, &[])?.0)
+    }
+    /// [`Backend::fetch`] for one id tensor.
+    fn read_ids(&mut self, t: &Self::T) -> Result<Vec<u32>> {
+        Ok(self.fetch(&[], &[t])?.1.remove(0))
+    }
+}

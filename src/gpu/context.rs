@@ -1,0 +1,229 @@
+//! Adapter selection, the device with the adapter's own limits, the pipeline cache and a pool
+//! of reusable intermediate buffers.
+
+use super::shaders::{expand, Kernel};
+use super::weights::{pack_rows, GpuWeight, WeightDType};
+use crate::error::{Error, Result};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+/// A device and everything cached on it. Create one per process and share it.
+pub struct Gpu {
+    /// The wgpu device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Adapter name, driver and backend.
+    pub info: wgpu::AdapterInfo,
+    /// The limits we requested (the adapter's own).
+    pub limits: wgpu::Limits,
+    /// Whether the device has `shader-f16` (f16 storage is also available without it, packed).
+    pub has_f16: bool,
+    pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
+    pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
+}
+
+/// Every adapter wgpu can see, as `(name, backend, device type)`.
+pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+        .iter()
+        .map(|a| a.get_info())
+        .collect()
+}
+
+impl Gpu {
+    /// Opens a device. `want` (or `$ATTT2M_ADAPTER` when `want` is None) picks the first adapter
+    /// whose name contains it, case-insensitively; otherwise a real GPU is preferred over a CPU one.
+    pub fn new(want: Option<&str>) -> Result<Gpu> {
+        let env = std::env::var("ATTT2M_ADAPTER").ok();
+        let want = want.map(str::to_string).or(env).filter(|s| !s.is_empty());
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        let adapters: Vec<_> = adapters
+            .into_iter()
+            .filter(|a| a.get_info().backend != wgpu::Backend::Gl || std::env::var("ATTT2M_ALLOW_GL").is_ok())
+            .collect();
+        let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+        let adapter = match &want {
+            Some(w) => {
+                let wl = w.to_lowercase();
+                adapters
+                    .into_iter()
+                    .find(|a| a.get_info().name.to_lowercase().contains(&wl))
+                    .ok_or_else(|| {
+                        Error::NoAdapter(format!(" matching `{w}` (available: {})", if names.is_empty() { "none".into() } else { names.join(", ") }))
+                    })?
+            }
+            None => {
+                let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
+                    wgpu::DeviceType::DiscreteGpu => 0,
+                    wgpu::DeviceType::IntegratedGpu => 1,
+                    wgpu::DeviceType::VirtualGpu => 2,
+                    wgpu::DeviceType::Other => 3,
+                    wgpu::DeviceType::Cpu => 4,
+                };
+                let mut v = adapters;
+                v.sort_by_key(rank);
+                v.into_iter().next().ok_or_else(|| Error::NoAdapter(String::new()))?
+            }
+        };
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let features = adapter.features();
+        let has_f16 = features.contains(wgpu::Features::SHADER_F16);
+        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY;
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("attt2m"),
+            required_features: features & wanted,
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
+        Ok(Gpu { device, queue, info, limits, has_f16, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
+    }
+
+    /// One line naming the adapter, backend and driver.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} ({:?}, {:?}, driver {} {})",
+            self.info.name, self.info.backend, self.info.device_type, self.info.driver, self.info.driver_info
+        )
+    }
+
+    /// The compiled pipeline of `kernel`, built once and cached.
+    pub fn pipeline(&self, kernel: &Kernel) -> Result<Arc<wgpu::ComputePipeline>> {
+        if let Some(p) = self.pipelines.lock().unwrap().get(kernel) {
+            return Ok(p.clone());
+        }
+        let src = expand(kernel);
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(kernel.shader),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        });
+        let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(kernel.entry),
+            layout: None,
+            module: &module,
+            entry_point: Some(kernel.entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("kernel {kernel:?} failed to compile: {e}")));
+        }
+        let p = Arc::new(pipeline);
+        self.pipelines.lock().unwrap().insert(*kernel, p.clone());
+        Ok(p)
+    }
+
+    /// Number of pipelines compiled so far.
+    pub fn pipeline_count(&self) -> usize {
+        self.pipelines.lock().unwrap().len()
+    }
+
+    /// Largest storage binding the device accepts, in bytes.
+    pub fn max_binding(&self) -> u64 {
+        self.limits.max_storage_buffer_binding_size as u64
+    }
+
+    /// A storage buffer initialised with `bytes` (size rounded up to 4).
+    pub fn upload_bytes(&self, label: &str, bytes: &[u8]) -> Result<Arc<wgpu::Buffer>> {
+        let size = (bytes.len() as u64).max(4).next_multiple_of(4);
+        if size > self.max_binding() {
+            return Err(Error::Gpu(format!(
+                "`{label}` needs {size} bytes in one binding; this adapter allows {} (max_storage_buffer_binding_size)",
+                self.max_binding()
+            )));
+        }
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        if !bytes.is_empty() {
+            let n = bytes.len() / 4 * 4;
+            self.queue.write_buffer(&buf, 0, &bytes[..n]);
+            if n < bytes.len() {
+                let mut tail = [0u8; 4];
+                tail[..bytes.len() - n].copy_from_slice(&bytes[n..]);
+                self.queue.write_buffer(&buf, n as u64, &tail);
+            }
+        }
+        Ok(Arc::new(buf))
+    }
+
+    /// A zero-filled persistent storage buffer of `floats` f32s (KV caches and other state).
+    pub fn zeros(&self, label: &str, floats: usize) -> Result<Arc<wgpu::Buffer>> {
+        self.upload_bytes(label, &vec![0u8; floats * 4])
+    }
+
+    /// Uploads a `[rows, cols]` weight matrix, padding rows to a multiple of 4.
+    pub fn weight(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
+        let stride = cols.next_multiple_of(4);
+        let bytes = pack_rows(data, rows, cols, stride, dtype);
+        let buf = self.upload_bytes(label, &bytes)?;
+        // Large uploads are staged by the queue; flush so staging memory does not pile up.
+        if bytes.len() > 32 << 20 {
+            self.queue.submit([]);
+            let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
+        }
+        Ok(GpuWeight { buf, rows, cols, stride, dtype })
+    }
+
+    /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).
+    pub(crate) fn take_buffer(&self, size: u64) -> Result<Arc<wgpu::Buffer>> {
+        let size = size.max(16).next_multiple_of(256);
+        if size > self.max_binding() {
+            return Err(Error::Gpu(format!(
+                "an intermediate of {size} bytes exceeds this adapter's max storage binding ({} bytes); use a smaller batch",
+                self.max_binding()
+            )));
+        }
+        let mut pool = self.pool.lock().unwrap();
+        let best = pool
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.size() >= size && b.size() <= size * 2)
+            .min_by_key(|(_, b)| b.size())
+            .map(|(i, _)| i);
+        if let Some(i) = best {
+            return Ok(pool.swap_remove(i));
+        }
+        drop(pool);
+        Ok(Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("intermediate"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        })))
+    }
+
+    /// Gives intermediate buffers back to the pool.
+    pub(crate) fn recycle(&self, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>) {
+        let mut pool = self.pool.lock().unwrap();
+        pool.extend(bufs);
+        // Bound the pool so a one-off large graph does not pin memory forever.
+        while pool.len() > 64 {
+            pool.remove(0);
+        }
+    }
+
+    /// Drops every pooled intermediate buffer.
+    pub fn trim(&self) {
+        self.pool.lock().unwrap().clear();
+    }
+
+    /// Waits until the queue is idle.
+    pub fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| Error::Gpu(format!("poll: {e}")))
+    }
+}

@@ -1,0 +1,31 @@
+//! The GPU runtime: adapter and device ([`context`]), shader sources and pipeline cache
+//! ([`shaders`]), and planned forward passes ([`graph`], [`plan`]).
+
+pub mod context;
+pub mod graph;
+pub mod plan;
+pub mod shaders;
+pub mod weights;
+
+pub use context::Gpu;
+pub use graph::{BufRef, GTensor, Graph};
+pub use shaders::Kernel;
+pub use weights::{GpuWeight, WeightDType};
+
+/// Invocations per workgroup used by every 1-D kernel; shaders declare the same number as `WG`.
+pub const WG: u32 = 64;
+/// Most workgroups in one dispatch dimension (WebGPU and Vulkan minimum limit).
+pub const MAX_GROUPS_PER_DIM: u32 = 65535;
+
+/// Dispatch size for `invocations` threads of `WG`, folded into 2-D when it exceeds
+/// 65535 groups. Shaders rebuild the linear id from `num_workgroups`.
+pub fn groups_for(invocations: usize) -> [u32; 3] {
+    let groups = invocations.div_ceil(WG as usize).max(1) as u64;
+    if groups <= MAX_GROUPS_PER_DIM as u64 {
+        [groups as u32, 1, 1]
+    } else {
+        let y = groups.div_ceil(MAX_GROUPS_PER_DIM as u64);
+        let x = groups.div_ceil(y);
+        [x as u32, y as u32, 1]
+    }
+}

@@ -1,0 +1,89 @@
+//! Shader sources (plain WGSL under `shaders/`), a tiny `#ifdef` preprocessor for variants,
+//! and compile-time constants read back from the source so dispatch geometry cannot drift.
+
+/// One compute kernel: a shader file, an entry point and the preprocessor defines of its variant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Kernel {
+    /// File stem under `shaders/`.
+    pub shader: &'static str,
+    /// Entry point.
+    pub entry: &'static str,
+    /// Defines switched on for this variant (e.g. `W_F16`).
+    pub defines: &'static [&'static str],
+}
+
+/// Every shader file, by stem. `tests/shaders.rs` validates each with naga.
+pub const SOURCES: &[(&str, &str)] = &[
+    ("common", include_str!("../../shaders/common.wgsl")),
+    ("matmul", include_str!("../../shaders/matmul.wgsl")),
+    ("gemv", include_str!("../../shaders/gemv.wgsl")),
+    ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
+    ("layernorm", include_str!("../../shaders/layernorm.wgsl")),
+    ("activation", include_str!("../../shaders/activation.wgsl")),
+    ("softmax", include_str!("../../shaders/softmax.wgsl")),
+    ("attention", include_str!("../../shaders/attention.wgsl")),
+    ("elementwise", include_str!("../../shaders/elementwise.wgsl")),
+    ("gather", include_str!("../../shaders/gather.wgsl")),
+    ("embedding", include_str!("../../shaders/embedding.wgsl")),
+    ("upsample", include_str!("../../shaders/upsample.wgsl")),
+    ("codebook", include_str!("../../shaders/codebook.wgsl")),
+    ("sample", include_str!("../../shaders/sample.wgsl")),
+    ("copy", include_str!("../../shaders/copy.wgsl")),
+];
+
+/// The raw source of a shader file.
+pub fn source(stem: &str) -> &'static str {
+    SOURCES
+        .iter()
+        .find(|(s, _)| *s == stem)
+        .map(|(_, src)| *src)
+        .unwrap_or_else(|| panic!("unknown shader `{stem}`"))
+}
+
+/// The full WGSL of a kernel variant: `common.wgsl` prepended, `#ifdef NAME` / `#ifndef NAME` /
+/// `#else` / `#endif` lines resolved against `defines`.
+pub fn expand(kernel: &Kernel) -> String {
+    let mut out = String::new();
+    preprocess(source("common"), kernel.defines, &mut out);
+    preprocess(source(kernel.shader), kernel.defines, &mut out);
+    out
+}
+
+fn preprocess(src: &str, defines: &[&str], out: &mut String) {
+    // Stack of (this branch active, parent active).
+    let mut stack: Vec<(bool, bool)> = Vec::new();
+    let active = |stack: &Vec<(bool, bool)>| stack.last().map(|&(a, p)| a && p).unwrap_or(true);
+    for line in src.lines() {
+        let t = line.trim_start();
+        if let Some(name) = t.strip_prefix("#ifdef ") {
+            let parent = active(&stack);
+            stack.push((defines.contains(&name.trim()), parent));
+        } else if let Some(name) = t.strip_prefix("#ifndef ") {
+            let parent = active(&stack);
+            stack.push((!defines.contains(&name.trim()), parent));
+        } else if t.starts_with("#else") {
+            let top = stack.last_mut().expect("#else without #ifdef");
+            top.0 = !top.0;
+        } else if t.starts_with("#endif") {
+            stack.pop().expect("#endif without #ifdef");
+        } else if active(&stack) {
+            out.push_str(line);
+            out.push('\n');
+        } else {
+            out.push('\n'); // keep line numbers for naga's error messages
+        }
+    }
+    assert!(stack.is_empty(), "unterminated #ifdef");
+}
+
+/// Reads `const NAME: u32 = 4u;` from a shader's source (tile sizes live once, in the WGSL).
+pub fn const_u32(stem: &str, name: &str) -> u32 {
+    let src = source(stem);
+    let pat = format!("const {name}: u32 =");
+    let line = src
+        .lines()
+        .find(|l| l.trim_start().starts_with(&pat))
+        .unwrap_or_else(|| panic!("shader `{stem}` has no `{pat}`"));
+    let v = line.split('=').nth(1).unwrap().split(';').next().unwrap().trim().trim_end_matches('u');
+    v.trim().parse().unwrap_or_else(|_| panic!("shader `{stem}`: bad constant `{name}`"))
+}

@@ -1,0 +1,57 @@
+//! Multi-head attention over strided Q/K/V views (`shaders/attention.wgsl`): body-part attention
+//! (additive mask), motion-word cross-attention and causal self-attention over a KV cache.
+
+use super::{AttnSpec, MaskKind, Strides};
+use crate::gpu::graph::Access;
+use crate::gpu::shaders::const_u32;
+use crate::gpu::{groups_for, GTensor, Graph, Kernel};
+
+fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
+    let max_hd = 4 * const_u32("attention", "ATT_MAX_HD4") as usize;
+    assert!(spec.head_dim % 4 == 0 && spec.head_dim <= max_hd, "attention: head dim {} must be a multiple of 4 up to {max_hd}", spec.head_dim);
+    let mode = match spec.mask {
+        MaskKind::None => 0,
+        MaskKind::Causal => 1,
+        MaskKind::Additive => 2,
+    };
+    [
+        spec.batch as u32, spec.q_len as u32, spec.kv_len as u32, spec.heads as u32, spec.head_dim as u32,
+        spec.scale.to_bits(), mode, spec.q_pos0 as u32,
+        qs.offset as u32, qs.row_stride as u32, qs.batch_stride as u32,
+        ks.offset as u32, ks.row_stride as u32, ks.batch_stride as u32,
+        vs.offset as u32, vs.row_stride as u32, vs.batch_stride as u32,
+    ]
+}
+
+/// Attention output `[batch, q_len, heads * head_dim]`. `mask` is required for
+/// [`MaskKind::Additive`] (a `[q_len, kv_len]` tensor).
+#[allow(clippy::too_many_arguments)]
+pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strides, v: &GTensor, vs: Strides, spec: &AttnSpec, mask: Option<&GTensor>) -> GTensor {
+    let out = g.temp("attention", &[spec.batch, spec.q_len, spec.heads * spec.head_dim]);
+    let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| q.buf.clone());
+    assert!(spec.mask != MaskKind::Additive || mask.is_some(), "additive mask missing");
+    let kern = Kernel { shader: "attention", entry: "main", defines: &[] };
+    g.dispatch(
+        format!("attention b{} q{} kv{} h{}", spec.batch, spec.q_len, spec.kv_len, spec.heads),
+        kern,
+        &params(spec, qs, ks, vs),
+        &[(&q.buf, Access::Read), (&k.buf, Access::Read), (&v.buf, Access::Read), (&mask_buf, Access::Read), (&out.buf, Access::Write)],
+        groups_for(spec.batch * spec.heads * spec.q_len),
+    );
+    out
+}
+
+/// Attention weights `[batch, heads, q_len, kv_len]` (for attention maps).
+pub fn attention_weights(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strides, spec: &AttnSpec, mask: Option<&GTensor>) -> GTensor {
+    let out = g.temp("attention_weights", &[spec.batch, spec.heads, spec.q_len, spec.kv_len]);
+    let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| q.buf.clone());
+    let kern = Kernel { shader: "attention", entry: "weights", defines: &["ATT_WEIGHTS"] };
+    g.dispatch(
+        "attention weights",
+        kern,
+        &params(spec, qs, ks, ks),
+        &[(&q.buf, Access::Read), (&k.buf, Access::Read), (&mask_buf, Access::Read), (&out.buf, Access::Write)],
+        groups_for(spec.batch * spec.heads * spec.q_len),
+    );
+    out
+}

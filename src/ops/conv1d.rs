@@ -1,0 +1,52 @@
+//! 1-D temporal convolution (`shaders/conv1d.wgsl`).
+
+use super::{weight_variant, ConvOpts, ConvSpec};
+use crate::gpu::graph::Access;
+use crate::gpu::shaders::const_u32;
+use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
+use crate::Result;
+
+/// Uploads PyTorch's `[cout, cin, k]` conv weight as `[cout, k, cin4]` (cin padded to 4).
+pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: usize, cin: usize, ksize: usize, dtype: WeightDType) -> Result<GpuWeight> {
+    assert_eq!(w.len(), cout * cin * ksize);
+    let cin4 = cin.next_multiple_of(4);
+    let mut perm = vec![0f32; cout * ksize * cin4];
+    for co in 0..cout {
+        for ci in 0..cin {
+            for j in 0..ksize {
+                perm[(co * ksize + j) * cin4 + ci] = w[(co * cin + ci) * ksize + j];
+            }
+        }
+    }
+    let mut gw = gpu.weight(label, &perm, cout, ksize * cin4, dtype)?;
+    gw.cols = ksize * cin4;
+    Ok(gw)
+}
+
+/// Records a convolution of `x` (`[batch, t_in, cin]`) with a weight from [`upload_conv_weight`].
+#[allow(clippy::too_many_arguments)]
+pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTensor, spec: ConvSpec, opts: ConvOpts, residual: Option<&GTensor>) -> GTensor {
+    let (batch, t_in) = (x.shape[0], x.shape[1]);
+    assert_eq!(x.shape[2], cin, "conv1d: input channels");
+    let cin4 = cin.next_multiple_of(4);
+    assert_eq!(w.cols, spec.ksize * cin4, "conv1d: weight taps/channels");
+    let cout = w.rows;
+    let t_out = spec.t_out(t_in);
+    let out = g.temp("conv1d", &[batch, t_out, cout]);
+    let params = [
+        batch as u32, t_in as u32, t_out as u32, cin as u32, cout as u32, spec.ksize as u32,
+        spec.stride as u32, spec.pad as u32, spec.dil as u32, spec.up as u32, cin4 as u32, (w.stride / 4) as u32,
+        opts.act as u32, opts.x_relu as u32,
+    ];
+    let wbuf = crate::gpu::BufRef::Fixed(w.buf.clone());
+    let mut binds = vec![(&x.buf, Access::Read), (&wbuf, Access::Read), (&bias.buf, Access::Read)];
+    if let Some(r) = residual {
+        binds.push((&r.buf, Access::Read));
+    }
+    binds.push((&out.buf, Access::Write));
+    let (tt, tn) = (const_u32("conv1d", "CV_TT") as usize, const_u32("conv1d", "CV_TN") as usize);
+    let inv = batch * t_out.div_ceil(tt) * cout.div_ceil(tn);
+    let kern = Kernel { shader: "conv1d", entry: "main", defines: weight_variant(w, residual.is_some()) };
+    g.dispatch(format!("conv1d {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
+    out
+}

@@ -1,0 +1,21 @@
+//! Embedding lookup from a weight-layout table (`shaders/embedding.wgsl`).
+
+use crate::gpu::graph::Access;
+use crate::gpu::{groups_for, BufRef, GTensor, GpuWeight, Graph, Kernel, WeightDType};
+
+/// Rows `ids[ids_offset .. ids_offset + rows]` of `table`; returns `[rows, table.cols]`.
+pub fn embedding(g: &mut Graph, table: &GpuWeight, ids: &GTensor, ids_offset: usize, rows: usize) -> GTensor {
+    let c = table.cols;
+    let out = g.temp("embedding", &[rows, c]);
+    let defines: &'static [&'static str] = if table.dtype == WeightDType::F16 { &["W_F16"] } else { &[] };
+    let k = Kernel { shader: "embedding", entry: "main", defines };
+    let tb = BufRef::Fixed(table.buf.clone());
+    g.dispatch(
+        format!("embedding {rows}x{c}"),
+        k,
+        &[rows as u32, c as u32, table.stride as u32, ids_offset as u32, table.rows as u32],
+        &[(&tb, Access::Read), (&ids.buf, Access::Read), (&out.buf, Access::Write)],
+        groups_for(rows * c),
+    );
+    out
+}

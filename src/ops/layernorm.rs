@@ -1,0 +1,21 @@
+//! LayerNorm over the last dimension (`shaders/layernorm.wgsl`).
+
+use crate::gpu::graph::Access;
+use crate::gpu::{groups_for, GTensor, Graph, Kernel};
+
+/// `LN(x) * gamma + beta` for every row of `x`.
+pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, eps: f32) -> GTensor {
+    let c = *x.shape.last().unwrap();
+    let rows = x.numel() / c;
+    let out = g.temp("layernorm", &x.shape);
+    let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
+    let k = Kernel { shader: "layernorm", entry: "main", defines: &[] };
+    g.dispatch(
+        format!("layernorm {rows}x{c}"),
+        k,
+        &params,
+        &[(&x.buf, Access::Read), (&gamma.buf, Access::Read), (&beta.buf, Access::Read), (&out.buf, Access::Write)],
+        groups_for(rows),
+    );
+    out
+}

@@ -1,0 +1,97 @@
+//! Linear layers: register-blocked matmul (`shaders/matmul.wgsl`) for many rows, a streaming GEMV
+//! (`shaders/gemv.wgsl`) for the few rows of a decode step.
+
+use super::{weight_variant, LinearOpts};
+use crate::gpu::graph::Access;
+use crate::gpu::shaders::const_u32;
+use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
+
+/// Which kernel computes a linear layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinearKernel {
+    /// Pick by row count.
+    Auto,
+    /// 4x4 register-blocked tiles.
+    Matmul,
+    /// One invocation per output column, weights streamed once.
+    Gemv,
+}
+
+/// Row and column views of the input and output (elements); defaults are contiguous.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RowViews {
+    /// First input element and input row stride (0 = k).
+    pub x_offset: usize,
+    /// Input row stride (0 = contiguous).
+    pub x_stride: usize,
+    /// First output element.
+    pub out_offset: usize,
+    /// Output row stride (0 = contiguous).
+    pub out_stride: usize,
+}
+
+/// Records `out = act(x W^T + b) (+ residual)` for `m` rows of `x`, writing into `out`.
+#[allow(clippy::too_many_arguments)]
+pub fn linear_into(
+    g: &mut Graph,
+    x: &GTensor,
+    m: usize,
+    w: &GpuWeight,
+    bias: Option<&GTensor>,
+    opts: LinearOpts,
+    residual: Option<&GTensor>,
+    out: &GTensor,
+    views: RowViews,
+    kernel: LinearKernel,
+) {
+    let (n, k) = (w.rows, w.cols);
+    let gemv_max = const_u32("gemv", "GEMV_MAX_M") as usize;
+    let kernel = match kernel {
+        LinearKernel::Auto if m <= gemv_max => LinearKernel::Gemv,
+        LinearKernel::Auto => LinearKernel::Matmul,
+        k => k,
+    };
+    assert!(kernel != LinearKernel::Gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
+    let params = [
+        m as u32,
+        n as u32,
+        k as u32,
+        (w.stride / 4) as u32,
+        opts.act as u32,
+        bias.is_some() as u32,
+        opts.x_relu as u32,
+        views.x_offset as u32,
+        if views.x_stride == 0 { k } else { views.x_stride } as u32,
+        views.out_offset as u32,
+        if views.out_stride == 0 { n } else { views.out_stride } as u32,
+    ];
+    let wbuf = crate::gpu::BufRef::Fixed(w.buf.clone());
+    // Without a bias the weight buffer stands in for the (unread) bias binding.
+    let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| wbuf.clone());
+    let mut binds: Vec<(&crate::gpu::BufRef, Access)> = vec![(&x.buf, Access::Read), (&wbuf, Access::Read), (&bias_ref, Access::Read)];
+    if let Some(r) = residual {
+        binds.push((&r.buf, Access::Read));
+    }
+    binds.push((&out.buf, Access::Write));
+    let (shader, invocations) = match kernel {
+        LinearKernel::Gemv => ("gemv", n),
+        _ => {
+            let (tm, tn) = (const_u32("matmul", "MM_TM") as usize, const_u32("matmul", "MM_TN") as usize);
+            ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
+        }
+    };
+    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some()) };
+    g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
+}
+
+/// `act(x W^T + b) (+ residual)` for a contiguous `[m, k]` input; returns `[m, n]`.
+pub fn linear(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>) -> GTensor {
+    let k = *x.shape.last().unwrap();
+    assert_eq!(k, w.cols, "linear: input has {k} features, weight expects {}", w.cols);
+    let m = x.numel() / k;
+    let mut shape = x.shape.clone();
+    *shape.last_mut().unwrap() = w.rows;
+    let out = g.temp("linear", &shape);
+    linear_into(g, x, m, w, bias, opts, residual, &out, RowViews::default(), LinearKernel::Auto);
+    out
+}

@@ -1,0 +1,18 @@
+//! Token sampling on the device (`shaders/sample.wgsl`).
+
+use super::SampleSpec;
+use crate::gpu::graph::Access;
+use crate::gpu::{groups_for, GTensor, Graph, Kernel};
+
+/// One u32 id per logits row; rows are read at `offset + r * stride`.
+pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec) -> GTensor {
+    let out = g.temp("ids", &[rows]);
+    let params = [
+        rows as u32, vocab as u32, offset as u32, stride as u32,
+        spec.seed as u32, (spec.seed >> 32) as u32, spec.step, spec.greedy as u32,
+        (1.0 / spec.temperature).to_bits(), spec.top_k as u32, spec.mask_id.unwrap_or(u32::MAX),
+    ];
+    let k = Kernel { shader: "sample", entry: "main", defines: &[] };
+    g.dispatch(format!("sample {rows}x{vocab}"), k, &params, &[(&logits.buf, Access::Read), (&out.buf, Access::Write)], groups_for(rows));
+    out
+}

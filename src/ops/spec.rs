@@ -1,0 +1,117 @@
+//! Shapes and options shared by the kernel launchers and their scalar references.
+
+/// Activation fused into an epilogue (values match `ACT_*` in `shaders/common.wgsl`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Act {
+    /// Identity.
+    #[default]
+    None = 0,
+    /// max(x, 0).
+    Relu = 1,
+    /// x/2 (1 + erf(x/sqrt 2)), torch's default GELU.
+    Gelu = 2,
+    /// x sigmoid(1.702 x), CLIP's QuickGELU.
+    QuickGelu = 3,
+}
+
+/// Options of a linear layer beyond its operands.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LinearOpts {
+    /// Activation after the bias.
+    pub act: Act,
+    /// ReLU applied to the input as it is loaded.
+    pub x_relu: bool,
+}
+
+/// A 1-D convolution over time-major `[batch, t, cin]` activations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvSpec {
+    /// Kernel taps.
+    pub ksize: usize,
+    /// Stride in time.
+    pub stride: usize,
+    /// Zero padding on both ends.
+    pub pad: usize,
+    /// Dilation.
+    pub dil: usize,
+    /// Nearest upsampling factor applied to the input first (1 = none).
+    pub up: usize,
+}
+
+impl ConvSpec {
+    /// Output length for an input of `t_in` steps (torch's formula).
+    pub fn t_out(&self, t_in: usize) -> usize {
+        let span = self.dil * (self.ksize - 1) + 1;
+        let len = t_in * self.up + 2 * self.pad;
+        if len < span { 0 } else { (len - span) / self.stride + 1 }
+    }
+}
+
+/// Options of a convolution beyond its operands.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ConvOpts {
+    /// Activation after the bias.
+    pub act: Act,
+    /// ReLU applied to the input as it is loaded (pre-activation residual blocks).
+    pub x_relu: bool,
+}
+
+/// A strided view of a tensor's elements: `offset + b * batch_stride + row * row_stride + col`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Strides {
+    /// First element.
+    pub offset: usize,
+    /// Elements between rows.
+    pub row_stride: usize,
+    /// Elements between batch entries.
+    pub batch_stride: usize,
+}
+
+/// Attention masking rule.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MaskKind {
+    /// Every key visible.
+    None,
+    /// Query i (at absolute position `q_pos0 + i`) sees keys `0..=q_pos0 + i`.
+    Causal,
+    /// An additive `[q_len, kv_len]` mask tensor.
+    Additive,
+}
+
+/// Shapes of a multi-head attention call.
+#[derive(Clone, Copy, Debug)]
+pub struct AttnSpec {
+    /// Independent sequences.
+    pub batch: usize,
+    /// Query rows per sequence.
+    pub q_len: usize,
+    /// Key/value rows per sequence.
+    pub kv_len: usize,
+    /// Heads.
+    pub heads: usize,
+    /// Dimension per head (a multiple of 4, at most 128).
+    pub head_dim: usize,
+    /// Score scale, usually 1/sqrt(head_dim).
+    pub scale: f32,
+    /// Masking rule.
+    pub mask: MaskKind,
+    /// Absolute position of query row 0 (for the causal rule).
+    pub q_pos0: usize,
+}
+
+/// How the next token is chosen from a row of logits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleSpec {
+    /// Argmax instead of a draw.
+    pub greedy: bool,
+    /// Host seed of the counter-based generator.
+    pub seed: u64,
+    /// Step counter (mixed into the draw).
+    pub step: u32,
+    /// Softmax temperature.
+    pub temperature: f32,
+    /// Keep only the k largest logits (0 = all).
+    pub top_k: usize,
+    /// A class never chosen (END before the minimum length).
+    pub mask_id: Option<u32>,
+}

@@ -1,0 +1,70 @@
+//! Token sampling, step for step the arithmetic of `shaders/sample.wgsl`, so the CPU and the GPU
+//! draw the same id for the same seed and logits.
+
+use crate::ops::SampleSpec;
+
+fn pcg(x: u32) -> u32 {
+    let s = x.wrapping_mul(747796405).wrapping_add(2891336453);
+    let w = ((s >> ((s >> 28) + 4)) ^ s).wrapping_mul(277803737);
+    (w >> 22) ^ w
+}
+
+/// The uniform draw in [0, 1) for batch row `row` at `spec.step`.
+pub fn uniform01(spec: &SampleSpec, row: u32) -> f32 {
+    let (lo, hi) = (spec.seed as u32, (spec.seed >> 32) as u32);
+    let h = pcg(lo ^ pcg(hi ^ pcg(spec.step ^ pcg(row))));
+    (h >> 8) as f32 * (1.0 / 16777216.0)
+}
+
+const NEG: f32 = -3.4e38;
+
+/// One id per row of `logits` (`[rows, vocab]`).
+pub fn sample(logits: &[f32], rows: usize, vocab: usize, spec: &SampleSpec) -> Vec<u32> {
+    let inv_t = 1.0 / spec.temperature;
+    (0..rows)
+        .map(|row| {
+            let l = |i: usize| if Some(i as u32) == spec.mask_id { NEG } else { logits[row * vocab + i] * inv_t };
+            let (mut mx, mut arg) = (NEG, 0usize);
+            for i in 0..vocab {
+                if l(i) > mx {
+                    mx = l(i);
+                    arg = i;
+                }
+            }
+            if spec.greedy {
+                return arg as u32;
+            }
+            let mut thr = NEG;
+            if spec.top_k > 0 && spec.top_k < vocab {
+                let (mut cur, mut covered) = (3.4e38f32, 0usize);
+                loop {
+                    let mut m = NEG;
+                    for i in 0..vocab {
+                        if l(i) < cur && l(i) > m {
+                            m = l(i);
+                        }
+                    }
+                    covered += (0..vocab).filter(|&i| l(i) == m).count();
+                    cur = m;
+                    if covered >= spec.top_k || m <= NEG {
+                        break;
+                    }
+                }
+                thr = cur;
+            }
+            let keep = |i: usize| l(i) >= thr && l(i) > NEG;
+            let total: f32 = (0..vocab).filter(|&i| keep(i)).map(|i| (l(i) - mx).exp()).sum();
+            let target = uniform01(spec, row as u32) * total;
+            let mut cum = 0f32;
+            for i in 0..vocab {
+                if keep(i) {
+                    cum += (l(i) - mx).exp();
+                    if cum > target {
+                        return i as u32;
+                    }
+                }
+            }
+            arg as u32
+        })
+        .collect()
+}

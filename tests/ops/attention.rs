@@ -1,0 +1,73 @@
+//! Attention: body-part (additive mask, packed QKV view), motion-word cross-attention and causal
+//! self-attention over a KV cache at an offset. Tolerance: atol 1e-5 + rtol 1e-4.
+
+use crate::harness::*;
+use attt2m::backend::{strides, Backend};
+use attt2m::gpu::WeightDType;
+use attt2m::ops::{AttnSpec, MaskKind, Strides};
+use attt2m::{Rng, Tensor};
+
+#[allow(clippy::too_many_arguments)]
+fn run<B: Backend>(b: &mut B, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: Strides, spec: &AttnSpec, mask: Option<&Tensor>) -> (Tensor, Tensor) {
+    let qt = b.input(q);
+    let kvt = b.input(kv);
+    let mt = mask.map(|m| b.constant("mask", m).unwrap());
+    let o = b.attention((&qt, qs), (&kvt, ks), (&kvt, vs), spec, mt.as_ref());
+    let w = b.attention_weights((&qt, qs), (&kvt, ks), spec, mt.as_ref());
+    let mut r = b.read(&[&o, &w]).unwrap();
+    let w = r.pop().unwrap();
+    (r.pop().unwrap(), w)
+}
+
+fn compare(label: &str, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: Strides, spec: &AttnSpec, mask: Option<&Tensor>) {
+    let (want, want_w) = run(&mut cpu(), q, qs, kv, ks, vs, spec, mask);
+    let _g = lock();
+    let (got, got_w) = run(&mut gpu_backend(WeightDType::F32), q, qs, kv, ks, vs, spec, mask);
+    assert_close(label, &got, &want, 1e-5, 1e-4);
+    assert_close(&format!("{label} weights"), &got_w, &want_w, 1e-6, 1e-4);
+}
+
+#[test]
+fn body_part_attention_packed_qkv() {
+    // Per-frame sequences of 28 tokens (5 parts + 23 joints), 4 heads of 32, Q|K|V packed in one row.
+    for (frames, seed) in [(1, 1), (7, 2)] {
+        let (l, c, heads) = (28, 128, 4);
+        let mut rng = Rng::new(seed);
+        let qkv = rng.tensor(&[frames * l, 3 * c], 1.0);
+        let mut mask = Tensor::zeros(&[l, l]);
+        for (i, v) in mask.data.iter_mut().enumerate() {
+            if (i * 7 + 3) % 5 == 0 && i % (l + 1) != 0 {
+                *v = -1e20;
+            }
+        }
+        let spec = AttnSpec { batch: frames, q_len: l, kv_len: l, heads, head_dim: 32, scale: 1.0 / 32f32.sqrt(), mask: MaskKind::Additive, q_pos0: 0 };
+        let s = |off| strides(off, 3 * c, l * 3 * c);
+        compare("body-part attention", &qkv, s(0), &qkv, s(c), s(2 * c), &spec, Some(&mask));
+    }
+}
+
+#[test]
+fn cross_attention_tril_word_mask() {
+    // Motion queries (k codes) against 77 word positions: code i sees words 0..=i.
+    for (batch, q_len, heads, hd) in [(1, 1, 1, 4), (2, 5, 16, 64), (1, 50, 16, 64), (3, 13, 3, 12)] {
+        let c = heads * hd;
+        let mut rng = Rng::new((batch * 100 + q_len) as u64);
+        let q = rng.tensor(&[batch, q_len, c], 1.0);
+        let kv = rng.tensor(&[batch, 77, 2 * c], 1.0);
+        let spec = AttnSpec { batch, q_len, kv_len: 77, heads, head_dim: hd, scale: 1.0 / (hd as f32).sqrt(), mask: MaskKind::Causal, q_pos0: 0 };
+        compare("cross attention", &q, strides(0, c, q_len * c), &kv, strides(0, 2 * c, 77 * 2 * c), strides(c, 2 * c, 77 * 2 * c), &spec, None);
+    }
+}
+
+#[test]
+fn causal_self_attention_over_cache_offset() {
+    // A decode step: 1 (or 3) new queries at position `pos` against a [batch, 51, c] cache.
+    for (batch, q_len, pos, heads, hd) in [(1, 1, 0, 16, 64), (4, 1, 17, 16, 64), (2, 3, 7, 5, 8), (1, 51, 0, 2, 16)] {
+        let (c, tmax) = (heads * hd, 51);
+        let mut rng = Rng::new((pos * 31 + batch) as u64);
+        let q = rng.tensor(&[batch, q_len, c], 1.0);
+        let cache = rng.tensor(&[batch, tmax, 2 * c], 1.0);
+        let spec = AttnSpec { batch, q_len, kv_len: pos + q_len, heads, head_dim: hd, scale: 0.125, mask: MaskKind::Causal, q_pos0: pos };
+        compare("causal kv-cache attention", &q, strides(0, c, q_len * c), &cache, strides(0, 2 * c, tmax * 2 * c), strides(c, 2 * c, tmax * 2 * c), &spec, None);
+    }
+}

@@ -1,0 +1,43 @@
+//! Codebook nearest neighbour: ids must match exactly, including first-index-on-ties.
+
+use crate::harness::*;
+use attt2m::backend::Backend;
+use attt2m::gpu::WeightDType;
+use attt2m::{Rng, Tensor};
+
+fn run<B: Backend>(b: &mut B, x: &Tensor, cb: &Tensor) -> Vec<u32> {
+    let cbt = b.codebook("cb", cb).unwrap();
+    let xt = b.input(x);
+    let ids = b.nearest_code(&xt, &cbt);
+    b.read_ids(&ids).unwrap()
+}
+
+#[test]
+fn exact_ids() {
+    for (i, &(rows, dim, codes)) in [(1, 1, 1), (3, 7, 5), (16, 32, 64), (49, 512, 512), (13, 13, 97)].iter().enumerate() {
+        let mut rng = Rng::new(i as u64);
+        let cb = rng.tensor(&[codes, dim], 1.0);
+        // Rows near codebook entries so the argmin is well separated.
+        let mut x = Tensor::zeros(&[rows, dim]);
+        for r in 0..rows {
+            let k = rng.below(codes);
+            for d in 0..dim {
+                x.data[r * dim + d] = cb.data[k * dim + d] + rng.range(-0.05, 0.05);
+            }
+        }
+        let want = run(&mut cpu(), &x, &cb);
+        let _g = lock();
+        let got = run(&mut gpu_backend(WeightDType::F32), &x, &cb);
+        assert_eq!(got, want, "codebook {rows}x{dim} of {codes}");
+    }
+}
+
+#[test]
+fn ties_take_the_first_index() {
+    let cb = Tensor::new(vec![4, 2], vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0]).unwrap();
+    let x = Tensor::new(vec![2, 2], vec![0.5, 0.5, 0.0, 2.0]).unwrap();
+    let want = run(&mut cpu(), &x, &cb);
+    assert_eq!(want, vec![0, 1]);
+    let _g = lock();
+    assert_eq!(run(&mut gpu_backend(WeightDType::F32), &x, &cb), want);
+}

@@ -1,0 +1,72 @@
+//! Conv1d: kernel 1/3/4, stride 1/2, dilation 1/3/9, padding, fused upsampling, input ReLU,
+//! output ReLU, residual; odd channel counts. Tolerance: atol 1e-5 * sqrt(cin k) + rtol 1e-4.
+
+use crate::harness::*;
+use attt2m::backend::Backend;
+use attt2m::gpu::WeightDType;
+use attt2m::ops::{Act, ConvOpts, ConvSpec};
+use attt2m::{Rng, Tensor};
+
+fn run<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, spec: ConvSpec, opts: ConvOpts, res: Option<&Tensor>) -> Tensor {
+    let wt = b.conv_weight("w", w).unwrap();
+    let bt = b.constant("b", bias).unwrap();
+    let xt = b.input(x);
+    let rt = res.map(|r| b.input(r));
+    let y = b.conv1d(&xt, &wt, &bt, spec, opts, rt.as_ref());
+    b.read(&[&y]).unwrap().remove(0)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn check(batch: usize, t: usize, cin: usize, cout: usize, spec: ConvSpec, opts: ConvOpts, with_res: bool, seed: u64) {
+    let mut rng = Rng::new(seed);
+    let x = rng.tensor(&[batch, t, cin], 1.0);
+    let w = rng.tensor(&[cout, cin, spec.ksize], 1.0 / ((cin * spec.ksize) as f32).sqrt());
+    let bias = rng.tensor(&[cout], 0.3);
+    let t_out = spec.t_out(t);
+    let res = with_res.then(|| rng.tensor(&[batch, t_out, cout], 1.0));
+    let want = run(&mut cpu(), &x, &w, &bias, spec, opts, res.as_ref());
+    let _g = lock();
+    let got = run(&mut gpu_backend(WeightDType::F32), &x, &w, &bias, spec, opts, res.as_ref());
+    assert_close(&format!("conv {batch}x{t}x{cin}->{cout} {spec:?} {opts:?}"), &got, &want, 1e-5 * ((cin * spec.ksize) as f32).sqrt(), 1e-4);
+}
+
+fn spec(ksize: usize, stride: usize, pad: usize, dil: usize, up: usize) -> ConvSpec {
+    ConvSpec { ksize, stride, pad, dil, up }
+}
+
+#[test]
+fn odd_shapes() {
+    let relu = ConvOpts { act: Act::Relu, x_relu: false };
+    let pre = ConvOpts { act: Act::None, x_relu: true };
+    check(1, 1, 1, 1, spec(1, 1, 0, 1, 1), ConvOpts::default(), false, 1);
+    check(1, 7, 5, 3, spec(3, 1, 1, 1, 1), relu, false, 2);
+    check(2, 13, 7, 11, spec(4, 2, 1, 1, 1), ConvOpts::default(), false, 3);
+    check(1, 17, 6, 5, spec(3, 1, 9, 9, 1), pre, true, 4);
+    check(3, 5, 9, 6, spec(3, 1, 3, 3, 1), pre, true, 5);
+    check(1, 6, 10, 7, spec(3, 1, 1, 1, 2), relu, false, 6);
+    check(2, 9, 13, 13, spec(1, 1, 0, 1, 1), ConvOpts::default(), true, 7);
+    check(1, 4, 263, 31, spec(3, 1, 1, 1, 1), relu, false, 8);
+}
+
+#[test]
+fn model_sizes() {
+    // A residual block's dilated conv at the released width, 200 frames (decoder output length / 1).
+    check(1, 200, 512, 512, spec(3, 1, 9, 9, 1), ConvOpts { act: Act::Relu, x_relu: true }, false, 21);
+    // The encoder's stride-2 down conv from 640 body-part features.
+    check(1, 64, 640, 512, spec(4, 2, 1, 1, 1), ConvOpts::default(), false, 22);
+}
+
+#[test]
+fn f16_weights() {
+    let mut rng = Rng::new(9);
+    let (t, cin, cout) = (11, 10, 9);
+    let sp = spec(3, 1, 1, 1, 1);
+    let x = rng.tensor(&[1, t, cin], 1.0);
+    let w = rng.tensor(&[cout, cin, 3], 0.2);
+    let w16 = Tensor { shape: w.shape.clone(), data: w.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+    let bias = rng.tensor(&[cout], 0.3);
+    let want = run(&mut cpu(), &x, &w16, &bias, sp, ConvOpts::default(), None);
+    let _g = lock();
+    let got = run(&mut gpu_backend(WeightDType::F16), &x, &w, &bias, sp, ConvOpts::default(), None);
+    assert_close("conv f16", &got, &want, 1e-5, 1e-4);
+}

@@ -1,0 +1,54 @@
+//! Shared test harness: one device per test binary, GPU tests serialised, closeness checks.
+
+use attt2m::backend::{CpuBackend, GpuBackend};
+use attt2m::gpu::{Gpu, WeightDType};
+use attt2m::Tensor;
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
+
+static GPU: OnceLock<Arc<Gpu>> = OnceLock::new();
+static LOCK: Mutex<()> = Mutex::new(());
+
+/// The shared device (lavapipe in CI). Fails loudly when there is none: tests never skip.
+pub fn gpu() -> Arc<Gpu> {
+    GPU.get_or_init(|| Arc::new(Gpu::new(None).unwrap_or_else(|e| panic!("{e}")))).clone()
+}
+
+/// Serialises GPU use across the tests of this binary.
+pub fn lock() -> MutexGuard<'static, ()> {
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
+    GpuBackend::new(gpu(), dtype)
+}
+
+pub fn cpu() -> CpuBackend {
+    CpuBackend::new()
+}
+
+/// Asserts `|got - want| <= atol + rtol * |want|` elementwise, with a helpful message.
+pub fn assert_close(label: &str, got: &Tensor, want: &Tensor, atol: f32, rtol: f32) {
+    assert_eq!(got.shape, want.shape, "{label}: shape");
+    let mut worst = (0f32, 0usize);
+    for (i, (g, w)) in got.data.iter().zip(&want.data).enumerate() {
+        let err = (g - w).abs();
+        assert!(g.is_finite() == w.is_finite(), "{label}: non-finite at {i}: got {g}, want {w}");
+        if err - (atol + rtol * w.abs()) > worst.0 {
+            worst = (err - (atol + rtol * w.abs()), i);
+        }
+    }
+    let i = worst.1;
+    assert!(
+        worst.0 <= 0.0,
+        "{label}: element {i} got {} want {} (|err| {} > atol {atol} + rtol {rtol} * |ref|)",
+        got.data[i],
+        want.data[i],
+        (got.data[i] - want.data[i]).abs()
+    );
+}
+
+/// Largest absolute difference.
+#[allow(dead_code)]
+pub fn max_abs(a: &Tensor, b: &Tensor) -> f32 {
+    a.data.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}

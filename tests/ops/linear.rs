@@ -1,0 +1,58 @@
+//! Linear: matmul (4x4 register tiles) and GEMV paths, f32 and f16 weights, bias, fused
+//! activations, input ReLU and residual. Tolerance f32: atol 1e-5 + rtol 1e-4 (scaled by sqrt k);
+//! f16 storage: the reference uses the same f16-rounded weights, so f32 tolerances still hold.
+
+use crate::harness::*;
+use attt2m::backend::Backend;
+use attt2m::gpu::WeightDType;
+use attt2m::ops::{Act, LinearOpts};
+use attt2m::{Rng, Tensor};
+
+fn run<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, opts: LinearOpts, res: Option<&Tensor>) -> Tensor {
+    let wt = b.matrix("w", w).unwrap();
+    let bt = bias.map(|t| b.constant("b", t).unwrap());
+    let xt = b.input(x);
+    let rt = res.map(|r| b.input(r));
+    let y = b.linear(&xt, &wt, bt.as_ref(), opts, rt.as_ref());
+    b.read(&[&y]).unwrap().remove(0)
+}
+
+fn round_f16(t: &Tensor) -> Tensor {
+    Tensor { shape: t.shape.clone(), data: t.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() }
+}
+
+fn check(m: usize, k: usize, n: usize, dtype: WeightDType, opts: LinearOpts, with_bias: bool, with_res: bool, seed: u64) {
+    let mut rng = Rng::new(seed);
+    let x = rng.tensor(&[m, k], 1.0);
+    let mut w = rng.tensor(&[n, k], 1.0 / (k as f32).sqrt());
+    if dtype == WeightDType::F16 {
+        w = round_f16(&w);
+    }
+    let bias = with_bias.then(|| rng.tensor(&[n], 0.5));
+    let res = with_res.then(|| rng.tensor(&[m, n], 1.0));
+    let want = run(&mut cpu(), &x, &w, bias.as_ref(), opts, res.as_ref());
+    let _g = lock();
+    let got = run(&mut gpu_backend(dtype), &x, &w, bias.as_ref(), opts, res.as_ref());
+    assert_close(&format!("linear {m}x{k}->{n} {dtype:?} {opts:?} bias={with_bias} res={with_res}"), &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
+}
+
+#[test]
+fn odd_shapes_all_variants() {
+    let shapes = [(1, 1, 1), (1, 7, 32), (3, 5, 2), (5, 13, 7), (7, 12, 31), (9, 17, 5), (13, 64, 33), (2, 3, 130), (31, 131, 67)];
+    let acts = [Act::None, Act::Relu, Act::Gelu, Act::QuickGelu];
+    for (i, &(m, k, n)) in shapes.iter().enumerate() {
+        for dtype in [WeightDType::F32, WeightDType::F16] {
+            let opts = LinearOpts { act: acts[i % 4], x_relu: i % 3 == 0 };
+            check(m, k, n, dtype, opts, i % 2 == 0, i % 3 != 1, i as u64);
+        }
+    }
+}
+
+#[test]
+fn model_sizes() {
+    // CLIP MLP (77x512->2048), decode GEMV (1x1024->4096), a prefix of the global transformer (51x1024->1024).
+    check(77, 512, 2048, WeightDType::F32, LinearOpts { act: Act::QuickGelu, x_relu: false }, true, false, 11);
+    check(1, 1024, 4096, WeightDType::F16, LinearOpts { act: Act::Gelu, x_relu: false }, true, false, 12);
+    check(51, 1024, 1024, WeightDType::F32, LinearOpts::default(), true, true, 13);
+    check(8, 4096, 1024, WeightDType::F16, LinearOpts::default(), true, true, 14);
+}

@@ -1,0 +1,14 @@
+//! Every operator's WGSL kernel against its scalar CPU reference, over random shapes: 1, primes,
+//! non-multiples of every tile, and the model's real sizes. Tolerance per op:
+//! `|gpu - ref| <= atol + rtol * |ref|`.
+
+mod harness;
+
+mod attention;
+mod codebook;
+mod conv1d;
+mod elementwise;
+mod layernorm;
+mod linear;
+mod misc;
+mod sample;

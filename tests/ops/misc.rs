@@ -1,0 +1,45 @@
+//! Data movement: gather (three sources), embedding (f32 and f16 tables), nearest upsampling,
+//! strided copy into a persistent state. All exact.
+
+use crate::harness::*;
+use attt2m::backend::{strides, Backend};
+use attt2m::gpu::WeightDType;
+use attt2m::reference::gather::{gather_index, GATHER_ZERO};
+use attt2m::{Rng, Tensor};
+
+fn run<B: Backend>(b: &mut B, a: &Tensor, bb: &Tensor, c: &Tensor, map: &[u32], table: &Tensor, ids: &[u32]) -> Vec<Tensor> {
+    let (at, bt, ct) = (b.input(a), b.input(bb), b.input(c));
+    let g = b.gather(&[&at, &bt, &ct], map, &[map.len()]);
+    let tw = b.matrix("table", table).unwrap();
+    let it = b.input_ids(ids);
+    let e = b.embedding(&tw, &it, 1, ids.len() - 1);
+    let x3 = b.reshape(&at, &[1, a.numel() / 4, 4]);
+    let up = b.upsample(&x3, 2);
+    let st = b.state("cache", &[2, 5, 4]).unwrap();
+    b.copy_into(&x3, strides(0, 4, 0), &st, strides(4, 4, 20), 2, 3, 4);
+    let sel = b.select(&st, strides(4, 4, 20), 2, 1, 4);
+    let mut out = b.read(&[&g, &e, &up, &sel]).unwrap();
+    out.extend(b.read(&[&st]).unwrap()); // states persist across passes
+    out
+}
+
+#[test]
+fn data_movement_is_exact() {
+    let mut rng = Rng::new(5);
+    let a = rng.tensor(&[12 * 4], 1.0);
+    let bb = rng.tensor(&[7], 1.0);
+    let c = rng.tensor(&[3], 1.0);
+    let mut map: Vec<u32> = (0..101).map(|i| gather_index((i % 3) as u32, [rng.below(48), rng.below(7), rng.below(3)][i % 3])).collect();
+    map[17] = GATHER_ZERO;
+    for dtype in [WeightDType::F32, WeightDType::F16] {
+        let table = rng.tensor(&[9, 13], 1.0);
+        let table = Tensor { shape: table.shape.clone(), data: table.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let ids = [3, 0, 8, 5, 5, 2];
+        let want = run(&mut cpu(), &a, &bb, &c, &map, &table, &ids);
+        let _g = lock();
+        let got = run(&mut gpu_backend(dtype), &a, &bb, &c, &map, &table, &ids);
+        for (i, name) in ["gather", "embedding", "upsample", "select", "state"].iter().enumerate() {
+            assert_eq!(got[i], want[i], "{name} ({dtype:?})");
+        }
+    }
+}
