@@ -1,5 +1,8 @@
 //! Files in and out: weights, checkpoints, tokenizer, motion exports.
 
+pub mod motion;
+pub mod npy;
+
 use crate::error::{Error, Result};
 use std::path::Path;
 

@@ -1,0 +1,403 @@
+//! Motion output layer: features → joints, BVH / JSON / GIF / NPY exports, on the real
+//! HumanML3D clip 012314 (tests/fixtures/humanml3d, see tests/fixtures/NOTICE.md).
+
+use attt2m::io::motion::bvh::{self, parse_bvh, BvhOptions, Channel};
+use attt2m::io::motion::gif::{render_gif, GifOptions, Renderer};
+use attt2m::io::motion::json::{encode_json, MotionJson};
+use attt2m::io::motion::{
+    denormalize, export, normalize, recover_from_ric, recover_from_ric_reference, Motion, Skeleton,
+};
+use attt2m::io::npy::{read_npy_f32, read_npy_ids, write_npy_f32};
+use attt2m::{Rng, Tensor};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/humanml3d").join(name)
+}
+
+fn features() -> Tensor {
+    read_npy_f32(fixture("012314_features.npy")).expect("features fixture")
+}
+
+fn gt_joints() -> Tensor {
+    read_npy_f32(fixture("012314_joints.npy")).expect("joints fixture")
+}
+
+fn clip() -> Motion {
+    Motion::from_joints(gt_joints(), Skeleton::humanml3d()).unwrap()
+}
+
+fn max_abs(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+/// A fresh empty directory under the system temp dir.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("attt2m-motion-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn fixtures_have_expected_shapes() {
+    assert_eq!(features().shape, vec![170, 263]);
+    assert_eq!(gt_joints().shape, vec![170, 22, 3]);
+    assert_eq!(read_npy_f32(fixture("Mean.npy")).unwrap().shape, vec![263]);
+    assert_eq!(read_npy_f32(fixture("Std.npy")).unwrap().shape, vec![263]);
+}
+
+#[test]
+fn recover_from_ric_reproduces_humanml3d_joints() {
+    let f = features();
+    let j = recover_from_ric(&f, 22).unwrap();
+    assert_eq!(j.shape, vec![170, 22, 3]);
+    let err = max_abs(&j.data, &gt_joints().data);
+    println!("recover_from_ric vs 012314_joints.npy: max abs {err:.3e}");
+    assert!(err < 1e-5, "max abs error {err}");
+    // The scalar closed form agrees too.
+    let r: Vec<f32> = recover_from_ric_reference(&f, 22).unwrap().iter().map(|&v| v as f32).collect();
+    let err_ref = max_abs(&r, &gt_joints().data);
+    println!("reference vs 012314_joints.npy: max abs {err_ref:.3e}");
+    assert!(err_ref < 1e-5);
+    assert!(max_abs(&r, &j.data) < 1e-5);
+    // Batched (1, T, D) input is accepted.
+    let fb = f.clone().reshape(&[1, 170, 263]).unwrap();
+    assert_eq!(recover_from_ric(&fb, 22).unwrap(), j);
+    // Motion::from_features infers HumanML3D.
+    let m = Motion::from_features(f).unwrap();
+    assert_eq!(m.skeleton, Skeleton::humanml3d());
+    assert_eq!(m.fps, 20.0);
+    assert_eq!(m.joints, j);
+}
+
+#[test]
+fn recover_from_ric_kit_matches_closed_form() {
+    let mut rng = Rng::new(11);
+    let t = 40;
+    let mut f = rng.tensor(&[t, 251], 300.0);
+    for i in 0..t {
+        f.data[i * 251] = rng.range(-0.2, 0.2); // half-angle yaw velocity, radians
+        f.data[i * 251 + 3] = rng.range(800.0, 1000.0); // root height, mm
+    }
+    let j = recover_from_ric(&f, 21).unwrap();
+    assert_eq!(j.shape, vec![t, 21, 3]);
+    let r = recover_from_ric_reference(&f, 21).unwrap();
+    let err = j.data.iter().zip(&r).map(|(a, b)| (*a as f64 - b).abs()).fold(0.0, f64::max);
+    let scale = r.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    println!("KIT synthetic: max abs {err:.3e} (values up to {scale:.0})");
+    assert!(err <= 1e-6 * scale, "max abs error {err}");
+    let m = Motion::from_features(f).unwrap();
+    assert_eq!(m.skeleton, Skeleton::kit());
+    assert_eq!(m.fps, 12.5);
+    // Wrong width is refused with the expected shape in the message.
+    let e = recover_from_ric(&Tensor::zeros(&[5, 263]), 21).unwrap_err().to_string();
+    assert!(e.contains("251"), "{e}");
+}
+
+#[test]
+fn normalize_round_trip() {
+    let f = features();
+    let mean = read_npy_f32(fixture("Mean.npy")).unwrap();
+    let std = read_npy_f32(fixture("Std.npy")).unwrap();
+    let n = normalize(&f, &mean, &std).unwrap();
+    let back = denormalize(&n, &mean, &std).unwrap();
+    assert!(max_abs(&back.data, &f.data) < 1e-4);
+    assert!(denormalize(&f, &Tensor::zeros(&[10]), &std).is_err());
+}
+
+#[test]
+fn npy_round_trip_and_errors() {
+    let dir = scratch("npy");
+    let t = Rng::new(5).tensor(&[3, 4, 5], 2.0);
+    let p = dir.join("t.npy");
+    write_npy_f32(&p, &t).unwrap();
+    assert_eq!(read_npy_f32(&p).unwrap(), t);
+    // f32 file is not an id file: the error names the file and what was expected.
+    let e = read_npy_ids(&p).unwrap_err().to_string();
+    assert!(e.contains("t.npy") && e.contains("integer"), "{e}");
+    // Not an npy at all.
+    let bad = dir.join("bad.npy");
+    std::fs::write(&bad, b"hello").unwrap();
+    let e = read_npy_f32(&bad).unwrap_err().to_string();
+    assert!(e.contains("bad.npy"), "{e}");
+    let e = read_npy_f32(dir.join("missing.npy")).unwrap_err().to_string();
+    assert!(e.contains("missing.npy"), "{e}");
+    // Hand-made f64, f16, int32, int64 and Fortran-order files.
+    let write_raw = |name: &str, descr: &str, fortran: bool, shape: &str, data: &[u8]| {
+        let mut h = format!(
+            "{{'descr': '{descr}', 'fortran_order': {}, 'shape': {shape}, }}",
+            if fortran { "True" } else { "False" }
+        );
+        while (10 + h.len() + 1) % 64 != 0 {
+            h.push(' ');
+        }
+        h.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend((h.len() as u16).to_le_bytes());
+        b.extend(h.as_bytes());
+        b.extend(data);
+        let p = dir.join(name);
+        std::fs::write(&p, b).unwrap();
+        p
+    };
+    let vals = [1.5f64, -2.25, 3.0, 4.0, 5.5, -6.0];
+    let f8: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let p8 = write_raw("f8.npy", "<f8", false, "(2, 3)", &f8);
+    let r = read_npy_f32(&p8).unwrap();
+    assert_eq!(r.shape, vec![2, 3]);
+    assert_eq!(r.data, vals.map(|v| v as f32).to_vec());
+    let f2: Vec<u8> = vals.iter().flat_map(|&v| half::f16::from_f64(v).to_le_bytes()).collect();
+    let p2 = write_raw("f2.npy", "<f2", false, "(2, 3)", &f2);
+    assert_eq!(read_npy_f32(&p2).unwrap().data, vals.map(|v| v as f32).to_vec());
+    // Fortran order: stored column-major, read back row-major.
+    let colmajor = [vals[0], vals[3], vals[1], vals[4], vals[2], vals[5]];
+    let ff: Vec<u8> = colmajor.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let pf = write_raw("ff.npy", "<f8", true, "(2, 3)", &ff);
+    assert_eq!(read_npy_f32(&pf).unwrap().data, vals.map(|v| v as f32).to_vec());
+    let ids = [3i64, 0, 511, 512];
+    let i4: Vec<u8> = ids.iter().flat_map(|&v| (v as i32).to_le_bytes()).collect();
+    let i8b: Vec<u8> = ids.iter().flat_map(|&v| v.to_le_bytes()).collect();
+    assert_eq!(read_npy_ids(write_raw("i4.npy", "<i4", false, "(1, 4)", &i4)).unwrap(), ids.to_vec());
+    assert_eq!(read_npy_ids(write_raw("i8.npy", "<i8", false, "(4,)", &i8b)).unwrap(), ids.to_vec());
+    let e = read_npy_f32(dir.join("i4.npy")).unwrap_err().to_string();
+    assert!(e.contains("i4.npy") && e.contains("float"), "{e}");
+    // Truncated data.
+    let pt = write_raw("trunc.npy", "<f8", false, "(2, 3)", &f8[..20]);
+    let e = read_npy_f32(&pt).unwrap_err().to_string();
+    assert!(e.contains("trunc.npy") && e.contains("truncated"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bvh_round_trip_within_1cm() {
+    let m = clip();
+    let text = bvh::encode_bvh(&m, &BvhOptions::default()).unwrap();
+    let file = parse_bvh(&text).unwrap();
+    assert_eq!(file.num_joints(), 22);
+    assert_eq!(file.frames.len(), 170);
+    assert!((file.frame_time - 0.05).abs() < 1e-9);
+    assert!(text.contains("Frame Time: 0.050000"));
+    let root = &file.joints[0];
+    assert_eq!(root.name, "pelvis");
+    assert_eq!(
+        root.channels,
+        vec![
+            Channel::Xposition,
+            Channel::Yposition,
+            Channel::Zposition,
+            Channel::Zrotation,
+            Channel::Yrotation,
+            Channel::Xrotation
+        ]
+    );
+    for j in &file.joints[1..] {
+        assert_eq!(j.channels, vec![Channel::Zrotation, Channel::Yrotation, Channel::Xrotation], "{}", j.name);
+    }
+    // Leaves (feet, head, wrists) carry end sites; parents match the skeleton.
+    let sk = Skeleton::humanml3d();
+    for (k, j) in file.joints.iter().enumerate() {
+        let s = sk.joint_index(&j.name).unwrap_or_else(|| panic!("unknown joint {}", j.name));
+        assert_eq!(j.parent.map(|p| sk.joint_index(&file.joints[p].name).unwrap()), sk.parent(s));
+        assert_eq!(j.end_sites.len(), usize::from(sk.children(s).is_empty()), "{}", j.name);
+        let _ = k;
+    }
+    let fk = file.forward_kinematics();
+    assert_eq!(fk.shape, vec![170, 22, 3]);
+    let mut worst = (0.0f32, 0, 0);
+    let mut per_joint = vec![0.0f32; 22];
+    for t in 0..170 {
+        for (k, j) in file.joints.iter().enumerate() {
+            let s = sk.joint_index(&j.name).unwrap();
+            let a = &fk.data[(t * 22 + k) * 3..][..3];
+            let b = m.joint(t, s);
+            let e = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+            per_joint[s] = per_joint[s].max(e);
+            if e > worst.0 {
+                worst = (e, t, s);
+            }
+        }
+    }
+    println!(
+        "BVH FK max error {:.4} cm at frame {} joint {}; per joint (cm): {:?}",
+        worst.0 * 100.0,
+        worst.1,
+        sk.joint_names[worst.2],
+        per_joint.iter().map(|e| (e * 1e4).round() / 100.0).collect::<Vec<_>>()
+    );
+    assert!(worst.0 < 0.01, "BVH FK error {} m", worst.0);
+}
+
+#[test]
+fn bvh_kit_frame_time_and_parse_errors() {
+    let f = {
+        let mut rng = Rng::new(2);
+        let mut f = rng.tensor(&[12, 251], 300.0);
+        for i in 0..12 {
+            f.data[i * 251] = 0.01;
+        }
+        f
+    };
+    let m = Motion::from_features(f).unwrap();
+    let text = bvh::encode_bvh(&m, &BvhOptions::default()).unwrap();
+    assert!(text.contains("Frame Time: 0.080000"));
+    let file = parse_bvh(&text).unwrap();
+    assert_eq!(file.num_joints(), 21);
+    assert_eq!(file.frames.len(), 12);
+    assert!(parse_bvh("HIERARCHY\nROOT a\n{\n OFFSET 0 0 x\n}").unwrap_err().to_string().contains("number"));
+    assert!(parse_bvh("").is_err());
+}
+
+#[test]
+fn json_parses_back() {
+    let m = clip();
+    let s = encode_json(&m, "a person walks forward").unwrap();
+    let doc: MotionJson = serde_json::from_str(&s).unwrap();
+    assert_eq!(doc.fps, 20.0);
+    assert_eq!(doc.joint_names.len(), 22);
+    assert_eq!(doc.joint_names[0], "pelvis");
+    assert_eq!(doc.parents, Skeleton::humanml3d().parents.to_vec());
+    assert_eq!(doc.frames.len(), 170);
+    assert_eq!(doc.text.as_deref(), Some("a person walks forward"));
+    for t in [0, 77, 169] {
+        for j in 0..22 {
+            assert_eq!(doc.frames[t][j], m.joint(t, j));
+        }
+    }
+    let v: serde_json::Value = serde_json::from_str(&encode_json(&m, "").unwrap()).unwrap();
+    assert!(v.get("text").is_none());
+    assert!(v.get("fps").is_some() && v.get("frames").is_some());
+}
+
+fn count_distinct(v: &[u8]) -> usize {
+    let mut seen = [false; 256];
+    for &b in v {
+        seen[b as usize] = true;
+    }
+    seen.iter().filter(|&&b| b).count()
+}
+
+/// Decodes a GIF into full RGBA canvases, one per frame.
+fn decode_gif(bytes: &[u8]) -> (u16, u16, Vec<Vec<u8>>, Vec<u16>) {
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::RGBA);
+    let mut dec = opts.read_info(bytes).unwrap();
+    let (w, h) = (dec.width(), dec.height());
+    let mut canvas = vec![0u8; w as usize * h as usize * 4];
+    let mut frames = vec![];
+    let mut delays = vec![];
+    while let Some(f) = dec.read_next_frame().unwrap() {
+        for y in 0..f.height as usize {
+            for x in 0..f.width as usize {
+                let src = &f.buffer[(y * f.width as usize + x) * 4..][..4];
+                if src[3] == 0 {
+                    continue;
+                }
+                let (cx, cy) = (x + f.left as usize, y + f.top as usize);
+                canvas[(cy * w as usize + cx) * 4..][..4].copy_from_slice(src);
+            }
+        }
+        frames.push(canvas.clone());
+        delays.push(f.delay);
+    }
+    (w, h, frames, delays)
+}
+
+#[test]
+fn gif_renders_fast_and_decodes() {
+    let m = clip();
+    let caption = "a person walks forward, turns around and walks back.";
+    let t0 = Instant::now();
+    let bytes = render_gif(&m, caption, &GifOptions::default()).unwrap();
+    let dt170 = t0.elapsed();
+    let (w, h, frames, delays) = decode_gif(&bytes);
+    assert_eq!(frames.len(), 170);
+    assert!(delays.iter().all(|&d| d == 5), "20 fps = 5 cs per frame");
+    // Every frame has drawing on it (many colours) and the figure moves.
+    for (t, f) in frames.iter().enumerate() {
+        let rgb: Vec<u8> = f.chunks_exact(4).map(|p| p[0] / 32 * 64 + p[1] / 32 * 8 + p[2] / 32).collect();
+        assert!(count_distinct(&rgb) >= 6, "frame {t} looks blank");
+    }
+    assert_ne!(frames[0], frames[100]);
+    // A 200-frame clip (the clip followed by its first 30 frames again).
+    let mut d = m.joints.data.clone();
+    d.extend_from_slice(&m.joints.data[..30 * 22 * 3]);
+    let m200 = Motion::from_joints(Tensor::new(vec![200, 22, 3], d).unwrap(), Skeleton::humanml3d()).unwrap();
+    let t1 = Instant::now();
+    let bytes200 = render_gif(&m200, caption, &GifOptions::default()).unwrap();
+    let dt200 = t1.elapsed();
+    let (_, _, frames200, _) = decode_gif(&bytes200);
+    assert_eq!(frames200.len(), 200);
+    println!(
+        "GIF {w}x{h}: 170 frames in {:.3}s ({} KiB), 200 frames in {:.3}s ({} KiB)",
+        dt170.as_secs_f64(),
+        bytes.len() / 1024,
+        dt200.as_secs_f64(),
+        bytes200.len() / 1024
+    );
+    assert!(dt200.as_secs_f64() < 10.0, "200 frames took {dt200:?}");
+    // One frame as PNG for a human to look at.
+    let r = Renderer::new(&m, caption, &GifOptions::default()).unwrap();
+    let (fw, fh) = r.size();
+    let rgb = r.frame_rgb(60);
+    let out = std::env::temp_dir().join("attt2m_motion_frame60.png");
+    let file = std::fs::File::create(&out).unwrap();
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), fw as u32, fh as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header().unwrap().write_image_data(&rgb).unwrap();
+    println!("frame 60 written to {}", out.display());
+}
+
+#[test]
+fn export_dispatches_by_extension() {
+    let dir = scratch("export");
+    let m = clip();
+    for ext in ["bvh", "npy", "json", "gif", "BVH"] {
+        let p = dir.join(format!("out.{ext}"));
+        export(&m, &p, "a person walks").unwrap();
+        assert!(std::fs::metadata(&p).unwrap().len() > 100, "{ext}");
+    }
+    assert_eq!(read_npy_f32(dir.join("out.npy")).unwrap(), m.joints);
+    let js = std::fs::read_to_string(dir.join("out.json")).unwrap();
+    assert!(js.contains("\"text\":\"a person walks\""));
+    assert!(std::fs::read(dir.join("out.gif")).unwrap().starts_with(b"GIF89a"));
+    assert!(parse_bvh(&std::fs::read_to_string(dir.join("out.bvh")).unwrap()).is_ok());
+    // Unknown extension: clear error listing the supported ones, nothing written.
+    let e = export(&m, &dir.join("out.fbx"), "").unwrap_err().to_string();
+    assert!(e.contains(".fbx") && e.contains(".bvh") && e.contains(".npy") && e.contains(".json") && e.contains(".gif"), "{e}");
+    let e = export(&m, &dir.join("noext"), "").unwrap_err().to_string();
+    assert!(e.contains("supported"), "{e}");
+    assert!(!dir.join("out.fbx").exists() && !dir.join("noext").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn unwritable_path_leaves_nothing_behind() {
+    let dir = scratch("unwritable");
+    let m = clip();
+    // The parent "directory" is a regular file.
+    let blocker = dir.join("file");
+    std::fs::write(&blocker, b"x").unwrap();
+    for ext in ["bvh", "npy", "json", "gif"] {
+        let p = blocker.join(format!("out.{ext}"));
+        let e = export(&m, &p, "").unwrap_err().to_string();
+        assert!(e.contains("out."), "{e}");
+    }
+    // The target is an existing directory: the rename fails and the temporary file goes away.
+    std::fs::create_dir(dir.join("taken.json")).unwrap();
+    assert!(export(&m, &dir.join("taken.json"), "").is_err());
+    let mut names: Vec<String> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    assert_eq!(names, vec!["file".to_string(), "taken.json".to_string()]);
+    assert_eq!(std::fs::read_dir(dir.join("taken.json")).unwrap().count(), 0);
+    // Invalid motions are refused before anything is written.
+    let mut bad = m.clone();
+    bad.joints.data[5] = f32::NAN;
+    assert!(export(&bad, &dir.join("nan.bvh"), "").is_err());
+    assert!(!dir.join("nan.bvh").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
