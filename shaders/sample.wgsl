@@ -24,6 +24,15 @@ fn uniform01(row: u32) -> f32 {
     return f32(h >> 8u) * (1.0 / 16777216.0);
 }
 
+// Monotone map of f32 to u32 (larger float, larger key) and back.
+fn order_key(v: f32) -> u32 {
+    let b = bitcast<u32>(v);
+    return select(b | 0x80000000u, ~b, (b & 0x80000000u) != 0u);
+}
+fn key_to_float(k: u32) -> f32 {
+    return bitcast<f32>(select(~k, k & 0x7fffffffu, (k & 0x80000000u) != 0u));
+}
+
 fn logit(base: u32, i: u32) -> f32 {
     if (i == p.mask_id) { return -3.4e38; }
     return logits[base + i] * p.inv_temp;
@@ -42,21 +51,20 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         if (l > mx) { mx = l; arg = i; }
     }
     if (p.greedy != 0u) { ids[row] = arg; return; }
-    // Top-k threshold: walk down the distinct values until k entries are covered.
+    // Top-k threshold = the k-th largest logit, found by bisection over order-preserving u32 keys
+    // of the floats (32 passes over the row: llvmpipe ends loops after 65535 iterations, so no
+    // O(k * vocab) selection).
     var thr = -3.4e38;
     if (p.top_k > 0u && p.top_k < p.vocab) {
-        var cur = 3.4e38;
-        var covered = 0u;
-        loop {
-            var m = -3.4e38;
-            for (var i = 0u; i < p.vocab; i++) { let l = logit(base, i); if (l < cur && l > m) { m = l; } }
+        var lo = 0u;
+        var hi = 0xffffffffu;
+        for (var it = 0u; it < 32u; it++) {
+            let mid = lo + (hi - lo) / 2u + (hi - lo) % 2u;
             var c = 0u;
-            for (var i = 0u; i < p.vocab; i++) { if (logit(base, i) == m) { c++; } }
-            covered += c;
-            cur = m;
-            if (covered >= p.top_k || m <= -3.4e38) { break; }
+            for (var i = 0u; i < p.vocab; i++) { if (order_key(logit(base, i)) >= mid) { c++; } }
+            if (c >= p.top_k) { lo = mid; } else { hi = mid - 1u; }
         }
-        thr = cur;
+        thr = key_to_float(lo);
     }
     var total = 0.0;
     for (var i = 0u; i < p.vocab; i++) {

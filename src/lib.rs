@@ -5,6 +5,8 @@
 //! [`model`] the paper's stages, [`io`] files in and out.
 
 pub mod backend;
+pub mod cli;
+pub mod diag;
 pub mod error;
 pub mod gpu;
 pub mod io;

@@ -25,11 +25,21 @@ pub struct Gpu {
 
 /// Every adapter wgpu can see, as `(name, backend, device type)`.
 pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance = instance();
     pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
         .iter()
         .map(|a| a.get_info())
         .collect()
+}
+
+/// An instance over the compute-capable native backends (Vulkan, Metal, DX12); `WGPU_BACKEND`
+/// overrides. GL is left out: it probes a display and offers no useful compute path here.
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    if std::env::var_os("WGPU_BACKEND").is_none() {
+        desc.backends = wgpu::Backends::PRIMARY;
+    }
+    wgpu::Instance::new(desc)
 }
 
 impl Gpu {
@@ -38,7 +48,7 @@ impl Gpu {
     pub fn new(want: Option<&str>) -> Result<Gpu> {
         let env = std::env::var("ATTT2M_ADAPTER").ok();
         let want = want.map(str::to_string).or(env).filter(|s| !s.is_empty());
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance = instance();
         let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
         let adapters: Vec<_> = adapters
             .into_iter()

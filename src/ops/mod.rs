@@ -52,6 +52,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("embedding", "main", &["W_F16"]),
         ("upsample", "main", &[]),
         ("codebook", "main", &[]),
+        ("codebook", "norms_main", &["CB_NORMS"]),
         ("sample", "main", &[]),
         ("copy", "main", &[]),
     ] {

@@ -34,23 +34,12 @@ pub fn sample(logits: &[f32], rows: usize, vocab: usize, spec: &SampleSpec) -> V
             if spec.greedy {
                 return arg as u32;
             }
+            // The k-th largest logit (the kernel finds the same value by bisection).
             let mut thr = NEG;
             if spec.top_k > 0 && spec.top_k < vocab {
-                let (mut cur, mut covered) = (3.4e38f32, 0usize);
-                loop {
-                    let mut m = NEG;
-                    for i in 0..vocab {
-                        if l(i) < cur && l(i) > m {
-                            m = l(i);
-                        }
-                    }
-                    covered += (0..vocab).filter(|&i| l(i) == m).count();
-                    cur = m;
-                    if covered >= spec.top_k || m <= NEG {
-                        break;
-                    }
-                }
-                thr = cur;
+                let mut sorted: Vec<f32> = (0..vocab).map(l).collect();
+                sorted.sort_by(|a, b| b.total_cmp(a));
+                thr = sorted[spec.top_k - 1];
             }
             let keep = |i: usize| l(i) >= thr && l(i) > NEG;
             let total: f32 = (0..vocab).filter(|&i| keep(i)).map(|i| (l(i) - mx).exp()).sum();

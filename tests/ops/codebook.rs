@@ -33,6 +33,15 @@ fn exact_ids() {
 }
 
 #[test]
+fn every_entry_of_a_released_size_codebook_finds_itself() {
+    // 512 x 512: a per-row loop over codes x dim would pass llvmpipe's 65535-iteration loop cap.
+    let cb = Rng::new(77).tensor(&[512, 512], 1.0);
+    let _g = lock();
+    let got = run(&mut gpu_backend(WeightDType::F32), &cb, &cb);
+    assert_eq!(got, (0..512).collect::<Vec<u32>>());
+}
+
+#[test]
 fn ties_take_the_first_index() {
     let cb = Tensor::new(vec![4, 2], vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0]).unwrap();
     let x = Tensor::new(vec![2, 2], vec![0.5, 0.5, 0.0, 2.0]).unwrap();

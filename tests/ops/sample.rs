@@ -27,7 +27,7 @@ fn gpu_and_reference_draw_the_same_ids() {
     for i in 0..40u64 {
         let mut s = spec(i * 7919 + (i << 40), i as u32);
         s.temperature = [1.0, 0.7, 1.5][i as usize % 3];
-        s.top_k = [0, 1, 5, 50][i as usize % 4];
+        s.top_k = [0, 1, 5, 50, 200, 512][i as usize % 6];
         s.mask_id = if i % 2 == 0 { Some(512) } else { None };
         specs.push(s);
     }

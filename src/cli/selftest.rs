@@ -1,0 +1,80 @@
+//! `attt2m selftest` and `attt2m bench`: every operator on this adapter, checked against the
+//! scalar reference and timed.
+
+use crate::diag::{self, cases, Outcome};
+use crate::gpu::Gpu;
+use std::sync::Arc;
+
+/// Options of `attt2m selftest`.
+#[derive(clap::Args, Debug)]
+pub struct SelftestArgs {
+    /// Adapter to use (substring of its name); default: `$ATTT2M_ADAPTER`, else the best found.
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Tiny shapes instead of the model's real sizes (seconds).
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// Options of `attt2m bench`.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Adapter to use (substring of its name).
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Print JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Repetitions per kernel measurement.
+    #[arg(long, default_value_t = 10)]
+    pub reps: usize,
+    /// Skip the scalar reference timings.
+    #[arg(long)]
+    pub no_reference: bool,
+}
+
+/// Runs the selftest; errors (non-zero exit) if any operator is out of tolerance.
+pub fn run_selftest(args: &SelftestArgs) -> anyhow::Result<()> {
+    let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
+    let list = if args.quick { cases::quick() } else { cases::full() };
+    let mut outcomes: Vec<Outcome> = Vec::new();
+    for c in &list {
+        outcomes.push(diag::run_case(c, &gpu, 3, true)?);
+    }
+    let failed = outcomes.iter().filter(|o| !o.pass).count();
+    if args.json {
+        let j = serde_json::json!({ "adapter": gpu.describe(), "pass": failed == 0, "operators": outcomes });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!("adapter: {}", gpu.describe());
+        print!("{}", diag::table(&outcomes, None));
+        println!("{} operators, {} passed, {} failed", outcomes.len(), outcomes.len() - failed, failed);
+    }
+    if failed > 0 {
+        anyhow::bail!("{failed} operator(s) out of tolerance on {}", gpu.info.name);
+    }
+    Ok(())
+}
+
+/// Kernel benchmark: every op at the model's sizes, with the copy bandwidth as the yardstick.
+pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
+    let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
+    let copy = diag::run_case(&cases::copy_probe(), &gpu, args.reps, false)?;
+    let copy_gbps = copy.gbps;
+    let mut outcomes = Vec::new();
+    for c in &cases::full() {
+        outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference)?);
+    }
+    if args.json {
+        let j = serde_json::json!({ "adapter": gpu.describe(), "copy_gbps": copy_gbps, "kernels": outcomes });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!("adapter: {}", gpu.describe());
+        println!("copy bandwidth (WGSL copy kernel, 32 MiB): {:.2} GB/s", copy_gbps.unwrap_or(0.0));
+        print!("{}", diag::table(&outcomes, copy_gbps));
+    }
+    Ok(())
+}
