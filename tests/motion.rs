@@ -271,14 +271,6 @@ fn json_parses_back() {
     assert!(v.get("fps").is_some() && v.get("frames").is_some());
 }
 
-fn count_distinct(v: &[u8]) -> usize {
-    let mut seen = [false; 256];
-    for &b in v {
-        seen[b as usize] = true;
-    }
-    seen.iter().filter(|&&b| b).count()
-}
-
 /// Decodes a GIF into full RGBA canvases, one per frame.
 fn decode_gif(bytes: &[u8]) -> (u16, u16, Vec<Vec<u8>>, Vec<u16>) {
     let mut opts = gif::DecodeOptions::new();
@@ -315,10 +307,12 @@ fn gif_renders_fast_and_decodes() {
     let (w, h, frames, delays) = decode_gif(&bytes);
     assert_eq!(frames.len(), 170);
     assert!(delays.iter().all(|&d| d == 5), "20 fps = 5 cs per frame");
-    // Every frame has drawing on it (many colours) and the figure moves.
+    // Every frame shows the figure: red (right side) and blue (left side) chain pixels.
     for (t, f) in frames.iter().enumerate() {
-        let rgb: Vec<u8> = f.chunks_exact(4).map(|p| p[0] / 32 * 64 + p[1] / 32 * 8 + p[2] / 32).collect();
-        assert!(count_distinct(&rgb) >= 6, "frame {t} looks blank");
+        let red = f.chunks_exact(4).filter(|p| p[0] > 150 && p[1] < 90 && p[2] < 90).count();
+        let blue = f.chunks_exact(4).filter(|p| p[2] > 150 && p[0] < 90 && p[1] < 120).count();
+        let dark = f.chunks_exact(4).filter(|p| p[0] < 60 && p[1] < 60 && p[2] < 60).count();
+        assert!(red > 30 && blue > 30 && dark > 30, "frame {t} looks blank: red {red}, blue {blue}, dark {dark}");
     }
     assert_ne!(frames[0], frames[100]);
     // A 200-frame clip (the clip followed by its first 30 frames again).
@@ -349,6 +343,16 @@ fn gif_renders_fast_and_decodes() {
     enc.set_depth(png::BitDepth::Eight);
     enc.write_header().unwrap().write_image_data(&rgb).unwrap();
     println!("frame 60 written to {}", out.display());
+    // Every glyph of the caption font, for a human to look at.
+    let all: String = (32u8..127).map(|c| c as char).collect();
+    let r = Renderer::new(&m, &format!("The quick brown fox jumps over the lazy dog. {all}"), &GifOptions::default()).unwrap();
+    let rgb = r.frame_rgb(0);
+    let out = std::env::temp_dir().join("attt2m_motion_font.png");
+    let file = std::fs::File::create(&out).unwrap();
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), fw as u32, fh as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header().unwrap().write_image_data(&rgb).unwrap();
 }
 
 #[test]
