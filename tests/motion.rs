@@ -405,3 +405,84 @@ fn unwritable_path_leaves_nothing_behind() {
     assert!(!dir.join("nan.bvh").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[derive(clap::Parser)]
+struct JointsCli {
+    #[command(flatten)]
+    args: attt2m::cli::joints::JointsArgs,
+}
+
+fn parse_cli(argv: &[&str]) -> Result<attt2m::cli::joints::JointsArgs, clap::Error> {
+    use clap::Parser;
+    JointsCli::try_parse_from(std::iter::once("joints").chain(argv.iter().copied())).map(|c| c.args)
+}
+
+#[test]
+fn cli_joints_writes_every_output() {
+    let dir = scratch("cli");
+    let feats = fixture("012314_features.npy");
+    let (npy, bvh_p, gif_p) = (dir.join("j.npy"), dir.join("j.bvh"), dir.join("j.gif"));
+    let args = parse_cli(&[
+        "--features",
+        feats.to_str().unwrap(),
+        "--out",
+        npy.to_str().unwrap(),
+        "--out",
+        bvh_p.to_str().unwrap(),
+        "--out",
+        gif_p.to_str().unwrap(),
+        "--caption",
+        "a person walks",
+    ])
+    .unwrap();
+    assert_eq!(args.dataset, None);
+    attt2m::cli::joints::run(&args).unwrap();
+    let j = read_npy_f32(&npy).unwrap();
+    assert!(max_abs(&j.data, &gt_joints().data) < 1e-5);
+    assert!(bvh_p.exists() && gif_p.exists());
+
+    // Normalised features with --mean/--std give the same joints.
+    let mean = read_npy_f32(fixture("Mean.npy")).unwrap();
+    let std = read_npy_f32(fixture("Std.npy")).unwrap();
+    let norm = dir.join("norm.npy");
+    write_npy_f32(&norm, &normalize(&features(), &mean, &std).unwrap()).unwrap();
+    let out2 = dir.join("j2.json");
+    let (m, s) = (fixture("Mean.npy"), fixture("Std.npy"));
+    let args = parse_cli(&[
+        "--features",
+        norm.to_str().unwrap(),
+        "--mean",
+        m.to_str().unwrap(),
+        "--std",
+        s.to_str().unwrap(),
+        "--dataset",
+        "t2m",
+        "--out",
+        out2.to_str().unwrap(),
+    ])
+    .unwrap();
+    attt2m::cli::joints::run(&args).unwrap();
+    let doc = attt2m::io::motion::json::read_json(&out2).unwrap();
+    let flat: Vec<f32> = doc.frames.iter().flatten().flatten().copied().collect();
+    let err = max_abs(&flat, &gt_joints().data);
+    assert!(err < 1e-4, "normalised round trip error {err}");
+
+    // Wrong dataset, --mean without --std, unknown extension (nothing written), no --out.
+    let e = attt2m::cli::joints::run(
+        &parse_cli(&["--features", feats.to_str().unwrap(), "--dataset", "kit", "--out", "x.npy"]).unwrap(),
+    )
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("251"), "{e:#}");
+    assert!(parse_cli(&["--features", "f.npy", "--mean", "m.npy", "--out", "x.npy"]).is_err());
+    assert!(parse_cli(&["--features", "f.npy"]).is_err());
+    assert!(parse_cli(&["--features", "f.npy", "--dataset", "amass", "--out", "x.npy"]).is_err());
+    let bad = dir.join("ok.npy");
+    let e = attt2m::cli::joints::run(
+        &parse_cli(&["--features", feats.to_str().unwrap(), "--out", bad.to_str().unwrap(), "--out", "x.fbx"])
+            .unwrap(),
+    )
+    .unwrap_err();
+    assert!(format!("{e:#}").contains(".gif"), "{e:#}");
+    assert!(!bad.exists(), "nothing is written when one output is unsupported");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,3 @@
+//! Command-line subcommands, one module each; `src/main.rs` wires them into the binary.
+
+pub mod joints;
