@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/humanml3d").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/humanml3d")
+        .join(name)
 }
 
 fn features() -> Tensor {
@@ -30,7 +32,10 @@ fn clip() -> Motion {
 
 fn max_abs(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 /// A fresh empty directory under the system temp dir.
@@ -58,7 +63,11 @@ fn recover_from_ric_reproduces_humanml3d_joints() {
     println!("recover_from_ric vs 012314_joints.npy: max abs {err:.3e}");
     assert!(err < 1e-5, "max abs error {err}");
     // The scalar closed form agrees too.
-    let r: Vec<f32> = recover_from_ric_reference(&f, 22).unwrap().iter().map(|&v| v as f32).collect();
+    let r: Vec<f32> = recover_from_ric_reference(&f, 22)
+        .unwrap()
+        .iter()
+        .map(|&v| v as f32)
+        .collect();
     let err_ref = max_abs(&r, &gt_joints().data);
     println!("reference vs 012314_joints.npy: max abs {err_ref:.3e}");
     assert!(err_ref < 1e-5);
@@ -85,7 +94,12 @@ fn recover_from_ric_kit_matches_closed_form() {
     let j = recover_from_ric(&f, 21).unwrap();
     assert_eq!(j.shape, vec![t, 21, 3]);
     let r = recover_from_ric_reference(&f, 21).unwrap();
-    let err = j.data.iter().zip(&r).map(|(a, b)| (*a as f64 - b).abs()).fold(0.0, f64::max);
+    let err = j
+        .data
+        .iter()
+        .zip(&r)
+        .map(|(a, b)| (*a as f64 - b).abs())
+        .fold(0.0, f64::max);
     let scale = r.iter().map(|v| v.abs()).fold(0.0, f64::max);
     println!("KIT synthetic: max abs {err:.3e} (values up to {scale:.0})");
     assert!(err <= 1e-6 * scale, "max abs error {err}");
@@ -93,7 +107,9 @@ fn recover_from_ric_kit_matches_closed_form() {
     assert_eq!(m.skeleton, Skeleton::kit());
     assert_eq!(m.fps, 12.5);
     // Wrong width is refused with the expected shape in the message.
-    let e = recover_from_ric(&Tensor::zeros(&[5, 263]), 21).unwrap_err().to_string();
+    let e = recover_from_ric(&Tensor::zeros(&[5, 263]), 21)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("251"), "{e}");
 }
 
@@ -123,7 +139,9 @@ fn npy_round_trip_and_errors() {
     std::fs::write(&bad, b"hello").unwrap();
     let e = read_npy_f32(&bad).unwrap_err().to_string();
     assert!(e.contains("bad.npy"), "{e}");
-    let e = read_npy_f32(dir.join("missing.npy")).unwrap_err().to_string();
+    let e = read_npy_f32(dir.join("missing.npy"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("missing.npy"), "{e}");
     // Hand-made f64, f16, int32, int64 and Fortran-order files.
     let write_raw = |name: &str, descr: &str, fortran: bool, shape: &str, data: &[u8]| {
@@ -149,19 +167,34 @@ fn npy_round_trip_and_errors() {
     let r = read_npy_f32(&p8).unwrap();
     assert_eq!(r.shape, vec![2, 3]);
     assert_eq!(r.data, vals.map(|v| v as f32).to_vec());
-    let f2: Vec<u8> = vals.iter().flat_map(|&v| half::f16::from_f64(v).to_le_bytes()).collect();
+    let f2: Vec<u8> = vals
+        .iter()
+        .flat_map(|&v| half::f16::from_f64(v).to_le_bytes())
+        .collect();
     let p2 = write_raw("f2.npy", "<f2", false, "(2, 3)", &f2);
-    assert_eq!(read_npy_f32(&p2).unwrap().data, vals.map(|v| v as f32).to_vec());
+    assert_eq!(
+        read_npy_f32(&p2).unwrap().data,
+        vals.map(|v| v as f32).to_vec()
+    );
     // Fortran order: stored column-major, read back row-major.
     let colmajor = [vals[0], vals[3], vals[1], vals[4], vals[2], vals[5]];
     let ff: Vec<u8> = colmajor.iter().flat_map(|v| v.to_le_bytes()).collect();
     let pf = write_raw("ff.npy", "<f8", true, "(2, 3)", &ff);
-    assert_eq!(read_npy_f32(&pf).unwrap().data, vals.map(|v| v as f32).to_vec());
+    assert_eq!(
+        read_npy_f32(&pf).unwrap().data,
+        vals.map(|v| v as f32).to_vec()
+    );
     let ids = [3i64, 0, 511, 512];
     let i4: Vec<u8> = ids.iter().flat_map(|&v| (v as i32).to_le_bytes()).collect();
     let i8b: Vec<u8> = ids.iter().flat_map(|&v| v.to_le_bytes()).collect();
-    assert_eq!(read_npy_ids(write_raw("i4.npy", "<i4", false, "(1, 4)", &i4)).unwrap(), ids.to_vec());
-    assert_eq!(read_npy_ids(write_raw("i8.npy", "<i8", false, "(4,)", &i8b)).unwrap(), ids.to_vec());
+    assert_eq!(
+        read_npy_ids(write_raw("i4.npy", "<i4", false, "(1, 4)", &i4)).unwrap(),
+        ids.to_vec()
+    );
+    assert_eq!(
+        read_npy_ids(write_raw("i8.npy", "<i8", false, "(4,)", &i8b)).unwrap(),
+        ids.to_vec()
+    );
     let e = read_npy_f32(dir.join("i4.npy")).unwrap_err().to_string();
     assert!(e.contains("i4.npy") && e.contains("float"), "{e}");
     // Truncated data.
@@ -194,20 +227,35 @@ fn bvh_round_trip_within_1cm() {
         ]
     );
     for j in &file.joints[1..] {
-        assert_eq!(j.channels, vec![Channel::Zrotation, Channel::Yrotation, Channel::Xrotation], "{}", j.name);
+        assert_eq!(
+            j.channels,
+            vec![Channel::Zrotation, Channel::Yrotation, Channel::Xrotation],
+            "{}",
+            j.name
+        );
     }
     // Leaves (feet, head, wrists) carry end sites; parents match the skeleton.
     let sk = Skeleton::humanml3d();
-    for (k, j) in file.joints.iter().enumerate() {
-        let s = sk.joint_index(&j.name).unwrap_or_else(|| panic!("unknown joint {}", j.name));
-        assert_eq!(j.parent.map(|p| sk.joint_index(&file.joints[p].name).unwrap()), sk.parent(s));
-        assert_eq!(j.end_sites.len(), usize::from(sk.children(s).is_empty()), "{}", j.name);
-        let _ = k;
+    for j in &file.joints {
+        let s = sk
+            .joint_index(&j.name)
+            .unwrap_or_else(|| panic!("unknown joint {}", j.name));
+        assert_eq!(
+            j.parent
+                .map(|p| sk.joint_index(&file.joints[p].name).unwrap()),
+            sk.parent(s)
+        );
+        assert_eq!(
+            j.end_sites.len(),
+            usize::from(sk.children(s).is_empty()),
+            "{}",
+            j.name
+        );
     }
     let fk = file.forward_kinematics();
     assert_eq!(fk.shape, vec![170, 22, 3]);
     let mut worst = (0.0f32, 0, 0);
-    let mut per_joint = vec![0.0f32; 22];
+    let mut per_joint = [0.0f32; 22];
     for t in 0..170 {
         for (k, j) in file.joints.iter().enumerate() {
             let s = sk.joint_index(&j.name).unwrap();
@@ -225,9 +273,92 @@ fn bvh_round_trip_within_1cm() {
         worst.0 * 100.0,
         worst.1,
         sk.joint_names[worst.2],
-        per_joint.iter().map(|e| (e * 1e4).round() / 100.0).collect::<Vec<_>>()
+        per_joint
+            .iter()
+            .map(|e| (e * 1e4).round() / 100.0)
+            .collect::<Vec<_>>()
     );
     assert!(worst.0 < 0.01, "BVH FK error {} m", worst.0);
+    // Bone-length spread of the clip, for the record.
+    let spread = bone_length_spread(&m);
+    println!(
+        "012314 bone length spread (max - min over frames): worst {:.4} mm",
+        spread * 1000.0
+    );
+    std::fs::write(std::env::temp_dir().join("attt2m_motion_012314.bvh"), &text).unwrap();
+}
+
+/// Largest (max − min) over frames of any bone's length.
+fn bone_length_spread(m: &Motion) -> f32 {
+    let sk = &m.skeleton;
+    let mut worst = 0.0f32;
+    for j in 1..sk.num_joints() {
+        let p = sk.parent(j).unwrap();
+        let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+        for t in 0..m.num_frames() {
+            let (a, b) = (m.joint(t, j), m.joint(t, p));
+            let l = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+            lo = lo.min(l);
+            hi = hi.max(l);
+        }
+        worst = worst.max(hi - lo);
+    }
+    worst
+}
+
+/// Max distance between BVH forward kinematics and the motion's joints.
+fn bvh_fk_error(m: &Motion, opts: &BvhOptions) -> f32 {
+    let file = parse_bvh(&bvh::encode_bvh(m, opts).unwrap()).unwrap();
+    let fk = file.forward_kinematics();
+    let nj = m.num_joints();
+    let mut worst = 0.0f32;
+    for t in 0..m.num_frames() {
+        for (k, j) in file.joints.iter().enumerate() {
+            let s = m.skeleton.joint_index(&j.name).unwrap();
+            let a = &fk.data[(t * nj + k) * 3..][..3];
+            let b = m.joint(t, s);
+            worst = worst.max(
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
+            );
+        }
+    }
+    worst
+}
+
+#[test]
+fn bvh_error_on_jittery_bone_lengths() {
+    // Generated motions come from recover_from_ric on predicted features, so their bone lengths
+    // wobble from frame to frame. Jitter every joint of the real clip by up to ±3 mm per axis.
+    let mut m = clip();
+    let mut rng = Rng::new(9);
+    for v in m.joints.data.iter_mut() {
+        *v += rng.range(-0.003, 0.003);
+    }
+    let spread = bone_length_spread(&m);
+    let err = bvh_fk_error(&m, &BvhOptions::default());
+    println!(
+        "jittered clip: bone length spread {:.2} mm, BVH FK max error {:.2} mm",
+        spread * 1000.0,
+        err * 1000.0
+    );
+    assert!(err < 0.01, "{err}");
+    assert!(
+        err <= spread,
+        "FK error {err} exceeds the bone length spread {spread}"
+    );
+    // Canonical lengths: a retarget onto HumanML3D's standard body; the clip already uses it.
+    let canon = bvh_fk_error(
+        &clip(),
+        &BvhOptions {
+            bone_lengths: bvh::BoneLengths::Canonical,
+            ..Default::default()
+        },
+    );
+    println!(
+        "012314 with canonical bone lengths: BVH FK max error {:.2} mm",
+        canon * 1000.0
+    );
+    assert!(canon < 0.01);
 }
 
 #[test]
@@ -246,7 +377,10 @@ fn bvh_kit_frame_time_and_parse_errors() {
     let file = parse_bvh(&text).unwrap();
     assert_eq!(file.num_joints(), 21);
     assert_eq!(file.frames.len(), 12);
-    assert!(parse_bvh("HIERARCHY\nROOT a\n{\n OFFSET 0 0 x\n}").unwrap_err().to_string().contains("number"));
+    assert!(parse_bvh("HIERARCHY\nROOT a\n{\n OFFSET 0 0 x\n}")
+        .unwrap_err()
+        .to_string()
+        .contains("number"));
     assert!(parse_bvh("").is_err());
 }
 
@@ -309,16 +443,32 @@ fn gif_renders_fast_and_decodes() {
     assert!(delays.iter().all(|&d| d == 5), "20 fps = 5 cs per frame");
     // Every frame shows the figure: red (right side) and blue (left side) chain pixels.
     for (t, f) in frames.iter().enumerate() {
-        let red = f.chunks_exact(4).filter(|p| p[0] > 150 && p[1] < 90 && p[2] < 90).count();
-        let blue = f.chunks_exact(4).filter(|p| p[2] > 150 && p[0] < 90 && p[1] < 120).count();
-        let dark = f.chunks_exact(4).filter(|p| p[0] < 60 && p[1] < 60 && p[2] < 60).count();
-        assert!(red > 30 && blue > 30 && dark > 30, "frame {t} looks blank: red {red}, blue {blue}, dark {dark}");
+        let red = f
+            .chunks_exact(4)
+            .filter(|p| p[0] > 150 && p[1] < 90 && p[2] < 90)
+            .count();
+        let blue = f
+            .chunks_exact(4)
+            .filter(|p| p[2] > 150 && p[0] < 90 && p[1] < 120)
+            .count();
+        let dark = f
+            .chunks_exact(4)
+            .filter(|p| p[0] < 60 && p[1] < 60 && p[2] < 60)
+            .count();
+        assert!(
+            red > 30 && blue > 30 && dark > 30,
+            "frame {t} looks blank: red {red}, blue {blue}, dark {dark}"
+        );
     }
     assert_ne!(frames[0], frames[100]);
     // A 200-frame clip (the clip followed by its first 30 frames again).
     let mut d = m.joints.data.clone();
     d.extend_from_slice(&m.joints.data[..30 * 22 * 3]);
-    let m200 = Motion::from_joints(Tensor::new(vec![200, 22, 3], d).unwrap(), Skeleton::humanml3d()).unwrap();
+    let m200 = Motion::from_joints(
+        Tensor::new(vec![200, 22, 3], d).unwrap(),
+        Skeleton::humanml3d(),
+    )
+    .unwrap();
     let t1 = Instant::now();
     let bytes200 = render_gif(&m200, caption, &GifOptions::default()).unwrap();
     let dt200 = t1.elapsed();
@@ -345,7 +495,12 @@ fn gif_renders_fast_and_decodes() {
     println!("frame 60 written to {}", out.display());
     // Every glyph of the caption font, for a human to look at.
     let all: String = (32u8..127).map(|c| c as char).collect();
-    let r = Renderer::new(&m, &format!("The quick brown fox jumps over the lazy dog. {all}"), &GifOptions::default()).unwrap();
+    let r = Renderer::new(
+        &m,
+        &format!("The quick brown fox jumps over the lazy dog. {all}"),
+        &GifOptions::default(),
+    )
+    .unwrap();
     let rgb = r.frame_rgb(0);
     let out = std::env::temp_dir().join("attt2m_motion_font.png");
     let file = std::fs::File::create(&out).unwrap();
@@ -367,11 +522,22 @@ fn export_dispatches_by_extension() {
     assert_eq!(read_npy_f32(dir.join("out.npy")).unwrap(), m.joints);
     let js = std::fs::read_to_string(dir.join("out.json")).unwrap();
     assert!(js.contains("\"text\":\"a person walks\""));
-    assert!(std::fs::read(dir.join("out.gif")).unwrap().starts_with(b"GIF89a"));
+    assert!(std::fs::read(dir.join("out.gif"))
+        .unwrap()
+        .starts_with(b"GIF89a"));
     assert!(parse_bvh(&std::fs::read_to_string(dir.join("out.bvh")).unwrap()).is_ok());
     // Unknown extension: clear error listing the supported ones, nothing written.
-    let e = export(&m, &dir.join("out.fbx"), "").unwrap_err().to_string();
-    assert!(e.contains(".fbx") && e.contains(".bvh") && e.contains(".npy") && e.contains(".json") && e.contains(".gif"), "{e}");
+    let e = export(&m, &dir.join("out.fbx"), "")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(".fbx")
+            && e.contains(".bvh")
+            && e.contains(".npy")
+            && e.contains(".json")
+            && e.contains(".gif"),
+        "{e}"
+    );
     let e = export(&m, &dir.join("noext"), "").unwrap_err().to_string();
     assert!(e.contains("supported"), "{e}");
     assert!(!dir.join("out.fbx").exists() && !dir.join("noext").exists());
@@ -393,11 +559,16 @@ fn unwritable_path_leaves_nothing_behind() {
     // The target is an existing directory: the rename fails and the temporary file goes away.
     std::fs::create_dir(dir.join("taken.json")).unwrap();
     assert!(export(&m, &dir.join("taken.json"), "").is_err());
-    let mut names: Vec<String> =
-        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     names.sort();
     assert_eq!(names, vec!["file".to_string(), "taken.json".to_string()]);
-    assert_eq!(std::fs::read_dir(dir.join("taken.json")).unwrap().count(), 0);
+    assert_eq!(
+        std::fs::read_dir(dir.join("taken.json")).unwrap().count(),
+        0
+    );
     // Invalid motions are refused before anything is written.
     let mut bad = m.clone();
     bad.joints.data[5] = f32::NAN;
@@ -469,20 +640,46 @@ fn cli_joints_writes_every_output() {
 
     // Wrong dataset, --mean without --std, unknown extension (nothing written), no --out.
     let e = attt2m::cli::joints::run(
-        &parse_cli(&["--features", feats.to_str().unwrap(), "--dataset", "kit", "--out", "x.npy"]).unwrap(),
+        &parse_cli(&[
+            "--features",
+            feats.to_str().unwrap(),
+            "--dataset",
+            "kit",
+            "--out",
+            "x.npy",
+        ])
+        .unwrap(),
     )
     .unwrap_err();
     assert!(format!("{e:#}").contains("251"), "{e:#}");
     assert!(parse_cli(&["--features", "f.npy", "--mean", "m.npy", "--out", "x.npy"]).is_err());
     assert!(parse_cli(&["--features", "f.npy"]).is_err());
-    assert!(parse_cli(&["--features", "f.npy", "--dataset", "amass", "--out", "x.npy"]).is_err());
+    assert!(parse_cli(&[
+        "--features",
+        "f.npy",
+        "--dataset",
+        "amass",
+        "--out",
+        "x.npy"
+    ])
+    .is_err());
     let bad = dir.join("ok.npy");
     let e = attt2m::cli::joints::run(
-        &parse_cli(&["--features", feats.to_str().unwrap(), "--out", bad.to_str().unwrap(), "--out", "x.fbx"])
-            .unwrap(),
+        &parse_cli(&[
+            "--features",
+            feats.to_str().unwrap(),
+            "--out",
+            bad.to_str().unwrap(),
+            "--out",
+            "x.fbx",
+        ])
+        .unwrap(),
     )
     .unwrap_err();
     assert!(format!("{e:#}").contains(".gif"), "{e:#}");
-    assert!(!bad.exists(), "nothing is written when one output is unsupported");
+    assert!(
+        !bad.exists(),
+        "nothing is written when one output is unsupported"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -5,7 +5,9 @@
 //!     --caption "a person walks forward"
 //! ```
 
-use crate::io::motion::{denormalize, export, recover_from_ric, Dataset, Motion, Skeleton, SUPPORTED_EXTENSIONS};
+use crate::io::motion::{
+    denormalize, export, recover_from_ric, Dataset, Motion, Skeleton, SUPPORTED_EXTENSIONS,
+};
 use crate::io::npy::read_npy_f32;
 use anyhow::{bail, Context};
 use std::path::PathBuf;
@@ -45,8 +47,14 @@ fn parse_dataset(s: &str) -> Result<Dataset, String> {
 /// written; each file is written atomically.
 pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
     for out in &args.out {
-        let ext = out.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
-        if !ext.as_deref().is_some_and(|e| SUPPORTED_EXTENSIONS.contains(&e)) {
+        let ext = out
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase());
+        if !ext
+            .as_deref()
+            .is_some_and(|e| SUPPORTED_EXTENSIONS.contains(&e))
+        {
             bail!(
                 "{}: unsupported output format; supported extensions: {}",
                 out.display(),
@@ -60,7 +68,11 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
         features = features.reshape(&s)?;
     }
     if features.shape.len() != 2 {
-        bail!("{}: expected features of shape (T, 263|251), got {:?}", args.features.display(), features.shape);
+        bail!(
+            "{}: expected features of shape (T, 263|251), got {:?}",
+            args.features.display(),
+            features.shape
+        );
     }
     let dim = features.shape[1];
     let dataset = match args.dataset {
@@ -75,21 +87,34 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
             }
             d
         }
-        None => Dataset::from_feature_dim(dim).with_context(|| format!("{}", args.features.display()))?,
+        None => Dataset::from_feature_dim(dim)
+            .with_context(|| format!("{}", args.features.display()))?,
     };
     if let (Some(mp), Some(sp)) = (&args.mean, &args.std) {
         let mean = read_npy_f32(mp)?;
         let std = read_npy_f32(sp)?;
-        features = denormalize(&features, &mean, &std)
-            .with_context(|| format!("de-normalising with {} and {}", mp.display(), sp.display()))?;
+        features = denormalize(&features, &mean, &std).with_context(|| {
+            format!("de-normalising with {} and {}", mp.display(), sp.display())
+        })?;
     }
     let skeleton = Skeleton::for_dataset(dataset);
     let joints = recover_from_ric(&features, skeleton.num_joints())?;
-    let motion = Motion { features: Some(features), joints, fps: skeleton.fps, skeleton };
+    let motion = Motion {
+        features: Some(features),
+        joints,
+        fps: skeleton.fps,
+        skeleton,
+    };
     motion.validate().context("recovered joints")?;
     for out in &args.out {
-        export(&motion, out, &args.caption).with_context(|| format!("writing {}", out.display()))?;
-        eprintln!("wrote {} ({} frames, {})", out.display(), motion.num_frames(), dataset.name());
+        export(&motion, out, &args.caption)
+            .with_context(|| format!("writing {}", out.display()))?;
+        eprintln!(
+            "wrote {} ({} frames, {})",
+            out.display(),
+            motion.num_frames(),
+            dataset.name()
+        );
     }
     Ok(())
 }

@@ -21,7 +21,10 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Parsed> {
     let mut cur = Cursor::new(bytes);
     let header = NpyHeader::from_reader(&mut cur)
         .map_err(|e| Error::format(path, format!("not a valid .npy file: {e}")))?;
-    Ok(Parsed { header, data_start: cur.position() as usize })
+    Ok(Parsed {
+        header,
+        data_start: cur.position() as usize,
+    })
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>> {
@@ -31,7 +34,9 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
 fn shape_usize(path: &Path, h: &NpyHeader) -> Result<Vec<usize>> {
     h.shape()
         .iter()
-        .map(|&d| usize::try_from(d).map_err(|_| Error::format(path, format!("dimension {d} too large"))))
+        .map(|&d| {
+            usize::try_from(d).map_err(|_| Error::format(path, format!("dimension {d} too large")))
+        })
         .collect()
 }
 
@@ -76,7 +81,11 @@ fn data_slice<'a>(path: &Path, bytes: &'a [u8], p: &Parsed, item: usize) -> Resu
     if data.len() < need {
         return Err(Error::format(
             path,
-            format!("truncated: shape {:?} needs {need} data bytes, file has {}", p.header.shape(), data.len()),
+            format!(
+                "truncated: shape {:?} needs {need} data bytes, file has {}",
+                p.header.shape(),
+                data.len()
+            ),
         ));
     }
     Ok(&data[..need])
@@ -101,7 +110,10 @@ pub fn read_npy_f32(path: impl AsRef<Path>) -> Result<Tensor> {
         other => {
             return Err(Error::format(
                 path,
-                format!("expected a float array (f2, f4 or f8), got dtype {}", dtype_str(other)),
+                format!(
+                    "expected a float array (f2, f4 or f8), got dtype {}",
+                    dtype_str(other)
+                ),
             ))
         }
     };
@@ -112,7 +124,11 @@ pub fn read_npy_f32(path: impl AsRef<Path>) -> Result<Tensor> {
             raw.chunks_exact(2)
                 .map(|c| {
                     let b = [c[0], c[1]];
-                    let h = if big { half::f16::from_be_bytes(b) } else { half::f16::from_le_bytes(b) };
+                    let h = if big {
+                        half::f16::from_be_bytes(b)
+                    } else {
+                        half::f16::from_le_bytes(b)
+                    };
                     h.to_f32()
                 })
                 .collect()
@@ -123,16 +139,26 @@ pub fn read_npy_f32(path: impl AsRef<Path>) -> Result<Tensor> {
         }
         8 => {
             let raw = data_slice(path, &bytes, &p, 8)?;
-            npyz_vec::<f64>(path, p.header.clone(), raw)?.into_iter().map(|v| v as f32).collect()
+            npyz_vec::<f64>(path, p.header.clone(), raw)?
+                .into_iter()
+                .map(|v| v as f32)
+                .collect()
         }
         s => {
             return Err(Error::format(
                 path,
-                format!("expected a float array (f2, f4 or f8), got {s}-byte floats ({})", dtype_str(&dtype)),
+                format!(
+                    "expected a float array (f2, f4 or f8), got {s}-byte floats ({})",
+                    dtype_str(&dtype)
+                ),
             ))
         }
     };
-    let data = if p.header.order() == Order::Fortran { fortran_to_c(&shape, data) } else { data };
+    let data = if p.header.order() == Order::Fortran {
+        fortran_to_c(&shape, data)
+    } else {
+        data
+    };
     Tensor::new(shape, data).map_err(|e| Error::format(path, e.to_string()))
 }
 
@@ -145,7 +171,13 @@ pub fn read_npy_ids(path: impl AsRef<Path>) -> Result<Vec<i64>> {
     let shape = shape_usize(path, &p.header)?;
     let dtype = p.header.dtype();
     let bad = || {
-        Error::format(path, format!("expected an integer array (int32 or int64), got dtype {}", dtype_str(&dtype)))
+        Error::format(
+            path,
+            format!(
+                "expected an integer array (int32 or int64), got dtype {}",
+                dtype_str(&dtype)
+            ),
+        )
     };
     let ts = match &dtype {
         DType::Plain(ts) => ts.clone(),
@@ -155,22 +187,45 @@ pub fn read_npy_ids(path: impl AsRef<Path>) -> Result<Vec<i64>> {
     let raw = data_slice(path, &bytes, &p, size.max(1))?;
     let h = p.header.clone();
     let data: Vec<i64> = match (ts.type_char(), size) {
-        (TypeChar::Int, 1) => npyz_vec::<i8>(path, h, raw)?.into_iter().map(i64::from).collect(),
-        (TypeChar::Int, 2) => npyz_vec::<i16>(path, h, raw)?.into_iter().map(i64::from).collect(),
-        (TypeChar::Int, 4) => npyz_vec::<i32>(path, h, raw)?.into_iter().map(i64::from).collect(),
+        (TypeChar::Int, 1) => npyz_vec::<i8>(path, h, raw)?
+            .into_iter()
+            .map(i64::from)
+            .collect(),
+        (TypeChar::Int, 2) => npyz_vec::<i16>(path, h, raw)?
+            .into_iter()
+            .map(i64::from)
+            .collect(),
+        (TypeChar::Int, 4) => npyz_vec::<i32>(path, h, raw)?
+            .into_iter()
+            .map(i64::from)
+            .collect(),
         (TypeChar::Int, 8) => npyz_vec::<i64>(path, h, raw)?,
-        (TypeChar::Uint, 1) => npyz_vec::<u8>(path, h, raw)?.into_iter().map(i64::from).collect(),
-        (TypeChar::Uint, 2) => npyz_vec::<u16>(path, h, raw)?.into_iter().map(i64::from).collect(),
-        (TypeChar::Uint, 4) => npyz_vec::<u32>(path, h, raw)?.into_iter().map(i64::from).collect(),
+        (TypeChar::Uint, 1) => npyz_vec::<u8>(path, h, raw)?
+            .into_iter()
+            .map(i64::from)
+            .collect(),
+        (TypeChar::Uint, 2) => npyz_vec::<u16>(path, h, raw)?
+            .into_iter()
+            .map(i64::from)
+            .collect(),
+        (TypeChar::Uint, 4) => npyz_vec::<u32>(path, h, raw)?
+            .into_iter()
+            .map(i64::from)
+            .collect(),
         (TypeChar::Uint, 8) => npyz_vec::<u64>(path, h, raw)?
             .into_iter()
             .map(|v| {
-                i64::try_from(v).map_err(|_| Error::format(path, format!("id {v} does not fit in int64")))
+                i64::try_from(v)
+                    .map_err(|_| Error::format(path, format!("id {v} does not fit in int64")))
             })
             .collect::<Result<_>>()?,
         _ => return Err(bad()),
     };
-    Ok(if p.header.order() == Order::Fortran { fortran_to_c(&shape, data) } else { data })
+    Ok(if p.header.order() == Order::Fortran {
+        fortran_to_c(&shape, data)
+    } else {
+        data
+    })
 }
 
 /// Encodes `t` as a little-endian f32 C-order `.npy` file in memory.

@@ -57,7 +57,10 @@ pub struct BvhOptions {
 
 impl Default for BvhOptions {
     fn default() -> Self {
-        BvhOptions { bone_lengths: BoneLengths::Median, precision: 6 }
+        BvhOptions {
+            bone_lengths: BoneLengths::Median,
+            precision: 6,
+        }
     }
 }
 
@@ -75,6 +78,7 @@ pub struct BvhRig {
 
 /// Eigen-decomposition of a symmetric 4×4 matrix by cyclic Jacobi rotations.
 /// Returns (eigenvalues, eigenvectors as columns `v[row][col]`).
+#[allow(clippy::needless_range_loop)]
 fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
     let mut v = [[0.0; 4]; 4];
     for (i, row) in v.iter_mut().enumerate() {
@@ -124,6 +128,7 @@ fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
 
 /// The rotation `q` minimising `Σ |q·src_i − dst_i|²` (Horn 1987, closed form by quaternions).
 /// Pairs with a zero vector are ignored; with no usable pair the identity is returned.
+#[allow(clippy::needless_range_loop)]
 pub fn fit_rotation(src: &[DVec3], dst: &[DVec3]) -> DQuat {
     let mut s = [[0.0f64; 3]; 3]; // s[i][j] = Σ src_i · dst_j
     for (a, b) in src.iter().zip(dst) {
@@ -189,6 +194,43 @@ pub fn quat_to_euler_zyx(q: DQuat) -> [f64; 3] {
 /// `Rz(z)·Ry(y)·Rx(x)` from `[z, y, x]` in radians.
 pub fn euler_zyx_to_quat(a: [f64; 3]) -> DQuat {
     DQuat::from_rotation_z(a[0]) * DQuat::from_rotation_y(a[1]) * DQuat::from_rotation_x(a[2])
+}
+
+/// Orthonormal frame (columns) whose first axis is along `a` and whose second lies in the plane
+/// of `a` and `b`, on `b`'s side. `None` when degenerate.
+fn frame2(a: DVec3, b: DVec3) -> Option<DMat3> {
+    let x = a.try_normalize()?;
+    let y = (b - x * b.dot(x)).try_normalize()?;
+    Some(DMat3::from_cols(x, y, x.cross(y)))
+}
+
+/// The rotation that turns a measured rigid group of child offsets (`shape`) into the rest pose
+/// given by the template directions `dirs`: if two children point in opposite template
+/// directions (left/right hips or collars), the line between them goes exactly onto the template
+/// line and the remaining children's mean is turned into the plane it belongs in (so a standing
+/// pose has a level pelvis). Otherwise the least-squares fit to the template.
+fn anchor_rotation(shape: &[DVec3], dirs: &[DVec3]) -> DQuat {
+    let n = shape.len();
+    for i in 0..n {
+        for k in 0..n {
+            if i == k || dirs[i].dot(dirs[k]) > -0.999 {
+                continue;
+            }
+            let others: Vec<usize> = (0..n).filter(|&o| o != i && o != k).collect();
+            if others.is_empty() {
+                break;
+            }
+            let sd: DVec3 = others.iter().map(|&o| shape[o]).sum();
+            let st: DVec3 = others.iter().map(|&o| dirs[o]).sum();
+            if let (Some(fd), Some(ft)) = (
+                frame2(shape[i] - shape[k], sd),
+                frame2(dirs[i] - dirs[k], st),
+            ) {
+                return DQuat::from_mat3(&(ft * fd.transpose())).normalize();
+            }
+        }
+    }
+    fit_rotation(shape, dirs)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -265,7 +307,7 @@ pub fn build_rig(motion: &Motion, lengths: BoneLengths) -> Result<BvhRig> {
                 .zip(&ch)
                 .map(|(m, &c)| m.normalize_or_zero() * len[c])
                 .collect();
-            let anchor = fit_rotation(&shaped, &template);
+            let anchor = anchor_rotation(&shaped, &ch.iter().map(|&c| dirs[c]).collect::<Vec<_>>());
             rest = shaped.iter().map(|v| anchor * *v).collect();
         }
         for (k, &c) in ch.iter().enumerate() {
@@ -330,9 +372,17 @@ pub fn solve_rotations(motion: &Motion, rig: &BvhRig) -> (Vec<Vec<DQuat>>, Vec<V
 fn continuous_euler(e: [f64; 3], prev: Option<[f64; 3]>) -> [f64; 3] {
     let Some(prev) = prev else { return e };
     let unwrap = |v: f64, p: f64| v + (360.0 * ((p - v) / 360.0).round());
-    let cand1 = [unwrap(e[0], prev[0]), unwrap(e[1], prev[1]), unwrap(e[2], prev[2])];
+    let cand1 = [
+        unwrap(e[0], prev[0]),
+        unwrap(e[1], prev[1]),
+        unwrap(e[2], prev[2]),
+    ];
     let alt = [e[0] + 180.0, 180.0 - e[1], e[2] + 180.0];
-    let cand2 = [unwrap(alt[0], prev[0]), unwrap(alt[1], prev[1]), unwrap(alt[2], prev[2])];
+    let cand2 = [
+        unwrap(alt[0], prev[0]),
+        unwrap(alt[1], prev[1]),
+        unwrap(alt[2], prev[2]),
+    ];
     let dist = |c: &[f64; 3]| (0..3).map(|i| (c[i] - prev[i]).abs()).sum::<f64>();
     if dist(&cand2) < dist(&cand1) {
         cand2
@@ -354,16 +404,19 @@ pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
     // Hierarchy, depth first; remember the order joints' channels are written in.
     let mut order = Vec::with_capacity(nj);
     s.push_str("HIERARCHY\n");
-    fn node(
-        s: &mut String,
-        j: usize,
-        depth: usize,
-        sk: &Skeleton,
-        rig: &BvhRig,
-        children: &[Vec<usize>],
-        order: &mut Vec<usize>,
-        v3: &dyn Fn(DVec3) -> String,
-    ) {
+    struct Ctx<'a> {
+        sk: &'a Skeleton,
+        rig: &'a BvhRig,
+        children: &'a [Vec<usize>],
+        v3: &'a dyn Fn(DVec3) -> String,
+    }
+    fn node(s: &mut String, j: usize, depth: usize, cx: &Ctx, order: &mut Vec<usize>) {
+        let Ctx {
+            sk,
+            rig,
+            children,
+            v3,
+        } = *cx;
         let ind = "\t".repeat(depth);
         order.push(j);
         if j == 0 {
@@ -374,12 +427,15 @@ pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
         let _ = writeln!(s, "{ind}{{");
         let _ = writeln!(s, "{ind}\tOFFSET {}", v3(rig.offsets[j]));
         if j == 0 {
-            let _ = writeln!(s, "{ind}\tCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation");
+            let _ = writeln!(
+                s,
+                "{ind}\tCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"
+            );
         } else {
             let _ = writeln!(s, "{ind}\tCHANNELS 3 Zrotation Yrotation Xrotation");
         }
         for &c in &children[j] {
-            node(s, c, depth + 1, sk, rig, children, order, v3);
+            node(s, c, depth + 1, cx, order);
         }
         if let Some(e) = rig.end_sites[j] {
             let _ = writeln!(s, "{ind}\tEnd Site");
@@ -389,7 +445,18 @@ pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
         }
         let _ = writeln!(s, "{ind}}}");
     }
-    node(&mut s, 0, 0, sk, &rig, &children, &mut order, &v3);
+    node(
+        &mut s,
+        0,
+        0,
+        &Ctx {
+            sk,
+            rig: &rig,
+            children: &children,
+            v3: &v3,
+        },
+        &mut order,
+    );
     let t_len = motion.num_frames();
     let _ = writeln!(s, "MOTION");
     let _ = writeln!(s, "Frames: {t_len}");
@@ -398,7 +465,14 @@ pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
     for (t, local) in locals.iter().enumerate() {
         let root = motion.joint(t, 0);
         let mut line = String::with_capacity(nj * 40);
-        let _ = write!(line, "{:.p$} {:.p$} {:.p$}", root[0], root[1], root[2], p = prec);
+        let _ = write!(
+            line,
+            "{:.p$} {:.p$} {:.p$}",
+            root[0],
+            root[1],
+            root[2],
+            p = prec
+        );
         for &j in &order {
             let e = quat_to_euler_zyx(local[j]).map(f64::to_degrees);
             let e = continuous_euler(e, prev[j]);
@@ -494,7 +568,9 @@ struct Tokens<'a> {
 
 impl<'a> Tokens<'a> {
     fn next(&mut self, what: &str) -> Result<&'a str> {
-        self.it.next().ok_or_else(|| bvh_err(format!("unexpected end of file, expected {what}")))
+        self.it
+            .next()
+            .ok_or_else(|| bvh_err(format!("unexpected end of file, expected {what}")))
     }
     fn expect(&mut self, tok: &str) -> Result<()> {
         let t = self.next(tok)?;
@@ -506,7 +582,8 @@ impl<'a> Tokens<'a> {
     }
     fn number(&mut self, what: &str) -> Result<f64> {
         let t = self.next(what)?;
-        t.parse::<f64>().map_err(|_| bvh_err(format!("expected a number for {what}, found `{t}`")))
+        t.parse::<f64>()
+            .map_err(|_| bvh_err(format!("expected a number for {what}, found `{t}`")))
     }
     fn vec3(&mut self, what: &str) -> Result<[f64; 3]> {
         Ok([self.number(what)?, self.number(what)?, self.number(what)?])
@@ -521,7 +598,13 @@ fn parse_joint(tk: &mut Tokens, parent: Option<usize>, joints: &mut Vec<BvhJoint
     let name = tk.next("a joint name")?.to_string();
     tk.expect("{")?;
     let me = joints.len();
-    joints.push(BvhJoint { name, parent, offset: [0.0; 3], channels: vec![], end_sites: vec![] });
+    joints.push(BvhJoint {
+        name,
+        parent,
+        offset: [0.0; 3],
+        channels: vec![],
+        end_sites: vec![],
+    });
     loop {
         let t = tk.next("`}`")?;
         match t.to_ascii_uppercase().as_str() {
@@ -529,12 +612,18 @@ fn parse_joint(tk: &mut Tokens, parent: Option<usize>, joints: &mut Vec<BvhJoint
             "CHANNELS" => {
                 let n = tk.number("the channel count")?;
                 if !(0.0..=6.0).contains(&n) || n.fract() != 0.0 {
-                    return Err(bvh_err(format!("joint `{}`: bad channel count {n}", joints[me].name)));
+                    return Err(bvh_err(format!(
+                        "joint `{}`: bad channel count {n}",
+                        joints[me].name
+                    )));
                 }
                 let mut ch = Vec::with_capacity(n as usize);
                 for _ in 0..n as usize {
                     let c = tk.next("a channel name")?;
-                    ch.push(Channel::parse(c).ok_or_else(|| bvh_err(format!("unknown channel `{c}`")))?);
+                    ch.push(
+                        Channel::parse(c)
+                            .ok_or_else(|| bvh_err(format!("unknown channel `{c}`")))?,
+                    );
                 }
                 joints[me].channels = ch;
             }
@@ -548,14 +637,21 @@ fn parse_joint(tk: &mut Tokens, parent: Option<usize>, joints: &mut Vec<BvhJoint
                 joints[me].end_sites.push(o);
             }
             "}" => return Ok(()),
-            _ => return Err(bvh_err(format!("joint `{}`: unexpected `{t}`", joints[me].name))),
+            _ => {
+                return Err(bvh_err(format!(
+                    "joint `{}`: unexpected `{t}`",
+                    joints[me].name
+                )))
+            }
         }
     }
 }
 
 /// Parses BVH text (one root).
 pub fn parse_bvh(text: &str) -> Result<BvhFile> {
-    let mut tk = Tokens { it: text.split_whitespace().peekable() };
+    let mut tk = Tokens {
+        it: text.split_whitespace().peekable(),
+    };
     tk.expect("HIERARCHY")?;
     tk.expect("ROOT")?;
     let mut joints = Vec::new();
@@ -579,9 +675,16 @@ pub fn parse_bvh(text: &str) -> Result<BvhFile> {
         frames.push(row);
     }
     if let Some(t) = tk.it.peek() {
-        return Err(bvh_err(format!("unexpected `{t}` after {} frames", frames.len())));
+        return Err(bvh_err(format!(
+            "unexpected `{t}` after {} frames",
+            frames.len()
+        )));
     }
-    Ok(BvhFile { joints, frame_time, frames })
+    Ok(BvhFile {
+        joints,
+        frame_time,
+        frames,
+    })
 }
 
 impl BvhFile {
@@ -631,7 +734,10 @@ impl BvhFile {
                 out.extend([pos[j].x as f32, pos[j].y as f32, pos[j].z as f32]);
             }
         }
-        Tensor { shape: vec![self.frames.len(), nj, 3], data: out }
+        Tensor {
+            shape: vec![self.frames.len(), nj, 3],
+            data: out,
+        }
     }
 }
 
@@ -672,7 +778,13 @@ mod tests {
             for _ in 0..200 {
                 let q = rand_quat(&mut rng);
                 let src: Vec<DVec3> = (0..n)
-                    .map(|_| DVec3::new(rng.range(-1.0, 1.0) as f64, rng.range(-1.0, 1.0) as f64, rng.range(-1.0, 1.0) as f64))
+                    .map(|_| {
+                        DVec3::new(
+                            rng.range(-1.0, 1.0) as f64,
+                            rng.range(-1.0, 1.0) as f64,
+                            rng.range(-1.0, 1.0) as f64,
+                        )
+                    })
                     .collect();
                 let dst: Vec<DVec3> = src.iter().map(|v| q * *v).collect();
                 let f = fit_rotation(&src, &dst);

@@ -63,7 +63,13 @@ const TRAJ: Rgb = [232, 120, 20];
 const TEXT: Rgb = [25, 25, 25];
 const COUNTER: Rgb = [120, 120, 120];
 /// Colours of the kinematic chains in order (official: red, blue, black, red, blue).
-const CHAIN_COLORS: [Rgb; 5] = [[200, 30, 30], [30, 60, 200], [40, 40, 40], [225, 80, 60], [60, 110, 230]];
+const CHAIN_COLORS: [Rgb; 5] = [
+    [200, 30, 30],
+    [30, 60, 200],
+    [40, 40, 40],
+    [225, 80, 60],
+    [60, 110, 230],
+];
 
 // ---------------------------------------------------------------------------------------------
 // 5×7 font, printable ASCII 32..=126. Each glyph is 7 rows; bit 4 is the leftmost column.
@@ -205,7 +211,11 @@ fn wrap(text: &str, cols: usize, max_lines: usize) -> Vec<String> {
             word = word.chars().skip(cols).collect();
             lines.push(head);
         }
-        let need = if cur.is_empty() { word.chars().count() } else { cur.chars().count() + 1 + word.chars().count() };
+        let need = if cur.is_empty() {
+            word.chars().count()
+        } else {
+            cur.chars().count() + 1 + word.chars().count()
+        };
         if need > cols && !cur.is_empty() {
             lines.push(std::mem::take(&mut cur));
         }
@@ -242,9 +252,8 @@ impl Canvas {
             self.px[o..o + 3].copy_from_slice(&c);
             return;
         }
-        for k in 0..3 {
-            let v = self.px[o + k] as f32 * (1.0 - a) + c[k] as f32 * a;
-            self.px[o + k] = (v + 0.5) as u8;
+        for (dst, &src) in self.px[o..o + 3].iter_mut().zip(&c) {
+            *dst = (*dst as f32 * (1.0 - a) + src as f32 * a + 0.5) as u8;
         }
     }
 
@@ -252,7 +261,7 @@ impl Canvas {
     fn span(lo: f32, hi: f32, n: usize) -> Option<(usize, usize)> {
         let a = lo.floor().max(0.0);
         let b = hi.ceil().min(n as f32 - 1.0);
-        if !(a <= b) {
+        if a.is_nan() || b.is_nan() || a > b {
             return None;
         }
         Some((a as usize, b as usize))
@@ -261,8 +270,16 @@ impl Canvas {
     /// Anti-aliased thick segment with round caps (radius `r`).
     fn line(&mut self, p0: [f32; 2], p1: [f32; 2], r: f32, c: Rgb) {
         let (Some((x0, x1)), Some((y0, y1))) = (
-            Self::span(p0[0].min(p1[0]) - r - 1.0, p0[0].max(p1[0]) + r + 1.0, self.w),
-            Self::span(p0[1].min(p1[1]) - r - 1.0, p0[1].max(p1[1]) + r + 1.0, self.h),
+            Self::span(
+                p0[0].min(p1[0]) - r - 1.0,
+                p0[0].max(p1[0]) + r + 1.0,
+                self.w,
+            ),
+            Self::span(
+                p0[1].min(p1[1]) - r - 1.0,
+                p0[1].max(p1[1]) + r + 1.0,
+                self.h,
+            ),
         ) else {
             return;
         };
@@ -272,7 +289,11 @@ impl Canvas {
             let py = y as f32 + 0.5;
             for x in x0..=x1 {
                 let px = x as f32 + 0.5;
-                let t = if l2 > 0.0 { (((px - p0[0]) * dx + (py - p0[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                let t = if l2 > 0.0 {
+                    (((px - p0[0]) * dx + (py - p0[1]) * dy) / l2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
                 let (ex, ey) = (px - p0[0] - t * dx, py - p0[1] - t * dy);
                 let d = (ex * ex + ey * ey).sqrt();
                 let a = (r + 0.5 - d).clamp(0.0, 1.0);
@@ -312,8 +333,16 @@ impl Canvas {
         let xs = pts.iter().map(|p| p[0]);
         let ys = pts.iter().map(|p| p[1]);
         let (Some((x0, x1)), Some((y0, y1))) = (
-            Self::span(xs.clone().fold(f32::MAX, f32::min) - 1.0, xs.fold(f32::MIN, f32::max) + 1.0, self.w),
-            Self::span(ys.clone().fold(f32::MAX, f32::min) - 1.0, ys.fold(f32::MIN, f32::max) + 1.0, self.h),
+            Self::span(
+                xs.clone().fold(f32::MAX, f32::min) - 1.0,
+                xs.fold(f32::MIN, f32::max) + 1.0,
+                self.w,
+            ),
+            Self::span(
+                ys.clone().fold(f32::MAX, f32::min) - 1.0,
+                ys.fold(f32::MIN, f32::max) + 1.0,
+                self.h,
+            ),
         ) else {
             return;
         };
@@ -321,7 +350,10 @@ impl Canvas {
             let py = y as f32 + 0.5;
             for x in x0..=x1 {
                 let px = x as f32 + 0.5;
-                let d = edges.iter().map(|e| e[0] * px + e[1] * py + e[2]).fold(f32::MAX, f32::min);
+                let d = edges
+                    .iter()
+                    .map(|e| e[0] * px + e[1] * py + e[2])
+                    .fold(f32::MAX, f32::min);
                 let a = (d + 0.5).clamp(0.0, 1.0);
                 if a > 0.0 {
                     self.blend(x, y, c, a);
@@ -384,9 +416,9 @@ impl Palette {
                 }
             }
         }
-        for i in 0..CHAIN_COLORS.len() {
-            for j in i + 1..CHAIN_COLORS.len() {
-                colors.push(mix(CHAIN_COLORS[i], CHAIN_COLORS[j], 0.5));
+        for (i, &a) in CHAIN_COLORS.iter().enumerate() {
+            for &b in &CHAIN_COLORS[i + 1..] {
+                colors.push(mix(a, b, 0.5));
             }
         }
         let mut seen = std::collections::HashSet::new();
@@ -410,7 +442,8 @@ impl Palette {
         }
         // The base colours (solid fills, text) always map to themselves exactly.
         for (i, p) in colors.iter().enumerate().take(n_base) {
-            let key = ((p[0] as usize >> 3) << 10) | ((p[1] as usize >> 3) << 5) | (p[2] as usize >> 3);
+            let key =
+                ((p[0] as usize >> 3) << 10) | ((p[1] as usize >> 3) << 5) | (p[2] as usize >> 3);
             lut[key] = i as u8;
         }
         Palette { colors, lut }
@@ -451,7 +484,13 @@ impl Camera {
     /// Screen position (pixels) and depth.
     fn project(&self, p: Vec3) -> ([f32; 2], f32) {
         let (u, v, z) = self.uv(p);
-        ([self.cx + self.scale * (u - self.uc), self.cy - self.scale * (v - self.vc)], z)
+        (
+            [
+                self.cx + self.scale * (u - self.uc),
+                self.cy - self.scale * (v - self.vc),
+            ],
+            z,
+        )
     }
 }
 
@@ -480,7 +519,15 @@ fn nice_step(x: f32) -> f32 {
     }
     let e = 10f32.powf(x.log10().floor());
     let m = x / e;
-    let n = if m < 1.5 { 1.0 } else if m < 3.5 { 2.0 } else if m < 7.5 { 5.0 } else { 10.0 };
+    let n = if m < 1.5 {
+        1.0
+    } else if m < 3.5 {
+        2.0
+    } else if m < 7.5 {
+        5.0
+    } else {
+        10.0
+    };
     n * e
 }
 
@@ -491,13 +538,22 @@ impl Renderer {
         motion.validate()?;
         let (t_len, nj) = (motion.num_frames(), motion.num_joints());
         if t_len == 0 {
-            return Err(Error::invalid("cannot render a GIF of a motion with no frames"));
+            return Err(Error::invalid(
+                "cannot render a GIF of a motion with no frames",
+            ));
         }
         let (w, h) = (opts.width, opts.height);
         if !(64..=4096).contains(&w) || !(64..=4096).contains(&h) {
-            return Err(Error::invalid(format!("GIF size {w}x{h}: each side must be 64..=4096 pixels")));
+            return Err(Error::invalid(format!(
+                "GIF size {w}x{h}: each side must be 64..=4096 pixels"
+            )));
         }
-        let pts: Vec<Vec3> = motion.joints.data.chunks_exact(3).map(|p| Vec3::new(p[0], p[1], p[2])).collect();
+        let pts: Vec<Vec3> = motion
+            .joints
+            .data
+            .chunks_exact(3)
+            .map(|p| Vec3::new(p[0], p[1], p[2]))
+            .collect();
         let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
         for p in &pts {
             lo = lo.min(*p);
@@ -525,18 +581,35 @@ impl Renderer {
             .map(|c| (*c - center).length())
             .fold(0.0, f32::max)
             .max(1e-6);
-        let (az, el) = (opts.azimuth_deg.to_radians(), opts.elevation_deg.to_radians());
+        let (az, el) = (
+            opts.azimuth_deg.to_radians(),
+            opts.elevation_deg.to_radians(),
+        );
         let dir = Vec3::new(az.sin() * el.cos(), el.sin(), az.cos() * el.cos());
         let eye = center + dir * (3.0 * radius);
         let fwd = (center - eye).normalize();
         let right = fwd.cross(Vec3::Y).normalize_or(Vec3::X);
         let up = right.cross(fwd);
-        let mut cam = Camera { eye, right, up, fwd, scale: 1.0, uc: 0.0, vc: 0.0, cx: 0.0, cy: 0.0 };
+        let mut cam = Camera {
+            eye,
+            right,
+            up,
+            fwd,
+            scale: 1.0,
+            uc: 0.0,
+            vc: 0.0,
+            cx: 0.0,
+            cy: 0.0,
+        };
         // Fit everything into the area below the caption.
         let text_scale = if w >= 360 { 2 } else { 1 };
         let cols = (w - 16) / (6 * text_scale);
         let lines = wrap(caption, cols, 3);
-        let caption_h = if lines.is_empty() { 8 } else { 10 + lines.len() * LINE_ROWS * text_scale };
+        let caption_h = if lines.is_empty() {
+            8
+        } else {
+            10 + lines.len() * LINE_ROWS * text_scale
+        };
         let (mut ulo, mut uhi, mut vlo, mut vhi) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
         for p in pts.iter().chain(corners.iter()) {
             let (u, v, _) = cam.uv(*p);
@@ -556,23 +629,37 @@ impl Renderer {
         cam.cy = caption_h as f32 + margin + ah / 2.0;
 
         // Static background.
-        let mut bg = Canvas { w, h, px: BG.iter().copied().cycle().take(w * h * 3).collect() };
+        let mut bg = Canvas {
+            w,
+            h,
+            px: BG.iter().copied().cycle().take(w * h * 3).collect(),
+        };
         let quad: Vec<[f32; 2]> = corners.iter().map(|c| cam.project(*c).0).collect();
         bg.convex(&quad, GROUND);
         let nx = ((gx1 - gx0) / step).round() as usize;
         let nz = ((gz1 - gz0) / step).round() as usize;
         for i in 0..=nx {
             let x = gx0 + i as f32 * step;
-            let (a, b) = (cam.project(Vec3::new(x, floor, gz0)).0, cam.project(Vec3::new(x, floor, gz1)).0);
+            let (a, b) = (
+                cam.project(Vec3::new(x, floor, gz0)).0,
+                cam.project(Vec3::new(x, floor, gz1)).0,
+            );
             bg.line(a, b, 0.5, GRID);
         }
         for i in 0..=nz {
             let z = gz0 + i as f32 * step;
-            let (a, b) = (cam.project(Vec3::new(gx0, floor, z)).0, cam.project(Vec3::new(gx1, floor, z)).0);
+            let (a, b) = (
+                cam.project(Vec3::new(gx0, floor, z)).0,
+                cam.project(Vec3::new(gx1, floor, z)).0,
+            );
             bg.line(a, b, 0.5, GRID);
         }
-        let traj: Vec<[f32; 2]> =
-            (0..t_len).map(|t| cam.project(Vec3::new(pts[t * nj].x, floor, pts[t * nj].z)).0).collect();
+        let traj: Vec<[f32; 2]> = (0..t_len)
+            .map(|t| {
+                cam.project(Vec3::new(pts[t * nj].x, floor, pts[t * nj].z))
+                    .0
+            })
+            .collect();
         if opts.trajectory {
             for s in traj.windows(2) {
                 bg.line(s[0], s[1], 1.0, TRAJ_FAINT);
@@ -584,7 +671,9 @@ impl Renderer {
             bg.text(line, x, 8 + i * LINE_ROWS * text_scale, text_scale, TEXT);
         }
 
-        let screen = (0..t_len).map(|t| (0..nj).map(|j| cam.project(pts[t * nj + j])).collect()).collect();
+        let screen = (0..t_len)
+            .map(|t| (0..nj).map(|j| cam.project(pts[t * nj + j])).collect())
+            .collect();
         let shadow = (0..t_len)
             .map(|t| {
                 (0..nj)
@@ -642,7 +731,11 @@ impl Renderer {
     /// Frame `t` as RGB bytes, row-major, before palette mapping.
     pub fn frame_rgb(&self, t: usize) -> Vec<u8> {
         let t = t.min(self.n_frames - 1);
-        let mut cv = Canvas { w: self.w, h: self.h, px: self.background.clone() };
+        let mut cv = Canvas {
+            w: self.w,
+            h: self.h,
+            px: self.background.clone(),
+        };
         if self.opts.trajectory {
             for s in self.traj[..=t].windows(2) {
                 cv.line(s[0], s[1], 1.2, TRAJ);
@@ -679,7 +772,10 @@ impl Renderer {
 
     /// Frame `t` as palette indices.
     fn frame_indexed(&self, t: usize) -> Vec<u8> {
-        self.frame_rgb(t).chunks_exact(3).map(|c| self.palette.index(c)).collect()
+        self.frame_rgb(t)
+            .chunks_exact(3)
+            .map(|c| self.palette.index(c))
+            .collect()
     }
 
     /// Encodes all frames as an animated, looping GIF.
@@ -688,8 +784,13 @@ impl Renderer {
         let delay = (100.0 / fps).round().clamp(1.0, 65535.0) as u16;
         let mut out = Vec::new();
         {
-            let mut enc =
-                gif::Encoder::new(&mut out, self.w as u16, self.h as u16, &self.palette.bytes()).map_err(gif_err)?;
+            let mut enc = gif::Encoder::new(
+                &mut out,
+                self.w as u16,
+                self.h as u16,
+                &self.palette.bytes(),
+            )
+            .map_err(gif_err)?;
             enc.set_repeat(gif::Repeat::Infinite).map_err(gif_err)?;
             let mut prev: Option<Vec<u8>> = None;
             for t in 0..self.n_frames {
@@ -706,7 +807,13 @@ impl Renderer {
                                 continue;
                             }
                             let first = a.iter().zip(b).position(|(u, v)| u != v).unwrap_or(0);
-                            let last = self.w - 1 - a.iter().rev().zip(b.iter().rev()).position(|(u, v)| u != v).unwrap_or(0);
+                            let last = self.w
+                                - 1
+                                - a.iter()
+                                    .rev()
+                                    .zip(b.iter().rev())
+                                    .position(|(u, v)| u != v)
+                                    .unwrap_or(0);
                             x0 = x0.min(first);
                             x1 = x1.max(last);
                             y0 = y0.min(y);
@@ -760,7 +867,10 @@ mod tests {
 
     #[test]
     fn wrap_breaks_on_words_and_truncates() {
-        assert_eq!(wrap("a person walks forward", 10, 3), vec!["a person", "walks", "forward"]);
+        assert_eq!(
+            wrap("a person walks forward", 10, 3),
+            vec!["a person", "walks", "forward"]
+        );
         assert_eq!(wrap("", 10, 3), Vec::<String>::new());
         let w = wrap("one two three four five six seven", 9, 2);
         assert_eq!(w.len(), 2);

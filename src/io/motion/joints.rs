@@ -24,7 +24,12 @@ impl Motion {
     /// Wraps joint positions (T, J, 3) with `skeleton`; fps is the skeleton's.
     pub fn from_joints(joints: Tensor, skeleton: Skeleton) -> Result<Self> {
         check_joints(&joints, skeleton.num_joints())?;
-        Ok(Motion { features: None, fps: skeleton.fps, joints, skeleton })
+        Ok(Motion {
+            features: None,
+            fps: skeleton.fps,
+            joints,
+            skeleton,
+        })
     }
     /// Recovers the joints from de-normalised features (T, 263 | 251) and keeps the features.
     /// The skeleton is inferred from the channel count.
@@ -32,7 +37,12 @@ impl Motion {
         let features = squeeze_batch(features)?;
         let skeleton = Skeleton::from_feature_dim(features.dim(-1))?;
         let joints = recover_from_ric(&features, skeleton.num_joints())?;
-        Ok(Motion { features: Some(features), fps: skeleton.fps, joints, skeleton })
+        Ok(Motion {
+            features: Some(features),
+            fps: skeleton.fps,
+            joints,
+            skeleton,
+        })
     }
     /// Number of frames T.
     pub fn num_frames(&self) -> usize {
@@ -45,17 +55,26 @@ impl Motion {
     /// Position of joint `j` at frame `t`.
     pub fn joint(&self, t: usize, j: usize) -> [f32; 3] {
         let o = (t * self.num_joints() + j) * 3;
-        [self.joints.data[o], self.joints.data[o + 1], self.joints.data[o + 2]]
+        [
+            self.joints.data[o],
+            self.joints.data[o + 1],
+            self.joints.data[o + 2],
+        ]
     }
     /// Checks that the joints tensor and the skeleton agree and that every value is finite.
     pub fn validate(&self) -> Result<()> {
         check_joints(&self.joints, self.skeleton.num_joints())?;
         if !(self.fps.is_finite() && self.fps > 0.0) {
-            return Err(Error::invalid(format!("motion fps must be positive, got {}", self.fps)));
+            return Err(Error::invalid(format!(
+                "motion fps must be positive, got {}",
+                self.fps
+            )));
         }
         if let Some(i) = self.joints.data.iter().position(|v| !v.is_finite()) {
             let (t, j) = (i / 3 / self.num_joints(), i / 3 % self.num_joints());
-            return Err(Error::invalid(format!("joint positions: non-finite value at frame {t}, joint {j}")));
+            return Err(Error::invalid(format!(
+                "joint positions: non-finite value at frame {t}, joint {j}"
+            )));
         }
         Ok(())
     }
@@ -91,7 +110,9 @@ fn squeeze_batch(f: Tensor) -> Result<Tensor> {
 /// Checks `features` for `recover_from_ric` with `joints` joints; returns (T, D).
 fn check_features(features: &Tensor, joints: usize) -> Result<(usize, usize)> {
     if joints < 1 {
-        return Err(Error::invalid("recover_from_ric: joints must be at least 1"));
+        return Err(Error::invalid(
+            "recover_from_ric: joints must be at least 1",
+        ));
     }
     let d_expected = 12 * joints - 1;
     let (t, d) = match features.shape.as_slice() {
@@ -195,7 +216,10 @@ pub fn recover_from_ric_reference(features: &Tensor, joints: usize) -> Result<Ve
 }
 
 fn check_stats(features: &Tensor, mean: &Tensor, std: &Tensor) -> Result<usize> {
-    let d = *features.shape.last().ok_or_else(|| Error::invalid("features: empty shape"))?;
+    let d = *features
+        .shape
+        .last()
+        .ok_or_else(|| Error::invalid("features: empty shape"))?;
     for (name, s) in [("mean", mean), ("std", std)] {
         if s.numel() != d {
             return Err(Error::Shape {
@@ -224,7 +248,9 @@ pub fn denormalize(features: &Tensor, mean: &Tensor, std: &Tensor) -> Result<Ten
 pub fn normalize(features: &Tensor, mean: &Tensor, std: &Tensor) -> Result<Tensor> {
     let d = check_stats(features, mean, std)?;
     if let Some(c) = std.data.iter().position(|&s| s == 0.0) {
-        return Err(Error::invalid(format!("std is zero at channel {c}: cannot normalise")));
+        return Err(Error::invalid(format!(
+            "std is zero at channel {c}: cannot normalise"
+        )));
     }
     let data = features
         .data

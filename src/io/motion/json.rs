@@ -31,14 +31,25 @@ impl MotionJson {
     pub fn from_motion(motion: &Motion, caption: &str) -> Result<Self> {
         motion.validate()?;
         let (t_len, j_len) = (motion.num_frames(), motion.num_joints());
-        let frames = (0..t_len).map(|t| (0..j_len).map(|j| motion.joint(t, j)).collect()).collect();
+        let frames = (0..t_len)
+            .map(|t| (0..j_len).map(|j| motion.joint(t, j)).collect())
+            .collect();
         Ok(MotionJson {
             fps: motion.fps,
             unit: motion.skeleton.unit.to_string(),
-            joint_names: motion.skeleton.joint_names.iter().map(|s| s.to_string()).collect(),
+            joint_names: motion
+                .skeleton
+                .joint_names
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             parents: motion.skeleton.parents.to_vec(),
             frames,
-            text: if caption.is_empty() { None } else { Some(caption.to_string()) },
+            text: if caption.is_empty() {
+                None
+            } else {
+                Some(caption.to_string())
+            },
         })
     }
 }
@@ -58,5 +69,6 @@ pub fn write_json(motion: &Motion, path: &Path, caption: &str) -> Result<()> {
 /// Reads a JSON export back.
 pub fn read_json(path: &Path) -> Result<MotionJson> {
     let s = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&s).map_err(|e| Error::format(path, format!("not a motion JSON export: {e}")))
+    serde_json::from_str(&s)
+        .map_err(|e| Error::format(path, format!("not a motion JSON export: {e}")))
 }

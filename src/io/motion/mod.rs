@@ -22,7 +22,10 @@ pub const SUPPORTED_EXTENSIONS: [&str; 4] = ["bvh", "npy", "json", "gif"];
 /// caption), `.gif` (stick figure with the caption). The file is written atomically, so a failure
 /// never leaves a half-written output; an unknown extension is an error listing the supported ones.
 pub fn export(motion: &Motion, path: &Path, caption: &str) -> Result<()> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
     match ext.as_deref() {
         Some("bvh") => bvh::write_bvh(motion, path),
         Some("npy") => {

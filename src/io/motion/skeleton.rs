@@ -23,7 +23,9 @@ impl Dataset {
         match s.to_ascii_lowercase().as_str() {
             "t2m" | "humanml3d" | "humanml" | "hml3d" => Ok(Dataset::HumanML3D),
             "kit" | "kit-ml" | "kitml" => Ok(Dataset::Kit),
-            other => Err(Error::invalid(format!("unknown dataset `{other}`: expected `t2m` or `kit`"))),
+            other => Err(Error::invalid(format!(
+                "unknown dataset `{other}`: expected `t2m` or `kit`"
+            ))),
         }
     }
     /// The dataset whose feature vectors have `dim` channels (263 → HumanML3D, 251 → KIT).
@@ -109,7 +111,9 @@ const T2M_NAMES: [&str; 22] = [
     "right_wrist",
 ];
 
-const T2M_PARENTS: [i32; 22] = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19];
+const T2M_PARENTS: [i32; 22] = [
+    -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19,
+];
 
 const T2M_RAW: [[f32; 3]; 22] = [
     [0.0, 0.0, 0.0],
@@ -138,8 +142,8 @@ const T2M_RAW: [[f32; 3]; 22] = [
 
 /// Bone lengths of HumanML3D's target skeleton (clip 000021, measured on 012314), metres.
 const T2M_LENGTHS: [f32; 22] = [
-    0.0, 0.1031, 0.1099, 0.1316, 0.3936, 0.3902, 0.1432, 0.4324, 0.4256, 0.0574, 0.1434, 0.1494, 0.2194,
-    0.1375, 0.1434, 0.1030, 0.1316, 0.1230, 0.2568, 0.2631, 0.2660, 0.2699,
+    0.0, 0.1031, 0.1099, 0.1316, 0.3936, 0.3902, 0.1432, 0.4324, 0.4256, 0.0574, 0.1434, 0.1494,
+    0.2194, 0.1375, 0.1434, 0.1030, 0.1316, 0.1230, 0.2568, 0.2631, 0.2660, 0.2699,
 ];
 
 const T2M_CHAINS: [&[usize]; 5] = [
@@ -153,30 +157,13 @@ const T2M_CHAINS: [&[usize]; 5] = [
 // KIT-ML joint order of the MMM reference model as used by the KIT-ML `new_joints` files. The
 // left/right labels follow the "+X is the subject's left" rule of the raw offsets [inference].
 const KIT_NAMES: [&str; 21] = [
-    "root",
-    "BP",
-    "BT",
-    "BLN",
-    "BUN",
-    "LS",
-    "LE",
-    "LW",
-    "RS",
-    "RE",
-    "RW",
-    "LH",
-    "LK",
-    "LA",
-    "LMrot",
-    "LF",
-    "RH",
-    "RK",
-    "RA",
-    "RMrot",
-    "RF",
+    "root", "BP", "BT", "BLN", "BUN", "LS", "LE", "LW", "RS", "RE", "RW", "LH", "LK", "LA",
+    "LMrot", "LF", "RH", "RK", "RA", "RMrot", "RF",
 ];
 
-const KIT_PARENTS: [i32; 21] = [-1, 0, 1, 2, 3, 3, 5, 6, 3, 8, 9, 0, 11, 12, 13, 14, 0, 16, 17, 18, 19];
+const KIT_PARENTS: [i32; 21] = [
+    -1, 0, 1, 2, 3, 3, 5, 6, 3, 8, 9, 0, 11, 12, 13, 14, 0, 16, 17, 18, 19,
+];
 
 const KIT_RAW: [[f32; 3]; 21] = [
     [0.0, 0.0, 0.0],
@@ -206,8 +193,8 @@ const KIT_RAW: [[f32; 3]; 21] = [
 /// proportions, not measured on KIT data]. Exporters use the motion's own bone lengths; these
 /// only serve where a motion provides none.
 const KIT_LENGTHS: [f32; 21] = [
-    0.0, 100.0, 180.0, 180.0, 120.0, 180.0, 290.0, 260.0, 180.0, 290.0, 260.0, 90.0, 420.0, 410.0, 100.0,
-    80.0, 90.0, 420.0, 410.0, 100.0, 80.0,
+    0.0, 100.0, 180.0, 180.0, 120.0, 180.0, 290.0, 260.0, 180.0, 290.0, 260.0, 90.0, 420.0, 410.0,
+    100.0, 80.0, 90.0, 420.0, 410.0, 100.0, 80.0,
 ];
 
 const KIT_CHAINS: [&[usize]; 5] = [
@@ -272,7 +259,9 @@ impl Skeleton {
     }
     /// Children of joint `j`, in index order.
     pub fn children(&self, j: usize) -> Vec<usize> {
-        (0..self.num_joints()).filter(|&c| self.parent(c) == Some(j)).collect()
+        (0..self.num_joints())
+            .filter(|&c| self.parent(c) == Some(j))
+            .collect()
     }
     /// Index of the joint called `name`.
     pub fn joint_index(&self, name: &str) -> Option<usize> {
@@ -300,8 +289,16 @@ impl Skeleton {
         };
         match self.dataset {
             Dataset::HumanML3D => {
-                set(&mut d, &["left_shoulder", "left_elbow", "left_wrist"], [1.0, 0.0, 0.0]);
-                set(&mut d, &["right_shoulder", "right_elbow", "right_wrist"], [-1.0, 0.0, 0.0]);
+                set(
+                    &mut d,
+                    &["left_shoulder", "left_elbow", "left_wrist"],
+                    [1.0, 0.0, 0.0],
+                );
+                set(
+                    &mut d,
+                    &["right_shoulder", "right_elbow", "right_wrist"],
+                    [-1.0, 0.0, 0.0],
+                );
                 set(&mut d, &["head"], [0.0, 1.0, 0.0]);
             }
             Dataset::Kit => {
