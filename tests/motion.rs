@@ -431,6 +431,14 @@ fn decode_gif(bytes: &[u8]) -> (u16, u16, Vec<Vec<u8>>, Vec<u16>) {
     (w, h, frames, delays)
 }
 
+fn write_png(path: &Path, w: usize, h: usize, rgb: &[u8]) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header().unwrap().write_image_data(rgb).unwrap();
+}
+
 #[test]
 fn gif_renders_fast_and_decodes() {
     let m = clip();
@@ -486,13 +494,24 @@ fn gif_renders_fast_and_decodes() {
     let r = Renderer::new(&m, caption, &GifOptions::default()).unwrap();
     let (fw, fh) = r.size();
     let rgb = r.frame_rgb(60);
-    let out = std::env::temp_dir().join("attt2m_motion_frame60.png");
-    let file = std::fs::File::create(&out).unwrap();
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), fw as u32, fh as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.write_header().unwrap().write_image_data(&rgb).unwrap();
-    println!("frame 60 written to {}", out.display());
+    // The decoded (delta-encoded, palette-mapped) frame matches the rendered one.
+    let diff: u64 = frames[60]
+        .chunks_exact(4)
+        .zip(rgb.chunks_exact(3))
+        .map(|(d, s)| {
+            (0..3)
+                .map(|k| (d[k] as i32 - s[k] as i32).unsigned_abs() as u64)
+                .sum::<u64>()
+        })
+        .sum();
+    let mean = diff as f64 / (fw * fh * 3) as f64;
+    println!("decoded frame 60 vs rendered RGB: mean abs diff {mean:.3}");
+    assert!(mean < 2.0, "{mean}");
+    for (t, rgb) in [(60, rgb), (150, r.frame_rgb(150))] {
+        let out = std::env::temp_dir().join(format!("attt2m_motion_frame{t}.png"));
+        write_png(&out, fw, fh, &rgb);
+        println!("frame {t} written to {}", out.display());
+    }
     // Every glyph of the caption font, for a human to look at.
     let all: String = (32u8..127).map(|c| c as char).collect();
     let r = Renderer::new(
@@ -502,12 +521,12 @@ fn gif_renders_fast_and_decodes() {
     )
     .unwrap();
     let rgb = r.frame_rgb(0);
-    let out = std::env::temp_dir().join("attt2m_motion_font.png");
-    let file = std::fs::File::create(&out).unwrap();
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), fw as u32, fh as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.write_header().unwrap().write_image_data(&rgb).unwrap();
+    write_png(
+        &std::env::temp_dir().join("attt2m_motion_font.png"),
+        fw,
+        fh,
+        &rgb,
+    );
 }
 
 #[test]

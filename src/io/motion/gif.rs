@@ -54,6 +54,9 @@ impl Default for GifOptions {
 
 type Rgb = [u8; 3];
 
+/// Palette index reserved for "unchanged since the previous frame".
+const TRANSPARENT: u8 = 255;
+
 const BG: Rgb = [255, 255, 255];
 const GROUND: Rgb = [222, 222, 226];
 const GRID: Rgb = [196, 196, 202];
@@ -423,7 +426,8 @@ impl Palette {
         }
         let mut seen = std::collections::HashSet::new();
         colors.retain(|c| seen.insert(*c));
-        colors.truncate(256);
+        // Index 255 stays free: it is the transparent index of delta frames.
+        colors.truncate(TRANSPARENT as usize);
         let mut lut = vec![0u8; 32 * 32 * 32];
         for r in 0..32 {
             for g in 0..32 {
@@ -829,9 +833,20 @@ impl Renderer {
                 let (fw, fh) = (x1 - x0 + 1, y1 - y0 + 1);
                 let mut sub = Vec::with_capacity(fw * fh);
                 for y in y0..=y1 {
-                    sub.extend_from_slice(&cur[y * self.w + x0..=y * self.w + x1]);
+                    let row = y * self.w;
+                    match &prev {
+                        // Pixels that did not change are transparent: long runs, tiny LZW codes.
+                        Some(p) => sub.extend(
+                            cur[row + x0..=row + x1]
+                                .iter()
+                                .zip(&p[row + x0..=row + x1])
+                                .map(|(&c, &q)| if c == q { TRANSPARENT } else { c }),
+                        ),
+                        None => sub.extend_from_slice(&cur[row + x0..=row + x1]),
+                    }
                 }
                 let frame = gif::Frame {
+                    transparent: prev.as_ref().map(|_| TRANSPARENT),
                     delay,
                     dispose: gif::DisposalMethod::Keep,
                     left: x0 as u16,
@@ -881,7 +896,7 @@ mod tests {
     #[test]
     fn palette_maps_its_colours_to_themselves() {
         let p = Palette::new();
-        assert!(p.colors.len() <= 256);
+        assert!(p.colors.len() <= TRANSPARENT as usize);
         for c in [BG, GROUND, TEXT, TRAJ].iter().chain(CHAIN_COLORS.iter()) {
             assert_eq!(p.colors[p.index(c) as usize], *c);
         }
