@@ -1,5 +1,6 @@
 //! The command line: one small module per command; `main.rs` only parses and dispatches.
 
+pub mod joints;
 pub mod selftest;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,8 @@ pub enum Command {
     Selftest(selftest::SelftestArgs),
     /// Kernel throughput (and, with weights, end-to-end phases) on this adapter.
     Bench(selftest::BenchArgs),
+    /// Joint positions (and BVH / JSON / GIF / npy exports) from 263/251-d features.
+    Joints(joints::JointsArgs),
     /// List the adapters wgpu can see.
     Adapters,
 }
@@ -29,6 +32,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Selftest(a) => selftest::run_selftest(&a),
         Command::Bench(a) => selftest::run_bench(&a),
+        Command::Joints(a) => joints::run(&a),
         Command::Adapters => {
             let list = crate::gpu::context::list_adapters();
             if list.is_empty() {
