@@ -24,3 +24,5 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 pub mod weights;
 pub mod pickle;
 pub mod checkpoint;
+pub mod schema;
+pub mod bundle;
