@@ -147,3 +147,55 @@ fn schema_reports_all_problems_at_once() {
     }
     validate(Component::ClipText, &c).unwrap();
 }
+
+// ---------------------------------------------------------------- synth
+
+use attt2m::io::bundle::Dataset;
+use attt2m::io::synth::{synth_bundle, synth_shapes};
+
+#[test]
+fn synth_full_size_layout_validates() {
+    for ds in [Dataset::T2m, Dataset::Kit] {
+        let table = synth_shapes(ds, false);
+        let (vq, tr) = released_keys();
+        // The VQ-VAE and transformer parts are exactly the released listing (t2m).
+        if ds == Dataset::T2m {
+            for (k, v) in vq.iter().chain(tr.iter()) {
+                assert_eq!(table.get(k), Some(v), "{k}");
+            }
+        }
+        // Validate each part via a data-less store view.
+        let none = BTreeMap::new();
+        let clip: ShapeTable = table.iter().filter_map(|(k, v)| k.strip_prefix("clip.").map(|s| (s.to_string(), v.clone()))).collect();
+        let c = validate_table(Component::ClipText, Path::new("synth"), &clip, &none).unwrap().clip().unwrap();
+        assert_eq!((c.width, c.layers, c.vocab, c.context, c.embed_dim), (512, 12, 49408, 77, 512));
+        let vqt: ShapeTable = table.iter().filter(|(k, _)| k.starts_with("vqvae.")).map(|(k, v)| (k.clone(), v.clone())).collect();
+        assert_eq!(validate_table(Component::Vqvae, Path::new("synth"), &vqt, &none).unwrap().dataset(), Some(ds.name()));
+    }
+}
+
+#[test]
+fn synth_small_bundle_validates_and_is_seeded() {
+    let (t, m) = synth_bundle(Dataset::Kit, 7, true);
+    let store = WeightStore::from_parts("synth", t.clone(), m.clone());
+    let cfgs = schema::validate_all(&store).unwrap();
+    assert_eq!(cfgs.len(), 3);
+    assert_eq!(cfgs[&Component::Vqvae].dataset(), Some("kit"));
+    assert_eq!(m["synthetic"], "true");
+    let (t2, _) = synth_bundle(Dataset::Kit, 7, true);
+    assert_eq!(t, t2);
+    let (t3, _) = synth_bundle(Dataset::Kit, 8, true);
+    assert_ne!(t["vqvae.quantizer.codebook"], t3["vqvae.quantizer.codebook"]);
+    // Buffers are computed, not random: they equal the official fixture's.
+    let fx = WeightStore::open(&fixture("trans.weights.safetensors")).unwrap();
+    assert_eq!(store.f32("trans_base.blocks.0.attn.mask").unwrap(), fx.f32("trans_base.blocks.0.attn.mask").unwrap());
+    assert_eq!(store.f32("trans_base.cross_att.1.attn.mask").unwrap(), fx.f32("trans_base.cross_att.1.attn.mask").unwrap());
+    let pe = store.f32("vqvae.encoder.spatial_transformer.joint_pos_encoder.pe").unwrap();
+    let fpe = WeightStore::open(&fixture("vqvae_t2m.weights.safetensors")).unwrap().f32("vqvae.encoder.spatial_transformer.joint_pos_encoder.pe").unwrap();
+    let err = pe.data.iter().zip(&fpe.data).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(err < 1e-5, "pe differs by {err}");
+    assert_eq!(store.f32("clip.ln_final.weight").unwrap().data, vec![1.0; 64]);
+    let w = store.f32("trans_base.blocks.0.mlp.0.weight").unwrap();
+    let bound = 1.0 / 64f32.sqrt();
+    assert!(w.data.iter().all(|v| v.abs() <= bound) && w.data.iter().any(|v| v.abs() > bound * 0.9));
+}

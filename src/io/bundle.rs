@@ -139,3 +139,54 @@ pub fn component(store: &WeightStore, c: Component) -> Result<WeightStore> {
         .map(|(_, s)| s)
         .ok_or_else(|| Error::format(&store.path, format!("file holds no {c} weights")))
 }
+
+/// The motion dataset a model was trained on; fixes the feature width.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dataset {
+    /// HumanML3D, 263-d features.
+    T2m,
+    /// KIT-ML, 251-d features.
+    Kit,
+}
+
+impl Dataset {
+    /// Feature channels (263 or 251).
+    pub fn channels(self) -> usize {
+        match self {
+            Dataset::T2m => 263,
+            Dataset::Kit => 251,
+        }
+    }
+    /// `t2m` or `kit`, as the official code and the metadata spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Dataset::T2m => "t2m",
+            Dataset::Kit => "kit",
+        }
+    }
+    /// Parses `t2m`/`humanml3d` or `kit`/`kit-ml`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "t2m" | "humanml3d" | "humanml" => Ok(Dataset::T2m),
+            "kit" | "kit-ml" | "kitml" => Ok(Dataset::Kit),
+            other => Err(Error::invalid(format!("unknown dataset `{other}` (expected t2m or kit)"))),
+        }
+    }
+    /// The dataset whose features have `channels` channels.
+    pub fn from_channels(channels: usize) -> Option<Self> {
+        [Dataset::T2m, Dataset::Kit].into_iter().find(|d| d.channels() == channels)
+    }
+}
+
+impl std::str::FromStr for Dataset {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Dataset::parse(s)
+    }
+}
+
+impl std::fmt::Display for Dataset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}

@@ -26,3 +26,4 @@ pub mod pickle;
 pub mod checkpoint;
 pub mod schema;
 pub mod bundle;
+pub mod synth;
