@@ -7,6 +7,7 @@
 pub mod error;
 pub mod io;
 pub mod tensor;
+pub mod cli;
 
 pub use error::{Error, Result};
 pub use tensor::{Rng, Tensor};

@@ -26,6 +26,22 @@ pub fn load_checkpoint(path: &Path, key: Option<&str>) -> Result<BTreeMap<String
 
 /// [`load_checkpoint`] on bytes in memory; `path` is only used in messages.
 pub fn load_checkpoint_bytes(path: &Path, bytes: &[u8], key: Option<&str>) -> Result<BTreeMap<String, StoredTensor>> {
+    load_inner(path, bytes, key, false)
+}
+
+/// Like [`load_checkpoint`] with `Some(key)`, but falls back to the automatic choice when the
+/// checkpoint has no such key (e.g. a bare `torch.save(state_dict)`).
+pub fn load_checkpoint_preferring(path: &Path, key: &str) -> Result<BTreeMap<String, StoredTensor>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    load_checkpoint_bytes_preferring(path, &bytes, key)
+}
+
+/// [`load_checkpoint_preferring`] on bytes in memory.
+pub fn load_checkpoint_bytes_preferring(path: &Path, bytes: &[u8], key: &str) -> Result<BTreeMap<String, StoredTensor>> {
+    load_inner(path, bytes, Some(key), true)
+}
+
+fn load_inner(path: &Path, bytes: &[u8], key: Option<&str>, fallback: bool) -> Result<BTreeMap<String, StoredTensor>> {
     let fmt = |m: String| Error::format(path, m);
     if !bytes.starts_with(b"PK\x03\x04") {
         return Err(fmt(if bytes.first() == Some(&0x80) {
@@ -53,7 +69,7 @@ pub fn load_checkpoint_bytes(path: &Path, bytes: &[u8], key: Option<&str>) -> Re
     }
     let pkl = read_entry(&mut zip, &pkl_name, crate::io::pickle::MAX_PICKLE_BYTES as u64).map_err(fmt)?;
     let u = unpickle(path, &pkl)?;
-    let entries = select_state_dict(&u, key).map_err(fmt)?;
+    let entries = select_state_dict(&u, key, fallback).map_err(fmt)?;
 
     let mut storages: HashMap<String, Rc<Vec<u8>>> = HashMap::new();
     let mut storage_bytes = 0usize;
@@ -83,8 +99,10 @@ pub fn load_checkpoint_bytes(path: &Path, bytes: &[u8], key: Option<&str>) -> Re
 }
 
 /// Picks the `(name, tensor index)` pairs of the requested state_dict.
-fn select_state_dict(u: &Unpickled, key: Option<&str>) -> std::result::Result<Vec<(String, usize)>, String> {
+fn select_state_dict(u: &Unpickled, key: Option<&str>, fallback: bool) -> std::result::Result<Vec<(String, usize)>, String> {
     let root = u.dict(&u.root).ok_or_else(|| format!("checkpoint root is {}, not a dict", describe(&u.root)))?;
+    let has = |k: &str| root.iter().any(|(kk, _)| matches!(kk, Value::Str(s) if &**s == k));
+    let key = key.filter(|k| !fallback || has(k));
     let keys = || root.iter().map(|(k, _)| key_name(k)).collect::<Vec<_>>().join(", ");
     let value = match key {
         Some(k) => {

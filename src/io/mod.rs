@@ -27,3 +27,4 @@ pub mod checkpoint;
 pub mod schema;
 pub mod bundle;
 pub mod synth;
+pub mod convert;

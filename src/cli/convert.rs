@@ -1,0 +1,60 @@
+//! `attt2m convert`: official checkpoints to one validated safetensors file.
+
+use crate::io::bundle::Dataset;
+use crate::io::convert::{convert, ConvertOptions, FloatDType};
+use std::path::PathBuf;
+
+/// Convert official weights (`.pth` or safetensors) into one safetensors file: one component
+/// under its official names, or a bundle when several inputs (or --mean/--std) are given.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ConvertArgs {
+    /// VQ-VAE checkpoint (`net_last.pth`, dict key `net`) or safetensors.
+    #[arg(long)]
+    pub vqvae: Option<PathBuf>,
+    /// Transformer checkpoint (`net_best_fid.pth`, dict key `trans`) or safetensors.
+    #[arg(long)]
+    pub transformer: Option<PathBuf>,
+    /// CLIP text tower: safetensors (OpenAI or HuggingFace names) or a state_dict `.pth`/`.bin`.
+    #[arg(long)]
+    pub clip: Option<PathBuf>,
+    /// Feature mean (`Mean.npy`); needs --std.
+    #[arg(long)]
+    pub mean: Option<PathBuf>,
+    /// Feature std (`Std.npy`); needs --mean.
+    #[arg(long)]
+    pub std: Option<PathBuf>,
+    /// Dataset (t2m or kit); must agree with the VQ-VAE and the statistics when given.
+    #[arg(long)]
+    pub dataset: Option<Dataset>,
+    /// Float storage: f32, or f16 (codebook and mean/std stay f32).
+    #[arg(long, default_value = "f32")]
+    pub dtype: FloatDType,
+    /// Output safetensors file (written atomically, only after validation).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs `convert` and prints a summary.
+pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
+    let opts = ConvertOptions {
+        vqvae: args.vqvae.clone(),
+        transformer: args.transformer.clone(),
+        clip: args.clip.clone(),
+        mean: args.mean.clone(),
+        std: args.std.clone(),
+        dataset: args.dataset,
+        dtype: args.dtype,
+        out: args.out.clone(),
+    };
+    let r = convert(&opts)?;
+    let comps: Vec<_> = r.configs.keys().map(|c| c.name()).collect();
+    println!(
+        "wrote {} ({}: {}), {} tensors, {:.1} MB",
+        r.out.display(),
+        if r.bundle { "bundle" } else { "single component" },
+        comps.join(", "),
+        r.tensors,
+        r.bytes as f64 / 1e6
+    );
+    Ok(())
+}
