@@ -199,3 +199,231 @@ fn synth_small_bundle_validates_and_is_seeded() {
     let bound = 1.0 / 64f32.sqrt();
     assert!(w.data.iter().all(|v| v.abs() <= bound) && w.data.iter().any(|v| v.abs() > bound * 0.9));
 }
+
+// ---------------------------------------------------------------- hostile input
+
+use attt2m::io::checkpoint::load_checkpoint_bytes;
+use attt2m::io::convert::{convert, ConvertOptions};
+use std::io::{Read as _, Write as _};
+
+/// A fresh temporary directory for one test.
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("attt2m-weights-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A torch-style zip: `archive/<name>` entries, stored uncompressed.
+fn torch_zip(entries: &[(&str, &[u8])]) -> Vec<u8> {
+    let mut w = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let opt = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for (name, data) in entries {
+        w.start_file(format!("archive/{name}"), opt).unwrap();
+        w.write_all(data).unwrap();
+    }
+    w.finish().unwrap().into_inner()
+}
+
+/// All entries of a zip, in order.
+fn unzip(bytes: &[u8]) -> Vec<(String, Vec<u8>)> {
+    let mut z = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+    (0..z.len())
+        .map(|i| {
+            let mut f = z.by_index(i).unwrap();
+            let mut v = Vec::new();
+            f.read_to_end(&mut v).unwrap();
+            (f.name().split_once('/').unwrap().1.to_string(), v)
+        })
+        .collect()
+}
+
+/// The official pth with its data.pkl passed through `edit`.
+fn edited_pth(file: &str, edit: impl Fn(&[u8]) -> Vec<u8>) -> Vec<u8> {
+    let entries = unzip(&std::fs::read(fixture(file)).unwrap());
+    let edited: Vec<(String, Vec<u8>)> = entries.into_iter().map(|(n, d)| if n == "data.pkl" { let e = edit(&d); (n, e) } else { (n, d) }).collect();
+    torch_zip(&edited.iter().map(|(n, d)| (n.as_str(), d.as_slice())).collect::<Vec<_>>())
+}
+
+fn replace(hay: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < hay.len() {
+        if hay[i..].starts_with(from) {
+            out.extend_from_slice(to);
+            i += from.len();
+        } else {
+            out.push(hay[i]);
+            i += 1;
+        }
+    }
+    out
+}
+
+#[test]
+fn malicious_pickle_is_refused_and_nothing_is_written() {
+    // GLOBAL posix.system + REDUCE: what `pickle.loads` would execute.
+    let evil = torch_zip(&[("data.pkl", b"\x80\x02cposix\nsystem\nX\x0e\x00\x00\x00touch /tmp/pwn\x85R."), ("version", b"3\n")]);
+    let e = load_checkpoint_bytes(Path::new("evil.pth"), &evil, Some("net")).unwrap_err().to_string();
+    assert!(e.contains("refusing pickle global `posix.system`") && e.contains("evil.pth"), "{e}");
+    // Protocol 4 STACK_GLOBAL spelling of builtins.eval.
+    let evil4 = torch_zip(&[("data.pkl", b"\x80\x04\x8c\x08builtins\x8c\x04eval\x93\x8c\x011\x85R.")]);
+    let e = load_checkpoint_bytes(Path::new("e.pth"), &evil4, None).unwrap_err().to_string();
+    assert!(e.contains("`builtins.eval`"), "{e}");
+    // Through convert: refused, and no output (not even a temp file) is left behind.
+    let d = tmpdir("evil");
+    std::fs::write(d.join("evil.pth"), &evil).unwrap();
+    let out = d.join("out.safetensors");
+    let opts = ConvertOptions { vqvae: Some(d.join("evil.pth")), out: out.clone(), ..Default::default() };
+    let e = convert(&opts).unwrap_err().to_string();
+    assert!(e.contains("posix.system"), "{e}");
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1, "only the input remains");
+}
+
+#[test]
+fn broken_checkpoints_give_clear_errors() {
+    let pth = std::fs::read(fixture("vqvae_t2m.pth")).unwrap();
+    let p = Path::new("vqvae_t2m.pth");
+    // Truncated archive.
+    for cut in [10, pth.len() / 2, pth.len() - 30] {
+        let e = load_checkpoint_bytes(p, &pth[..cut], Some("net")).unwrap_err();
+        assert!(matches!(e, attt2m::Error::Format { .. }), "{e}");
+    }
+    // Truncated pickle inside a valid zip.
+    let z = edited_pth("vqvae_t2m.pth", |d| d[..d.len() / 3].to_vec());
+    let e = load_checkpoint_bytes(p, &z, Some("net")).unwrap_err().to_string();
+    assert!(e.contains("truncated"), "{e}");
+    // Missing key: the error lists what is there.
+    let e = load_checkpoint(&fixture("trans.pth"), Some("net")).unwrap_err().to_string();
+    assert!(e.contains("no key `net`") && e.contains("`trans`"), "{e}");
+    // Unsupported dtype.
+    let z = edited_pth("vqvae_t2m.pth", |d| replace(d, b"torch\nFloatStorage\n", b"torch\nComplexFloatStorage\n"));
+    let e = load_checkpoint_bytes(p, &z, Some("net")).unwrap_err().to_string();
+    assert!(e.contains("unsupported tensor dtype") && e.contains("ComplexFloatStorage"), "{e}");
+    // Storage sizes that disagree with the pickle.
+    let mut entries = unzip(&pth);
+    for (n, d) in entries.iter_mut() {
+        if n == "data/0" {
+            d.truncate(d.len() - 4);
+        }
+    }
+    let z = torch_zip(&entries.iter().map(|(n, d)| (n.as_str(), d.as_slice())).collect::<Vec<_>>());
+    let e = load_checkpoint_bytes(p, &z, Some("net")).unwrap_err().to_string();
+    assert!(e.contains("storage `0`"), "{e}");
+    // Not a zip at all / legacy format.
+    assert!(load_checkpoint_bytes(p, b"\x80\x02}q\x00.", None).unwrap_err().to_string().contains("legacy"));
+}
+
+#[test]
+fn strided_views_in_a_pickle_are_made_contiguous() {
+    // {'w': tensor of size (3,2) stride (1,3) over a 6-element float storage} = transpose.
+    let pkl = b"\x80\x02}X\x01\x00\x00\x00wctorch._utils\n_rebuild_tensor_v2\n((X\x07\x00\x00\x00storagectorch\nFloatStorage\nX\x01\x00\x00\x000X\x03\x00\x00\x00cpuK\x06tQK\x00K\x03K\x02\x86K\x01K\x03\x86\x89ccollections\nOrderedDict\n)RtRs.";
+    let data: Vec<u8> = (0..6).flat_map(|i| (i as f32).to_le_bytes()).collect();
+    let z = torch_zip(&[("data.pkl", pkl), ("data/0", &data)]);
+    let t = load_checkpoint_bytes(Path::new("t.pth"), &z, None).unwrap();
+    assert_eq!(t["w"].shape, vec![3, 2]);
+    assert_eq!(t["w"].to_f32(), vec![0.0, 3.0, 1.0, 4.0, 2.0, 5.0]);
+}
+
+/// A safetensors file with a hand-written header.
+fn raw_safetensors(header: &str, data_len: usize) -> Vec<u8> {
+    let mut b = (header.len() as u64).to_le_bytes().to_vec();
+    b.extend_from_slice(header.as_bytes());
+    b.extend(std::iter::repeat_n(0u8, data_len));
+    b
+}
+
+#[test]
+fn lying_safetensors_headers_are_refused() {
+    let p = Path::new("liar.safetensors");
+    let cases = [
+        (r#"{"a":{"dtype":"F32","shape":[2],"data_offsets":[0,16]}}"#, 8),
+        (r#"{"a":{"dtype":"F32","shape":[4],"data_offsets":[0,16]}}"#, 8),
+        (r#"{"a":{"dtype":"F32","shape":[2],"data_offsets":[8,16]}}"#, 16),
+        (r#"{"a":{"dtype":"F32","shape":[4611686018427387904,8],"data_offsets":[0,16]}}"#, 16),
+        (r#"{"a":{"dtype":"F32","shape":[2],"data_offsets":[0,8]}"#, 8),
+        (r#"{"a":{"dtype":"F8_E4M3","shape":[8],"data_offsets":[0,8]}}"#, 8),
+    ];
+    for (h, n) in cases {
+        let e = WeightStore::from_bytes(p, &raw_safetensors(h, n)).unwrap_err();
+        assert!(matches!(e, attt2m::Error::Format { .. }) && e.to_string().contains("liar.safetensors"), "{h}: {e}");
+    }
+    assert!(WeightStore::from_bytes(p, &raw_safetensors(r#"{"a":{"dtype":"F8_E4M3","shape":[8],"data_offsets":[0,8]}}"#, 8)).unwrap_err().to_string().contains("unsupported dtype"));
+    let mut huge = u64::MAX.to_le_bytes().to_vec();
+    huge.extend_from_slice(b"{}");
+    assert!(WeightStore::from_bytes(p, &huge).is_err());
+}
+
+#[test]
+fn fuzz_readers_never_panic_or_hang() {
+    let pkl = unzip(&std::fs::read(fixture("trans.pth")).unwrap()).into_iter().find(|(n, _)| n == "data.pkl").unwrap().1;
+    let small_zip = {
+        let data: Vec<u8> = (0..6).flat_map(|i| (i as f32).to_le_bytes()).collect();
+        let pkl = b"\x80\x02}X\x01\x00\x00\x00wctorch._utils\n_rebuild_tensor_v2\n((X\x07\x00\x00\x00storagectorch\nFloatStorage\nX\x01\x00\x00\x000X\x03\x00\x00\x00cpuK\x06tQK\x00K\x03K\x02\x86K\x01K\x03\x86\x89ccollections\nOrderedDict\n)RtRs.";
+        torch_zip(&[("data.pkl", pkl), ("data/0", &data)])
+    };
+    let st = {
+        let mut t = BTreeMap::new();
+        t.insert("a".to_string(), attt2m::io::weights::StoredTensor::from_f32(&[2, 2], &[1.0, 2.0, 3.0, 4.0]));
+        t.insert("b".to_string(), attt2m::io::weights::StoredTensor::from_f16(&[3], &[1.0, 2.0, 3.0]));
+        attt2m::io::weights::safetensors_bytes(Path::new("m"), &t, &BTreeMap::new()).unwrap()
+    };
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut rng = attt2m::Rng::new(0xF022);
+        let start = std::time::Instant::now();
+        let mut cases = 0usize;
+        let seeds: [&[u8]; 3] = [&pkl, &small_zip, &st];
+        while cases < 6000 && start.elapsed() < std::time::Duration::from_secs(8) {
+            let which = cases % 3;
+            let input = mutate(&mut rng, seeds[which]);
+            let r = std::panic::catch_unwind(|| match which {
+                0 => {
+                    let _ = attt2m::io::pickle::unpickle(Path::new("f.pkl"), &input);
+                }
+                1 => {
+                    let _ = load_checkpoint_bytes(Path::new("f.pth"), &input, None);
+                }
+                _ => {
+                    let _ = WeightStore::from_bytes(Path::new("f.safetensors"), &input);
+                }
+            });
+            if r.is_err() {
+                tx.send(Err(format!("panic on case {cases} (reader {which}): {:?}", &input[..input.len().min(64)]))).unwrap();
+                return;
+            }
+            cases += 1;
+        }
+        tx.send(Ok(cases)).unwrap();
+    });
+    match rx.recv_timeout(std::time::Duration::from_secs(60)) {
+        Ok(Ok(n)) => assert!(n >= 500, "only {n} cases ran"),
+        Ok(Err(m)) => panic!("{m}"),
+        Err(_) => panic!("a reader hung"),
+    }
+}
+
+/// Random bytes, or `seed` with flipped bytes, insertions, deletions or truncation.
+fn mutate(rng: &mut attt2m::Rng, seed: &[u8]) -> Vec<u8> {
+    if rng.below(8) == 0 {
+        let n = rng.below(256);
+        return (0..n).map(|_| rng.below(256) as u8).collect();
+    }
+    let mut v = seed.to_vec();
+    for _ in 0..1 + rng.below(4) {
+        if v.is_empty() {
+            break;
+        }
+        let i = rng.below(v.len());
+        match rng.below(5) {
+            0 => v[i] = rng.below(256) as u8,
+            1 => v[i] ^= 1 << rng.below(8),
+            2 => v.insert(i, rng.below(256) as u8),
+            3 => {
+                v.remove(i);
+            }
+            _ => v.truncate(i),
+        }
+    }
+    v
+}

@@ -100,10 +100,30 @@ pub fn validate_all(store: &WeightStore) -> Result<BTreeMap<Component, Config>> 
         problems.push(format!("unexpected tensor `{k}` (belongs to no component)"));
     }
     check_stats(store, configs.get(&Component::Vqvae), &mut problems);
+    check_consistency(&configs, &mut problems);
     if problems.is_empty() {
         Ok(configs)
     } else {
         Err(Error::Schema { path: store.path.clone(), problems })
+    }
+}
+
+/// Components of one bundle must fit together: the transformer predicts the VQ-VAE's codes and
+/// reads CLIP's word (width) and sentence (embed_dim) features.
+fn check_consistency(configs: &BTreeMap<Component, Config>, problems: &mut Vec<String>) {
+    let get = |c: Component, s: &str| configs.get(&c).and_then(|cfg| cfg.get(s));
+    let pairs = [
+        ((Component::Transformer, "num_vq"), (Component::Vqvae, "nb_code")),
+        ((Component::Transformer, "clip_dim"), (Component::ClipText, "width")),
+        ((Component::Transformer, "clip_dim"), (Component::ClipText, "embed_dim")),
+        ((Component::Transformer, "word_len"), (Component::ClipText, "context")),
+    ];
+    for ((ca, a), (cb, b)) in pairs {
+        if let (Some(x), Some(y)) = (get(ca, a), get(cb, b)) {
+            if x != y {
+                problems.push(format!("bundle: {ca} {a} = {x} but {cb} {b} = {y}"));
+            }
+        }
     }
 }
 
