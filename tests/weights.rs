@@ -427,3 +427,106 @@ fn mutate(rng: &mut attt2m::Rng, seed: &[u8]) -> Vec<u8> {
     }
     v
 }
+
+// ---------------------------------------------------------------- convert + inspect
+
+use attt2m::cli::inspect;
+use attt2m::io::convert::FloatDType;
+
+#[test]
+fn convert_single_components_keep_official_names() {
+    let d = tmpdir("single");
+    // VQ-VAE from the .pth: bit-identical to the official safetensors, official names.
+    let out = d.join("vq.safetensors");
+    convert(&ConvertOptions { vqvae: Some(fixture("vqvae_t2m.pth")), out: out.clone(), ..Default::default() }).unwrap();
+    let got = WeightStore::open(&out).unwrap();
+    assert_eq!(got.tensors, WeightStore::open(&fixture("vqvae_t2m.weights.safetensors")).unwrap().tensors);
+    assert_eq!(got.metadata["dilation_growth_rate"], "3");
+    assert_eq!(got.metadata["dataset"], "t2m");
+    assert_eq!(got.metadata["source.vqvae"], "vqvae_t2m.pth");
+    assert_eq!(got.metadata["sha256.vqvae"].len(), 64);
+    // HuggingFace CLIP names become OpenAI names, exactly equal to the OpenAI fixture.
+    let out = d.join("clip.safetensors");
+    convert(&ConvertOptions { clip: Some(fixture("clip_text_hf.weights.safetensors")), out: out.clone(), ..Default::default() }).unwrap();
+    let got = WeightStore::open(&out).unwrap();
+    assert_eq!(got.tensors, WeightStore::open(&fixture("clip_text.weights.safetensors")).unwrap().tensors);
+    assert_eq!(got.metadata["transformer_heads"], "2");
+    // --dataset contradicting the VQ-VAE is refused.
+    let e = convert(&ConvertOptions { vqvae: Some(fixture("vqvae_kit.weights.safetensors")), dataset: Some(Dataset::T2m), out: d.join("x.safetensors"), ..Default::default() });
+    assert!(e.unwrap_err().to_string().contains("dataset conflict"));
+}
+
+#[test]
+fn convert_bundle_inspect_and_f16() {
+    let d = tmpdir("bundle");
+    let hm = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/humanml3d");
+    let mut opts = ConvertOptions {
+        vqvae: Some(fixture("vqvae_t2m.pth")),
+        transformer: Some(fixture("trans.pth")),
+        mean: Some(hm.join("Mean.npy")),
+        std: Some(hm.join("Std.npy")),
+        out: d.join("bundle.safetensors"),
+        ..Default::default()
+    };
+    let r = convert(&opts).unwrap();
+    assert!(r.bundle);
+    let b = WeightStore::open(&opts.out).unwrap();
+    assert_eq!(schema::detect(&b), vec![Component::Vqvae, Component::Transformer]);
+    // A .pth has no metadata: the official default, unless overridden.
+    assert_eq!(b.metadata["n_head"], "16");
+    opts.n_head = Some(4);
+    convert(&opts).unwrap();
+    let b = WeightStore::open(&opts.out).unwrap();
+    assert_eq!(b.metadata["n_head"], "4");
+    assert_eq!(b.metadata["dataset"], "t2m");
+    assert_eq!(b.shape("mean"), Some(&[263][..]));
+    let fx = WeightStore::open(&fixture("trans.weights.safetensors")).unwrap();
+    assert_eq!(b.tensors["trans_head.head.weight"], fx.tensors["trans_head.head.weight"]);
+
+    let (text, verdict) = inspect::report(&opts.out).unwrap();
+    verdict.unwrap();
+    for needle in ["bundle", "component vqvae", "component transformer", "nb_code=64", "dataset=t2m", "schema: OK", "stats mean: [263] F32"] {
+        assert!(text.contains(needle), "{needle} not in\n{text}");
+    }
+
+    // f16 halves the file (codebook and stats stay f32).
+    let f32_len = std::fs::metadata(&opts.out).unwrap().len();
+    opts.dtype = FloatDType::F16;
+    opts.out = d.join("bundle16.safetensors");
+    convert(&opts).unwrap();
+    let f16_len = std::fs::metadata(&opts.out).unwrap().len();
+    assert!((f16_len as f64) < 0.52 * f32_len as f64, "{f16_len} vs {f32_len}");
+    let b16 = WeightStore::open(&opts.out).unwrap();
+    assert_eq!(b16.tensors["vqvae.quantizer.codebook"].dtype, DType::F32);
+    assert_eq!(b16.tensors["mean"].dtype, DType::F32);
+    assert_eq!(b16.tensors["trans_base.tok_emb.weight"].dtype, DType::F16);
+    inspect::report(&opts.out).unwrap().1.unwrap();
+
+    // A CLIP whose width does not match the transformer's clip_dim is refused, nothing written.
+    opts.clip = Some(fixture("clip_text.weights.safetensors"));
+    opts.out = d.join("bad.safetensors");
+    let e = convert(&opts).unwrap_err().to_string();
+    assert!(e.contains("clip_dim = 512 but clip_text width = 64"), "{e}");
+    assert!(!opts.out.exists());
+
+    // inspect fails on an invalid file.
+    let mut broken = WeightStore::open(&fixture("vqvae_t2m.weights.safetensors")).unwrap();
+    broken.tensors.remove("vqvae.quantizer.codebook");
+    let p = d.join("broken.safetensors");
+    attt2m::io::weights::write_safetensors(&p, &broken.tensors, &broken.metadata).unwrap();
+    let (text, verdict) = inspect::report(&p).unwrap();
+    assert!(verdict.is_err() && text.contains("INVALID"), "{text}");
+}
+
+#[test]
+fn synth_small_file_round_trips() {
+    let d = tmpdir("synth");
+    let out = d.join("s.safetensors");
+    attt2m::cli::synth::run(&attt2m::cli::synth::SynthArgs { dataset: Dataset::T2m, seed: 3, small: true, dtype: FloatDType::F16, out: out.clone() }).unwrap();
+    let s = WeightStore::open(&out).unwrap();
+    assert_eq!(s.metadata["synthetic"], "true");
+    assert_eq!(schema::validate_all(&s).unwrap().len(), 3);
+    let (text, v) = inspect::report(&out).unwrap();
+    v.unwrap();
+    assert!(text.contains("component clip_text") && text.contains("F16"), "{text}");
+}

@@ -29,6 +29,15 @@ pub struct ConvertArgs {
     /// Float storage: f32, or f16 (codebook and mean/std stay f32).
     #[arg(long, default_value = "f32")]
     pub dtype: FloatDType,
+    /// Transformer attention heads (not visible in shapes; default: input metadata, else 16).
+    #[arg(long)]
+    pub n_head: Option<usize>,
+    /// CLIP text-tower heads (default: input metadata, else 8).
+    #[arg(long)]
+    pub transformer_heads: Option<usize>,
+    /// VQ-VAE dilation growth rate (default: input metadata, else 3).
+    #[arg(long)]
+    pub dilation_growth_rate: Option<usize>,
     /// Output safetensors file (written atomically, only after validation).
     #[arg(long)]
     pub out: PathBuf,
@@ -44,6 +53,9 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
         std: args.std.clone(),
         dataset: args.dataset,
         dtype: args.dtype,
+        n_head: args.n_head,
+        transformer_heads: args.transformer_heads,
+        dilation_growth_rate: args.dilation_growth_rate,
         out: args.out.clone(),
     };
     let r = convert(&opts)?;

@@ -51,6 +51,12 @@ pub struct ConvertOptions {
     pub std: Option<PathBuf>,
     pub dataset: Option<Dataset>,
     pub dtype: FloatDType,
+    /// Overrides of the shape-invisible hyper-parameters (else input metadata, else the
+    /// official defaults 16 / 8 / 3). A `.pth` carries no metadata, so e.g. a 4-head
+    /// transformer checkpoint needs `n_head: Some(4)`.
+    pub n_head: Option<usize>,
+    pub transformer_heads: Option<usize>,
+    pub dilation_growth_rate: Option<usize>,
     pub out: PathBuf,
 }
 
@@ -90,7 +96,17 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
     let mut meta = BTreeMap::new();
     let mut configs = BTreeMap::new();
     for (c, path) in &inputs {
-        let (store, sha) = load_component(path, *c)?;
+        let (mut store, sha) = load_component(path, *c)?;
+        let overrides = [
+            (Component::Transformer, "n_head", opts.n_head),
+            (Component::ClipText, "transformer_heads", opts.transformer_heads),
+            (Component::Vqvae, "dilation_growth_rate", opts.dilation_growth_rate),
+        ];
+        for (oc, key, v) in overrides {
+            if let (true, Some(v)) = (oc == *c, v) {
+                store.metadata.insert(key.into(), v.to_string());
+            }
+        }
         let cfg = schema::validate(*c, &store)?;
         let mut part = keep_expected(&store, &cfg)?;
         if *c == Component::ClipText && cfg.variant == "huggingface" {
