@@ -13,6 +13,7 @@ pub mod io;
 pub mod ops;
 pub mod reference;
 pub mod tensor;
+pub mod cli;
 
 pub use error::{Error, Result};
 pub use tensor::{Rng, Tensor};

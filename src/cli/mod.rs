@@ -1,7 +1,10 @@
 //! The command line: one small module per command; `main.rs` only parses and dispatches.
 
+pub mod convert;
+pub mod inspect;
 pub mod joints;
 pub mod selftest;
+pub mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -21,6 +24,12 @@ pub enum Command {
     Selftest(selftest::SelftestArgs),
     /// Kernel throughput (and, with weights, end-to-end phases) on this adapter.
     Bench(selftest::BenchArgs),
+    /// Convert official checkpoints (.pth) and CLIP weights into engine safetensors (or a bundle).
+    Convert(convert::ConvertArgs),
+    /// Describe a weights file: components, configuration, sizes, schema verdict.
+    Inspect(inspect::InspectArgs),
+    /// Write seeded synthetic weights of the released (or small) shapes. The motion they give is noise.
+    Synth(synth::SynthArgs),
     /// Joint positions (and BVH / JSON / GIF / npy exports) from 263/251-d features.
     Joints(joints::JointsArgs),
     /// List the adapters wgpu can see.
@@ -32,6 +41,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Selftest(a) => selftest::run_selftest(&a),
         Command::Bench(a) => selftest::run_bench(&a),
+        Command::Convert(a) => convert::run(&a),
+        Command::Inspect(a) => inspect::run(&a),
+        Command::Synth(a) => synth::run(&a),
         Command::Joints(a) => joints::run(&a),
         Command::Adapters => {
             let list = crate::gpu::context::list_adapters();
