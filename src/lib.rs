@@ -13,7 +13,6 @@ pub mod io;
 pub mod ops;
 pub mod reference;
 pub mod tensor;
-pub mod cli;
 
 pub use error::{Error, Result};
 pub use tensor::{Rng, Tensor};
