@@ -27,3 +27,4 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 pub mod weights;
 pub mod pickle;
 pub mod checkpoint;
+pub mod tokenizer;

@@ -1,0 +1,3 @@
+//! Command-line subcommands; `src/main.rs` wires them into clap.
+
+pub mod clip;

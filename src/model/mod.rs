@@ -1,0 +1,3 @@
+//! The paper's stages, each generic over [`crate::backend::Backend`].
+
+pub mod clip;
