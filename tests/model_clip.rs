@@ -237,6 +237,22 @@ fn bad_token_rows_are_errors() {
 }
 
 #[test]
+fn f16_storage_of_f32_weights_stays_close() {
+    let _g = lock();
+    let c = ClipTextConfig { vocab: 1000, context: 77, width: 128, layers: 2, heads: 2, mlp_width: 512, embed_dim: 96 };
+    let store = synthetic_weights(&c, 3, false);
+    let tokens = [tokenizer().encode("jump").unwrap().0.iter().map(|&i| i.min(999)).collect::<Vec<u32>>()];
+    let mut cb = cpu();
+    let (word, sentence) = ClipText::load(&mut cb, &store).unwrap().embed(&mut cb, &tokens).unwrap();
+    let mut gb = gpu_backend(WeightDType::F16);
+    let (gw, gs) = ClipText::load(&mut gb, &store).unwrap().embed(&mut gb, &tokens).unwrap();
+    eprintln!("f16 storage: max |err| word {:.2e} sentence {:.2e}", max_abs(&gw, &word), max_abs(&gs, &sentence));
+    // f16 rounds each weight by up to 2^-11 relative; features are O(1).
+    assert_close("f16 word_features", &gw, &word, 1e-2, 1e-2);
+    assert_close("f16 sentence_features", &gs, &sentence, 1e-2, 1e-2);
+}
+
+#[test]
 fn full_size_vit_b32_gpu_matches_cpu_reference() {
     let _g = lock();
     let c = ClipTextConfig::VIT_B_32;

@@ -135,7 +135,7 @@ fn heads_for(store: &WeightStore, width: usize) -> Result<usize> {
     let heads = match meta {
         Some(h) => h,
         // OpenAI's build_model: heads = width // 64 (8 for ViT-B/32).
-        None if width % 64 == 0 => width / 64,
+        None if width.is_multiple_of(64) => width / 64,
         None => {
             return Err(Error::invalid(format!(
                 "{}: width {width} is not a multiple of 64; set metadata `transformer_heads`",
@@ -143,7 +143,7 @@ fn heads_for(store: &WeightStore, width: usize) -> Result<usize> {
             )))
         }
     };
-    if heads == 0 || width % heads != 0 || (width / heads) % 4 != 0 || width / heads > 128 {
+    if heads == 0 || !width.is_multiple_of(heads) || !(width / heads).is_multiple_of(4) || width / heads > 128 {
         return Err(Error::invalid(format!(
             "{}: {heads} heads do not split width {width} into heads of a multiple of 4 up to 128",
             store.path.display()
