@@ -10,6 +10,7 @@ pub mod diag;
 pub mod error;
 pub mod gpu;
 pub mod io;
+pub mod model;
 pub mod ops;
 pub mod reference;
 pub mod tensor;

@@ -1,5 +1,6 @@
 //! The command line: one small module per command; `main.rs` only parses and dispatches.
 
+pub mod clip;
 pub mod convert;
 pub mod inspect;
 pub mod joints;
@@ -24,6 +25,10 @@ pub enum Command {
     Selftest(selftest::SelftestArgs),
     /// Kernel throughput (and, with weights, end-to-end phases) on this adapter.
     Bench(selftest::BenchArgs),
+    /// CLIP token ids of texts (77 per text, as clip.tokenize(truncate=True)).
+    Tokenize(clip::TokenizeArgs),
+    /// CLIP word and sentence features of texts, to a safetensors file.
+    EmbedText(clip::EmbedTextArgs),
     /// Convert official checkpoints (.pth) and CLIP weights into engine safetensors (or a bundle).
     Convert(convert::ConvertArgs),
     /// Describe a weights file: components, configuration, sizes, schema verdict.
@@ -41,6 +46,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Selftest(a) => selftest::run_selftest(&a),
         Command::Bench(a) => selftest::run_bench(&a),
+        Command::Tokenize(a) => clip::run_tokenize(&a),
+        Command::EmbedText(a) => clip::run_embed_text(&a),
         Command::Convert(a) => convert::run(&a),
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a),

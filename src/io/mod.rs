@@ -31,3 +31,4 @@ pub mod schema;
 pub mod bundle;
 pub mod synth;
 pub mod convert;
+pub mod tokenizer;
