@@ -19,6 +19,9 @@ pub struct Gpu {
     pub limits: wgpu::Limits,
     /// Whether the device has `shader-f16` (f16 storage is also available without it, packed).
     pub has_f16: bool,
+    /// Whether wgpu injects bounds checks into the kernels (`ATTT2M_CHECKED=1`). Off by default:
+    /// every launcher checks shapes before recording, and the checks cost throughput on CPUs.
+    pub checked: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
 }
@@ -93,7 +96,8 @@ impl Gpu {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
-        Ok(Gpu { device, queue, info, limits, has_f16, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
+        let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
+        Ok(Gpu { device, queue, info, limits, has_f16, checked, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
     }
 
     /// One line naming the adapter, backend and driver.
@@ -111,10 +115,15 @@ impl Gpu {
         }
         let src = expand(kernel);
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(kernel.shader),
-            source: wgpu::ShaderSource::Wgsl(src.into()),
-        });
+        let desc = wgpu::ShaderModuleDescriptor { label: Some(kernel.shader), source: wgpu::ShaderSource::Wgsl(src.into()) };
+        let module = if self.checked {
+            self.device.create_shader_module(desc)
+        } else {
+            // SAFETY: every kernel guards its own indices against the sizes in its params, and
+            // every launcher asserts that the bound buffers hold those sizes (tests/ops checks
+            // each kernel against its reference at edge shapes).
+            unsafe { self.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked()) }
+        };
         let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(kernel.entry),
             layout: None,
