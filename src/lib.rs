@@ -4,10 +4,10 @@
 //! launchers (one per `shaders/*.wgsl`), [`reference`] the scalar CPU reference of every op,
 //! [`model`] the paper's stages, [`io`] files in and out.
 
+pub mod cli;
 pub mod error;
 pub mod io;
 pub mod tensor;
-pub mod cli;
 
 pub use error::{Error, Result};
 pub use tensor::{Rng, Tensor};

@@ -10,7 +10,10 @@ fn fixture(name: &str) -> PathBuf {
 
 #[test]
 fn pth_matches_safetensors_bit_for_bit() {
-    for (pth, key, st) in [("vqvae_t2m.pth", "net", "vqvae_t2m.weights.safetensors"), ("trans.pth", "trans", "trans.weights.safetensors")] {
+    for (pth, key, st) in [
+        ("vqvae_t2m.pth", "net", "vqvae_t2m.weights.safetensors"),
+        ("trans.pth", "trans", "trans.weights.safetensors"),
+    ] {
         let got = load_checkpoint(&fixture(pth), Some(key)).unwrap();
         let want = WeightStore::open(&fixture(st)).unwrap();
         assert_eq!(got.len(), want.tensors.len(), "{pth}");
@@ -62,15 +65,43 @@ fn schema_matches_released_key_listing() {
     let p = fixture("state_dict_keys.txt");
     let c = validate_table(Component::Vqvae, &p, &vq, &none).unwrap();
     let v = c.vqvae().unwrap();
-    assert_eq!((v.width, v.code_dim, v.nb_code, v.down_t, v.depth, v.stride_t, v.out_channels, v.dilation_growth_rate), (512, 512, 512, 2, 3, 2, 263, 3));
+    assert_eq!(
+        (
+            v.width,
+            v.code_dim,
+            v.nb_code,
+            v.down_t,
+            v.depth,
+            v.stride_t,
+            v.out_channels,
+            v.dilation_growth_rate
+        ),
+        (512, 512, 512, 2, 3, 2, 263, 3)
+    );
     assert_eq!(c.dataset(), Some("t2m"));
     let c2 = validate_table(Component::Transformer, &p, &tr, &none).unwrap();
     let t = c2.transformer().unwrap();
-    assert_eq!((t.embed_dim, t.clip_dim, t.num_vq, t.block_size, t.num_layers, t.num_layers_cross, t.fc_rate, t.n_head), (1024, 512, 512, 51, 9, 2, 4, 16));
+    assert_eq!(
+        (
+            t.embed_dim,
+            t.clip_dim,
+            t.num_vq,
+            t.block_size,
+            t.num_layers,
+            t.num_layers_cross,
+            t.fc_rate,
+            t.n_head
+        ),
+        (1024, 512, 512, 51, 9, 2, 4, 16)
+    );
     assert_eq!(t.num_vq + 1, 513);
     // The schema, expanded with the released config, gives exactly the listed keys and shapes.
     for (cfg, table) in [(&c, &vq), (&c2, &tr)] {
-        let exp: ShapeTable = expected_keys(cfg).unwrap().into_iter().map(|e| (e.name, (DType::F32, e.shape))).collect();
+        let exp: ShapeTable = expected_keys(cfg)
+            .unwrap()
+            .into_iter()
+            .map(|e| (e.name, (DType::F32, e.shape)))
+            .collect();
         assert_eq!(&exp, table);
     }
     // KIT differs only in the last decoder conv.
@@ -96,12 +127,12 @@ fn schema_accepts_every_fixture() {
         // Shape-inferred symbols agree with the metadata the fixtures were generated with.
         fn meta_name(comp: Component, sym: &str) -> &str {
             match (comp, sym) {
-            (Component::Vqvae, "dataset") => "dataname",
-            (Component::ClipText, "width") => "transformer_width",
-            (Component::ClipText, "layers") => "transformer_layers",
-            (Component::ClipText, "vocab") => "vocab_size",
-            (Component::ClipText, "context") => "context_length",
-            (_, s) => s,
+                (Component::Vqvae, "dataset") => "dataname",
+                (Component::ClipText, "width") => "transformer_width",
+                (Component::ClipText, "layers") => "transformer_layers",
+                (Component::ClipText, "vocab") => "vocab_size",
+                (Component::ClipText, "context") => "context_length",
+                (_, s) => s,
             }
         }
         for (sym, v) in &c.symbols {
@@ -114,7 +145,11 @@ fn schema_accepts_every_fixture() {
         }
         if comp == Component::ClipText {
             let k = c.clip().unwrap();
-            assert_eq!((k.width, k.layers, k.vocab, k.context, k.embed_dim, k.heads), (64, 2, 49408, 77, 32, 2), "{f}");
+            assert_eq!(
+                (k.width, k.layers, k.vocab, k.context, k.embed_dim, k.heads),
+                (64, 2, 49408, 77, 32, 2),
+                "{f}"
+            );
         }
     }
 }
@@ -126,7 +161,10 @@ fn schema_reports_all_problems_at_once() {
     s.tensors.remove("trans_base.blocks.0.attn.mask"); // optional: no problem
     let t = s.tensors["trans_base.word_emb.bias"].clone();
     s.tensors.insert("trans_base.extra".into(), t.clone());
-    s.tensors.insert("trans_base.cond_emb.bias".into(), attt2m::io::weights::StoredTensor::from_f32(&[3], &[0.0; 3]));
+    s.tensors.insert(
+        "trans_base.cond_emb.bias".into(),
+        attt2m::io::weights::StoredTensor::from_f32(&[3], &[0.0; 3]),
+    );
     let mut ids = t.clone();
     ids.dtype = DType::I32;
     s.tensors.insert("trans_head.ln_f.bias".into(), ids);
@@ -136,7 +174,12 @@ fn schema_reports_all_problems_at_once() {
         attt2m::Error::Schema { problems, .. } => assert_eq!(problems.len(), 4, "{msg}"),
         other => panic!("{other}"),
     }
-    for needle in ["missing tensor `trans_head.blocks.1.attn.key.weight`", "unexpected tensor `trans_base.extra`", "`trans_base.cond_emb.bias`: expected shape [128], got [3]", "`trans_head.ln_f.bias`: dtype I32"] {
+    for needle in [
+        "missing tensor `trans_head.blocks.1.attn.key.weight`",
+        "unexpected tensor `trans_base.extra`",
+        "`trans_base.cond_emb.bias`: expected shape [128], got [3]",
+        "`trans_head.ln_f.bias`: dtype I32",
+    ] {
         assert!(msg.contains(needle), "{needle} not in {msg}");
     }
     // Vision-tower keys next to a CLIP text tower are ignored, not unexpected.
@@ -166,11 +209,24 @@ fn synth_full_size_layout_validates() {
         }
         // Validate each part via a data-less store view.
         let none = BTreeMap::new();
-        let clip: ShapeTable = table.iter().filter_map(|(k, v)| k.strip_prefix("clip.").map(|s| (s.to_string(), v.clone()))).collect();
-        let c = validate_table(Component::ClipText, Path::new("synth"), &clip, &none).unwrap().clip().unwrap();
+        let clip: ShapeTable = table
+            .iter()
+            .filter_map(|(k, v)| k.strip_prefix("clip.").map(|s| (s.to_string(), v.clone())))
+            .collect();
+        let c = validate_table(Component::ClipText, Path::new("synth"), &clip, &none)
+            .unwrap()
+            .clip()
+            .unwrap();
         assert_eq!((c.width, c.layers, c.vocab, c.context, c.embed_dim), (512, 12, 49408, 77, 512));
-        let vqt: ShapeTable = table.iter().filter(|(k, _)| k.starts_with("vqvae.")).map(|(k, v)| (k.clone(), v.clone())).collect();
-        assert_eq!(validate_table(Component::Vqvae, Path::new("synth"), &vqt, &none).unwrap().dataset(), Some(ds.name()));
+        let vqt: ShapeTable = table
+            .iter()
+            .filter(|(k, _)| k.starts_with("vqvae."))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        assert_eq!(
+            validate_table(Component::Vqvae, Path::new("synth"), &vqt, &none).unwrap().dataset(),
+            Some(ds.name())
+        );
     }
 }
 
@@ -188,16 +244,27 @@ fn synth_small_bundle_validates_and_is_seeded() {
     assert_ne!(t["vqvae.quantizer.codebook"], t3["vqvae.quantizer.codebook"]);
     // Buffers are computed, not random: they equal the official fixture's.
     let fx = WeightStore::open(&fixture("trans.weights.safetensors")).unwrap();
-    assert_eq!(store.f32("trans_base.blocks.0.attn.mask").unwrap(), fx.f32("trans_base.blocks.0.attn.mask").unwrap());
-    assert_eq!(store.f32("trans_base.cross_att.1.attn.mask").unwrap(), fx.f32("trans_base.cross_att.1.attn.mask").unwrap());
+    assert_eq!(
+        store.f32("trans_base.blocks.0.attn.mask").unwrap(),
+        fx.f32("trans_base.blocks.0.attn.mask").unwrap()
+    );
+    assert_eq!(
+        store.f32("trans_base.cross_att.1.attn.mask").unwrap(),
+        fx.f32("trans_base.cross_att.1.attn.mask").unwrap()
+    );
     let pe = store.f32("vqvae.encoder.spatial_transformer.joint_pos_encoder.pe").unwrap();
-    let fpe = WeightStore::open(&fixture("vqvae_t2m.weights.safetensors")).unwrap().f32("vqvae.encoder.spatial_transformer.joint_pos_encoder.pe").unwrap();
+    let fpe = WeightStore::open(&fixture("vqvae_t2m.weights.safetensors"))
+        .unwrap()
+        .f32("vqvae.encoder.spatial_transformer.joint_pos_encoder.pe")
+        .unwrap();
     let err = pe.data.iter().zip(&fpe.data).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
     assert!(err < 1e-5, "pe differs by {err}");
     assert_eq!(store.f32("clip.ln_final.weight").unwrap().data, vec![1.0; 64]);
     let w = store.f32("trans_base.blocks.0.mlp.0.weight").unwrap();
     let bound = 1.0 / 64f32.sqrt();
-    assert!(w.data.iter().all(|v| v.abs() <= bound) && w.data.iter().any(|v| v.abs() > bound * 0.9));
+    assert!(
+        w.data.iter().all(|v| v.abs() <= bound) && w.data.iter().any(|v| v.abs() > bound * 0.9)
+    );
 }
 
 // ---------------------------------------------------------------- hostile input
@@ -217,7 +284,8 @@ fn tmpdir(name: &str) -> PathBuf {
 /// A torch-style zip: `archive/<name>` entries, stored uncompressed.
 fn torch_zip(entries: &[(&str, &[u8])]) -> Vec<u8> {
     let mut w = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    let opt = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    let opt =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
     for (name, data) in entries {
         w.start_file(format!("archive/{name}"), opt).unwrap();
         w.write_all(data).unwrap();
@@ -241,7 +309,17 @@ fn unzip(bytes: &[u8]) -> Vec<(String, Vec<u8>)> {
 /// The official pth with its data.pkl passed through `edit`.
 fn edited_pth(file: &str, edit: impl Fn(&[u8]) -> Vec<u8>) -> Vec<u8> {
     let entries = unzip(&std::fs::read(fixture(file)).unwrap());
-    let edited: Vec<(String, Vec<u8>)> = entries.into_iter().map(|(n, d)| if n == "data.pkl" { let e = edit(&d); (n, e) } else { (n, d) }).collect();
+    let edited: Vec<(String, Vec<u8>)> = entries
+        .into_iter()
+        .map(|(n, d)| {
+            if n == "data.pkl" {
+                let e = edit(&d);
+                (n, e)
+            } else {
+                (n, d)
+            }
+        })
+        .collect();
     torch_zip(&edited.iter().map(|(n, d)| (n.as_str(), d.as_slice())).collect::<Vec<_>>())
 }
 
@@ -263,18 +341,24 @@ fn replace(hay: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
 #[test]
 fn malicious_pickle_is_refused_and_nothing_is_written() {
     // GLOBAL posix.system + REDUCE: what `pickle.loads` would execute.
-    let evil = torch_zip(&[("data.pkl", b"\x80\x02cposix\nsystem\nX\x0e\x00\x00\x00touch /tmp/pwn\x85R."), ("version", b"3\n")]);
-    let e = load_checkpoint_bytes(Path::new("evil.pth"), &evil, Some("net")).unwrap_err().to_string();
+    let evil = torch_zip(&[
+        ("data.pkl", b"\x80\x02cposix\nsystem\nX\x0e\x00\x00\x00touch /tmp/pwn\x85R."),
+        ("version", b"3\n"),
+    ]);
+    let e =
+        load_checkpoint_bytes(Path::new("evil.pth"), &evil, Some("net")).unwrap_err().to_string();
     assert!(e.contains("refusing pickle global `posix.system`") && e.contains("evil.pth"), "{e}");
     // Protocol 4 STACK_GLOBAL spelling of builtins.eval.
-    let evil4 = torch_zip(&[("data.pkl", b"\x80\x04\x8c\x08builtins\x8c\x04eval\x93\x8c\x011\x85R.")]);
+    let evil4 =
+        torch_zip(&[("data.pkl", b"\x80\x04\x8c\x08builtins\x8c\x04eval\x93\x8c\x011\x85R.")]);
     let e = load_checkpoint_bytes(Path::new("e.pth"), &evil4, None).unwrap_err().to_string();
     assert!(e.contains("`builtins.eval`"), "{e}");
     // Through convert: refused, and no output (not even a temp file) is left behind.
     let d = tmpdir("evil");
     std::fs::write(d.join("evil.pth"), &evil).unwrap();
     let out = d.join("out.safetensors");
-    let opts = ConvertOptions { vqvae: Some(d.join("evil.pth")), out: out.clone(), ..Default::default() };
+    let opts =
+        ConvertOptions { vqvae: Some(d.join("evil.pth")), out: out.clone(), ..Default::default() };
     let e = convert(&opts).unwrap_err().to_string();
     assert!(e.contains("posix.system"), "{e}");
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1, "only the input remains");
@@ -297,7 +381,9 @@ fn broken_checkpoints_give_clear_errors() {
     let e = load_checkpoint(&fixture("trans.pth"), Some("net")).unwrap_err().to_string();
     assert!(e.contains("no key `net`") && e.contains("`trans`"), "{e}");
     // Unsupported dtype.
-    let z = edited_pth("vqvae_t2m.pth", |d| replace(d, b"torch\nFloatStorage\n", b"torch\nComplexFloatStorage\n"));
+    let z = edited_pth("vqvae_t2m.pth", |d| {
+        replace(d, b"torch\nFloatStorage\n", b"torch\nComplexFloatStorage\n")
+    });
     let e = load_checkpoint_bytes(p, &z, Some("net")).unwrap_err().to_string();
     assert!(e.contains("unsupported tensor dtype") && e.contains("ComplexFloatStorage"), "{e}");
     // Storage sizes that disagree with the pickle.
@@ -311,7 +397,10 @@ fn broken_checkpoints_give_clear_errors() {
     let e = load_checkpoint_bytes(p, &z, Some("net")).unwrap_err().to_string();
     assert!(e.contains("storage `0`"), "{e}");
     // Not a zip at all / legacy format.
-    assert!(load_checkpoint_bytes(p, b"\x80\x02}q\x00.", None).unwrap_err().to_string().contains("legacy"));
+    assert!(load_checkpoint_bytes(p, b"\x80\x02}q\x00.", None)
+        .unwrap_err()
+        .to_string()
+        .contains("legacy"));
 }
 
 #[test]
@@ -346,9 +435,18 @@ fn lying_safetensors_headers_are_refused() {
     ];
     for (h, n) in cases {
         let e = WeightStore::from_bytes(p, &raw_safetensors(h, n)).unwrap_err();
-        assert!(matches!(e, attt2m::Error::Format { .. }) && e.to_string().contains("liar.safetensors"), "{h}: {e}");
+        assert!(
+            matches!(e, attt2m::Error::Format { .. }) && e.to_string().contains("liar.safetensors"),
+            "{h}: {e}"
+        );
     }
-    assert!(WeightStore::from_bytes(p, &raw_safetensors(r#"{"a":{"dtype":"F8_E4M3","shape":[8],"data_offsets":[0,8]}}"#, 8)).unwrap_err().to_string().contains("unsupported dtype"));
+    assert!(WeightStore::from_bytes(
+        p,
+        &raw_safetensors(r#"{"a":{"dtype":"F8_E4M3","shape":[8],"data_offsets":[0,8]}}"#, 8)
+    )
+    .unwrap_err()
+    .to_string()
+    .contains("unsupported dtype"));
     let mut huge = u64::MAX.to_le_bytes().to_vec();
     huge.extend_from_slice(b"{}");
     assert!(WeightStore::from_bytes(p, &huge).is_err());
@@ -356,7 +454,11 @@ fn lying_safetensors_headers_are_refused() {
 
 #[test]
 fn fuzz_readers_never_panic_or_hang() {
-    let pkl = unzip(&std::fs::read(fixture("trans.pth")).unwrap()).into_iter().find(|(n, _)| n == "data.pkl").unwrap().1;
+    let pkl = unzip(&std::fs::read(fixture("trans.pth")).unwrap())
+        .into_iter()
+        .find(|(n, _)| n == "data.pkl")
+        .unwrap()
+        .1;
     let small_zip = {
         let data: Vec<u8> = (0..6).flat_map(|i| (i as f32).to_le_bytes()).collect();
         let pkl = b"\x80\x02}X\x01\x00\x00\x00wctorch._utils\n_rebuild_tensor_v2\n((X\x07\x00\x00\x00storagectorch\nFloatStorage\nX\x01\x00\x00\x000X\x03\x00\x00\x00cpuK\x06tQK\x00K\x03K\x02\x86K\x01K\x03\x86\x89ccollections\nOrderedDict\n)RtRs.";
@@ -364,8 +466,14 @@ fn fuzz_readers_never_panic_or_hang() {
     };
     let st = {
         let mut t = BTreeMap::new();
-        t.insert("a".to_string(), attt2m::io::weights::StoredTensor::from_f32(&[2, 2], &[1.0, 2.0, 3.0, 4.0]));
-        t.insert("b".to_string(), attt2m::io::weights::StoredTensor::from_f16(&[3], &[1.0, 2.0, 3.0]));
+        t.insert(
+            "a".to_string(),
+            attt2m::io::weights::StoredTensor::from_f32(&[2, 2], &[1.0, 2.0, 3.0, 4.0]),
+        );
+        t.insert(
+            "b".to_string(),
+            attt2m::io::weights::StoredTensor::from_f16(&[3], &[1.0, 2.0, 3.0]),
+        );
         attt2m::io::weights::safetensors_bytes(Path::new("m"), &t, &BTreeMap::new()).unwrap()
     };
     let (tx, rx) = std::sync::mpsc::channel();
@@ -389,7 +497,11 @@ fn fuzz_readers_never_panic_or_hang() {
                 }
             });
             if r.is_err() {
-                tx.send(Err(format!("panic on case {cases} (reader {which}): {:?}", &input[..input.len().min(64)]))).unwrap();
+                tx.send(Err(format!(
+                    "panic on case {cases} (reader {which}): {:?}",
+                    &input[..input.len().min(64)]
+                )))
+                .unwrap();
                 return;
             }
             cases += 1;
@@ -438,21 +550,42 @@ fn convert_single_components_keep_official_names() {
     let d = tmpdir("single");
     // VQ-VAE from the .pth: bit-identical to the official safetensors, official names.
     let out = d.join("vq.safetensors");
-    convert(&ConvertOptions { vqvae: Some(fixture("vqvae_t2m.pth")), out: out.clone(), ..Default::default() }).unwrap();
+    convert(&ConvertOptions {
+        vqvae: Some(fixture("vqvae_t2m.pth")),
+        out: out.clone(),
+        ..Default::default()
+    })
+    .unwrap();
     let got = WeightStore::open(&out).unwrap();
-    assert_eq!(got.tensors, WeightStore::open(&fixture("vqvae_t2m.weights.safetensors")).unwrap().tensors);
+    assert_eq!(
+        got.tensors,
+        WeightStore::open(&fixture("vqvae_t2m.weights.safetensors")).unwrap().tensors
+    );
     assert_eq!(got.metadata["dilation_growth_rate"], "3");
     assert_eq!(got.metadata["dataset"], "t2m");
     assert_eq!(got.metadata["source.vqvae"], "vqvae_t2m.pth");
     assert_eq!(got.metadata["sha256.vqvae"].len(), 64);
     // HuggingFace CLIP names become OpenAI names, exactly equal to the OpenAI fixture.
     let out = d.join("clip.safetensors");
-    convert(&ConvertOptions { clip: Some(fixture("clip_text_hf.weights.safetensors")), out: out.clone(), ..Default::default() }).unwrap();
+    convert(&ConvertOptions {
+        clip: Some(fixture("clip_text_hf.weights.safetensors")),
+        out: out.clone(),
+        ..Default::default()
+    })
+    .unwrap();
     let got = WeightStore::open(&out).unwrap();
-    assert_eq!(got.tensors, WeightStore::open(&fixture("clip_text.weights.safetensors")).unwrap().tensors);
+    assert_eq!(
+        got.tensors,
+        WeightStore::open(&fixture("clip_text.weights.safetensors")).unwrap().tensors
+    );
     assert_eq!(got.metadata["transformer_heads"], "2");
     // --dataset contradicting the VQ-VAE is refused.
-    let e = convert(&ConvertOptions { vqvae: Some(fixture("vqvae_kit.weights.safetensors")), dataset: Some(Dataset::T2m), out: d.join("x.safetensors"), ..Default::default() });
+    let e = convert(&ConvertOptions {
+        vqvae: Some(fixture("vqvae_kit.weights.safetensors")),
+        dataset: Some(Dataset::T2m),
+        out: d.join("x.safetensors"),
+        ..Default::default()
+    });
     assert!(e.unwrap_err().to_string().contains("dataset conflict"));
 }
 
@@ -485,7 +618,15 @@ fn convert_bundle_inspect_and_f16() {
 
     let (text, verdict) = inspect::report(&opts.out).unwrap();
     verdict.unwrap();
-    for needle in ["bundle", "component vqvae", "component transformer", "nb_code=64", "dataset=t2m", "schema: OK", "stats mean: [263] F32"] {
+    for needle in [
+        "bundle",
+        "component vqvae",
+        "component transformer",
+        "nb_code=64",
+        "dataset=t2m",
+        "schema: OK",
+        "stats mean: [263] F32",
+    ] {
         assert!(text.contains(needle), "{needle} not in\n{text}");
     }
 
@@ -522,7 +663,14 @@ fn convert_bundle_inspect_and_f16() {
 fn synth_small_file_round_trips() {
     let d = tmpdir("synth");
     let out = d.join("s.safetensors");
-    attt2m::cli::synth::run(&attt2m::cli::synth::SynthArgs { dataset: Dataset::T2m, seed: 3, small: true, dtype: FloatDType::F16, out: out.clone() }).unwrap();
+    attt2m::cli::synth::run(&attt2m::cli::synth::SynthArgs {
+        dataset: Dataset::T2m,
+        seed: 3,
+        small: true,
+        dtype: FloatDType::F16,
+        out: out.clone(),
+    })
+    .unwrap();
     let s = WeightStore::open(&out).unwrap();
     assert_eq!(s.metadata["synthetic"], "true");
     assert_eq!(schema::validate_all(&s).unwrap().len(), 3);

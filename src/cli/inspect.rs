@@ -26,8 +26,11 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
 /// Loads `path` (safetensors, or a torch zip checkpoint) as a store.
 fn open_any(path: &Path) -> crate::Result<WeightStore> {
     let mut head = [0u8; 4];
-    let n = std::io::Read::read(&mut std::fs::File::open(path).map_err(|e| crate::Error::io(path, e))?, &mut head)
-        .map_err(|e| crate::Error::io(path, e))?;
+    let n = std::io::Read::read(
+        &mut std::fs::File::open(path).map_err(|e| crate::Error::io(path, e))?,
+        &mut head,
+    )
+    .map_err(|e| crate::Error::io(path, e))?;
     if n == 4 && &head == b"PK\x03\x04" {
         return Ok(WeightStore::from_parts(path, load_checkpoint(path, None)?, BTreeMap::new()));
     }
@@ -45,10 +48,22 @@ pub fn report(path: &Path) -> crate::Result<(String, crate::Result<()>)> {
     let verdict = schema::validate_all(&store);
     let configs = verdict.as_ref().ok();
     for (c, part) in bundle::split(&store).0 {
-        let _ = writeln!(w, "component {c}: {} tensors, {}, dtypes {}", part.tensors.len(), mb(part.nbytes()), dtypes(&part));
-        let cfg = configs.and_then(|m| m.get(&c)).cloned().or_else(|| schema::validate(c, &part).ok());
+        let _ = writeln!(
+            w,
+            "component {c}: {} tensors, {}, dtypes {}",
+            part.tensors.len(),
+            mb(part.nbytes()),
+            dtypes(&part)
+        );
+        let cfg =
+            configs.and_then(|m| m.get(&c)).cloned().or_else(|| schema::validate(c, &part).ok());
         if let Some(cfg) = cfg {
-            let syms: Vec<_> = cfg.symbols.iter().map(|(k, v)| format!("{k}={v}")).chain(cfg.strings.iter().map(|(k, v)| format!("{k}={v}"))).collect();
+            let syms: Vec<_> = cfg
+                .symbols
+                .iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .chain(cfg.strings.iter().map(|(k, v)| format!("{k}={v}")))
+                .collect();
             let _ = writeln!(w, "  config ({}): {}", cfg.variant, syms.join(" "));
         }
         if c == Component::Vqvae && !part.contains("vqvae.quantizer.codebook") {

@@ -38,6 +38,12 @@ pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
     let store = WeightStore::from_parts(&args.out, tensors, meta);
     schema::validate_all(&store)?;
     write_safetensors(&args.out, &store.tensors, &store.metadata)?;
-    println!("wrote {} ({} tensors, {:.1} MB, synthetic, seed {})", args.out.display(), store.tensors.len(), store.nbytes() as f64 / 1e6, args.seed);
+    println!(
+        "wrote {} ({} tensors, {:.1} MB, synthetic, seed {})",
+        args.out.display(),
+        store.tensors.len(),
+        store.nbytes() as f64 / 1e6,
+        args.seed
+    );
     Ok(())
 }

@@ -57,7 +57,12 @@ pub fn split(store: &WeightStore) -> (Vec<(Component, WeightStore)>, Vec<String>
     let prefixed_clip = store.tensors.keys().any(|k| k.starts_with(CLIP_PREFIX));
     let filtered = |f: &dyn Fn(&str) -> bool| WeightStore {
         path: store.path.clone(),
-        tensors: store.tensors.iter().filter(|(k, _)| f(k)).map(|(k, v)| (k.clone(), v.clone())).collect(),
+        tensors: store
+            .tensors
+            .iter()
+            .filter(|(k, _)| f(k))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect(),
         metadata: store.metadata.clone(),
     };
     let mut leftovers = Vec::new();
@@ -72,7 +77,10 @@ pub fn split(store: &WeightStore) -> (Vec<(Component, WeightStore)>, Vec<String>
         parts.push((c, part));
     }
     let claimed = |k: &str| {
-        is_vq(k) || is_trans(k) || is_stat(k) || (if prefixed_clip { k.starts_with(CLIP_PREFIX) } else { unprefixed_clip(store) })
+        is_vq(k)
+            || is_trans(k)
+            || is_stat(k)
+            || (if prefixed_clip { k.starts_with(CLIP_PREFIX) } else { unprefixed_clip(store) })
     };
     for k in store.tensors.keys() {
         if !claimed(k) {
@@ -143,9 +151,13 @@ fn check_stats(store: &WeightStore, vq: Option<&Config>, problems: &mut Vec<Stri
         }
         let want = vq.and_then(|c| c.get("out_channels"));
         match (t.shape.as_slice(), want) {
-            ([n], Some(w)) if *n != w => problems.push(format!("stats: `{s}` has {n} channels, the VQ-VAE decodes {w}")),
+            ([n], Some(w)) if *n != w => {
+                problems.push(format!("stats: `{s}` has {n} channels, the VQ-VAE decodes {w}"))
+            }
             ([_], _) => {}
-            (other, _) => problems.push(format!("stats: `{s}` has shape {other:?}, expected a vector")),
+            (other, _) => {
+                problems.push(format!("stats: `{s}` has shape {other:?}, expected a vector"))
+            }
         }
     }
 }
@@ -189,7 +201,9 @@ impl Dataset {
         match s.to_ascii_lowercase().as_str() {
             "t2m" | "humanml3d" | "humanml" => Ok(Dataset::T2m),
             "kit" | "kit-ml" | "kitml" => Ok(Dataset::Kit),
-            other => Err(Error::invalid(format!("unknown dataset `{other}` (expected t2m or kit)"))),
+            other => {
+                Err(Error::invalid(format!("unknown dataset `{other}` (expected t2m or kit)")))
+            }
         }
     }
     /// The dataset whose features have `channels` channels.

@@ -6,7 +6,9 @@
 //! into a contiguous [`StoredTensor`], exactly as `tensor.contiguous()` would.
 
 use crate::error::{Error, Result};
-use crate::io::pickle::{describe, unpickle, StorageDType, StorageRef, TensorRef, Unpickled, Value};
+use crate::io::pickle::{
+    describe, unpickle, StorageDType, StorageRef, TensorRef, Unpickled, Value,
+};
 use crate::io::weights::{DType, StoredTensor};
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Cursor, Read};
@@ -25,23 +27,39 @@ pub fn load_checkpoint(path: &Path, key: Option<&str>) -> Result<BTreeMap<String
 }
 
 /// [`load_checkpoint`] on bytes in memory; `path` is only used in messages.
-pub fn load_checkpoint_bytes(path: &Path, bytes: &[u8], key: Option<&str>) -> Result<BTreeMap<String, StoredTensor>> {
+pub fn load_checkpoint_bytes(
+    path: &Path,
+    bytes: &[u8],
+    key: Option<&str>,
+) -> Result<BTreeMap<String, StoredTensor>> {
     load_inner(path, bytes, key, false)
 }
 
 /// Like [`load_checkpoint`] with `Some(key)`, but falls back to the automatic choice when the
 /// checkpoint has no such key (e.g. a bare `torch.save(state_dict)`).
-pub fn load_checkpoint_preferring(path: &Path, key: &str) -> Result<BTreeMap<String, StoredTensor>> {
+pub fn load_checkpoint_preferring(
+    path: &Path,
+    key: &str,
+) -> Result<BTreeMap<String, StoredTensor>> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     load_checkpoint_bytes_preferring(path, &bytes, key)
 }
 
 /// [`load_checkpoint_preferring`] on bytes in memory.
-pub fn load_checkpoint_bytes_preferring(path: &Path, bytes: &[u8], key: &str) -> Result<BTreeMap<String, StoredTensor>> {
+pub fn load_checkpoint_bytes_preferring(
+    path: &Path,
+    bytes: &[u8],
+    key: &str,
+) -> Result<BTreeMap<String, StoredTensor>> {
     load_inner(path, bytes, Some(key), true)
 }
 
-fn load_inner(path: &Path, bytes: &[u8], key: Option<&str>, fallback: bool) -> Result<BTreeMap<String, StoredTensor>> {
+fn load_inner(
+    path: &Path,
+    bytes: &[u8],
+    key: Option<&str>,
+    fallback: bool,
+) -> Result<BTreeMap<String, StoredTensor>> {
     let fmt = |m: String| Error::format(path, m);
     if !bytes.starts_with(b"PK\x03\x04") {
         return Err(fmt(if bytes.first() == Some(&0x80) {
@@ -57,17 +75,26 @@ fn load_inner(path: &Path, bytes: &[u8], key: Option<&str>, fallback: bool) -> R
         .filter(|n| *n == "data.pkl" || (n.ends_with("/data.pkl") && n.matches('/').count() == 1))
         .min()
         .map(str::to_string)
-        .ok_or_else(|| fmt("zip archive has no `<archive>/data.pkl`: not a torch.save checkpoint".into()))?;
+        .ok_or_else(|| {
+            fmt("zip archive has no `<archive>/data.pkl`: not a torch.save checkpoint".into())
+        })?;
     let prefix = pkl_name.strip_suffix("data.pkl").expect("suffix").to_string();
-    if zip.file_names().any(|n| n == format!("{prefix}constants.pkl") || n.starts_with(&format!("{prefix}code/"))) {
+    if zip
+        .file_names()
+        .any(|n| n == format!("{prefix}constants.pkl") || n.starts_with(&format!("{prefix}code/")))
+    {
         return Err(fmt("this is a TorchScript archive (torch.jit.save), not a state_dict; load it in Python with jit=False and save its state_dict".into()));
     }
     if let Ok(order) = read_entry(&mut zip, &format!("{prefix}byteorder"), 16) {
         if order.trim_ascii() != b"little" {
-            return Err(fmt(format!("byteorder `{}` is not supported", String::from_utf8_lossy(&order))));
+            return Err(fmt(format!(
+                "byteorder `{}` is not supported",
+                String::from_utf8_lossy(&order)
+            )));
         }
     }
-    let pkl = read_entry(&mut zip, &pkl_name, crate::io::pickle::MAX_PICKLE_BYTES as u64).map_err(fmt)?;
+    let pkl =
+        read_entry(&mut zip, &pkl_name, crate::io::pickle::MAX_PICKLE_BYTES as u64).map_err(fmt)?;
     let u = unpickle(path, &pkl)?;
     let entries = select_state_dict(&u, key, fallback).map_err(fmt)?;
 
@@ -99,8 +126,14 @@ fn load_inner(path: &Path, bytes: &[u8], key: Option<&str>, fallback: bool) -> R
 }
 
 /// Picks the `(name, tensor index)` pairs of the requested state_dict.
-fn select_state_dict(u: &Unpickled, key: Option<&str>, fallback: bool) -> std::result::Result<Vec<(String, usize)>, String> {
-    let root = u.dict(&u.root).ok_or_else(|| format!("checkpoint root is {}, not a dict", describe(&u.root)))?;
+fn select_state_dict(
+    u: &Unpickled,
+    key: Option<&str>,
+    fallback: bool,
+) -> std::result::Result<Vec<(String, usize)>, String> {
+    let root = u
+        .dict(&u.root)
+        .ok_or_else(|| format!("checkpoint root is {}, not a dict", describe(&u.root)))?;
     let has = |k: &str| root.iter().any(|(kk, _)| matches!(kk, Value::Str(s) if &**s == k));
     let key = key.filter(|k| !fallback || has(k));
     let keys = || root.iter().map(|(k, _)| key_name(k)).collect::<Vec<_>>().join(", ");
@@ -114,24 +147,37 @@ fn select_state_dict(u: &Unpickled, key: Option<&str>, fallback: bool) -> std::r
                 .ok_or_else(|| format!("checkpoint has no key `{k}`; keys present: {}", keys()))?;
             v.clone()
         }
-        None if !root.is_empty() && root.iter().all(|(_, v)| matches!(v, Value::Tensor(_))) => u.root.clone(),
+        None if !root.is_empty() && root.iter().all(|(_, v)| matches!(v, Value::Tensor(_))) => {
+            u.root.clone()
+        }
         None => {
             let cands: Vec<&Value> = root
                 .iter()
-                .filter(|(_, v)| u.dict(v).is_some_and(|d| d.iter().any(|(_, x)| matches!(x, Value::Tensor(_)))))
+                .filter(|(_, v)| {
+                    u.dict(v).is_some_and(|d| d.iter().any(|(_, x)| matches!(x, Value::Tensor(_))))
+                })
                 .map(|(_, v)| v)
                 .collect();
             match cands.as_slice() {
                 [one] => (*one).clone(),
-                _ => return Err(format!("cannot tell which entry holds the state_dict; name one of: {}", keys())),
+                _ => {
+                    return Err(format!(
+                        "cannot tell which entry holds the state_dict; name one of: {}",
+                        keys()
+                    ))
+                }
             }
         }
     };
-    let dict = u.dict(&value).ok_or_else(|| format!("entry `{}` is {}, not a state_dict", key.unwrap_or("<root>"), describe(&value)))?;
+    let dict = u.dict(&value).ok_or_else(|| {
+        format!("entry `{}` is {}, not a state_dict", key.unwrap_or("<root>"), describe(&value))
+    })?;
     dict.iter()
         .map(|(k, v)| match (k, v) {
             (Value::Str(name), Value::Tensor(i)) => Ok((name.to_string(), *i)),
-            (Value::Str(name), other) => Err(format!("state_dict entry `{name}` is {}, not a tensor", describe(other))),
+            (Value::Str(name), other) => {
+                Err(format!("state_dict entry `{name}` is {}, not a tensor", describe(other)))
+            }
             (other, _) => Err(format!("state_dict key is {}, not a string", describe(other))),
         })
         .collect()
@@ -145,13 +191,19 @@ fn key_name(v: &Value) -> String {
 }
 
 /// Reads a zip entry, refusing entries larger than `limit` or with a forged size.
-fn read_entry<R: Read + std::io::Seek>(zip: &mut zip::ZipArchive<R>, name: &str, limit: u64) -> std::result::Result<Vec<u8>, String> {
+fn read_entry<R: Read + std::io::Seek>(
+    zip: &mut zip::ZipArchive<R>,
+    name: &str,
+    limit: u64,
+) -> std::result::Result<Vec<u8>, String> {
     let f = zip.by_name(name).map_err(|e| format!("archive entry `{name}`: {e}"))?;
     let size = f.size();
     if size > limit {
         return Err(format!("archive entry `{name}` claims {size} bytes (limit {limit})"));
     }
-    if f.compression() != zip::CompressionMethod::Stored && size > f.compressed_size().saturating_mul(MAX_DEFLATE_RATIO) {
+    if f.compression() != zip::CompressionMethod::Stored
+        && size > f.compressed_size().saturating_mul(MAX_DEFLATE_RATIO)
+    {
         return Err(format!("archive entry `{name}` claims an impossible compression ratio"));
     }
     let mut buf = Vec::new();
@@ -163,15 +215,25 @@ fn read_entry<R: Read + std::io::Seek>(zip: &mut zip::ZipArchive<R>, name: &str,
     Ok(buf)
 }
 
-fn load_storage<R: Read + std::io::Seek>(zip: &mut zip::ZipArchive<R>, prefix: &str, s: &StorageRef) -> std::result::Result<Vec<u8>, String> {
+fn load_storage<R: Read + std::io::Seek>(
+    zip: &mut zip::ZipArchive<R>,
+    prefix: &str,
+    s: &StorageRef,
+) -> std::result::Result<Vec<u8>, String> {
     let want = s
         .numel
         .checked_mul(s.dtype.size())
         .ok_or_else(|| format!("storage `{}`: size overflows", s.key))?;
     let name = format!("{prefix}data/{}", s.key);
-    let actual = zip.by_name(&name).map_err(|e| format!("storage `{}` (entry `{name}`): {e}", s.key))?.size();
+    let actual = zip
+        .by_name(&name)
+        .map_err(|e| format!("storage `{}` (entry `{name}`): {e}", s.key))?
+        .size();
     if actual != want as u64 {
-        return Err(format!("storage `{}`: pickle says {want} bytes ({} elements), archive entry has {actual}", s.key, s.numel));
+        return Err(format!(
+            "storage `{}`: pickle says {want} bytes ({} elements), archive entry has {actual}",
+            s.key, s.numel
+        ));
     }
     read_entry(zip, &name, want as u64)
 }
@@ -188,7 +250,10 @@ fn contiguous(t: &TensorRef, storage: &[u8]) -> std::result::Result<StoredTensor
         // Highest element the view touches must lie inside the storage.
         let mut last = t.offset;
         for (&n, &s) in t.size.iter().zip(&t.stride) {
-            last = (n - 1).checked_mul(s).and_then(|x| x.checked_add(last)).ok_or("stride overflows")?;
+            last = (n - 1)
+                .checked_mul(s)
+                .and_then(|x| x.checked_add(last))
+                .ok_or("stride overflows")?;
         }
         if last >= t.storage.numel {
             return Err(format!(
@@ -228,7 +293,10 @@ fn contiguous(t: &TensorRef, storage: &[u8]) -> std::result::Result<StoredTensor
         StorageDType::I32 => StoredTensor { dtype: DType::I32, shape, bytes },
         StorageDType::I64 => StoredTensor { dtype: DType::I64, shape, bytes },
         StorageDType::F64 => {
-            let v: Vec<f32> = bytes.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8")) as f32).collect();
+            let v: Vec<f32> = bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8")) as f32)
+                .collect();
             StoredTensor::from_f32(&shape, &v)
         }
         StorageDType::U8 => {
@@ -255,7 +323,12 @@ mod tests {
     use super::*;
 
     fn tref(size: Vec<usize>, stride: Vec<usize>, offset: usize, numel: usize) -> TensorRef {
-        TensorRef { storage: StorageRef { key: "0".into(), dtype: StorageDType::I32, numel }, offset, size, stride }
+        TensorRef {
+            storage: StorageRef { key: "0".into(), dtype: StorageDType::I32, numel },
+            offset,
+            size,
+            stride,
+        }
     }
 
     #[test]

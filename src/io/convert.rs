@@ -122,7 +122,11 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
     }
     // Hyper-parameters invisible in shapes: the schema already took them from the input's
     // metadata or the official defaults.
-    for (c, sym) in [(Component::Transformer, "n_head"), (Component::ClipText, "transformer_heads"), (Component::Vqvae, "dilation_growth_rate")] {
+    for (c, sym) in [
+        (Component::Transformer, "n_head"),
+        (Component::ClipText, "transformer_heads"),
+        (Component::Vqvae, "dilation_growth_rate"),
+    ] {
         if let Some(v) = configs.get(&c).and_then(|cfg| cfg.get(sym)) {
             meta.insert(sym.into(), v.to_string());
         }
@@ -130,7 +134,10 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
     if let (Some(m), Some(s)) = (&opts.mean, &opts.std) {
         for (name, p) in [("mean", m), ("std", s)] {
             let (t, sha) = read_npy_vector(p)?;
-            meta.insert(format!("source.{name}"), p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default());
+            meta.insert(
+                format!("source.{name}"),
+                p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+            );
             meta.insert(format!("sha256.{name}"), sha);
             tensors.insert(name.to_string(), t);
         }
@@ -139,11 +146,21 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
         meta.insert("dataset".into(), d.name().into());
     }
     meta.insert("format".into(), if bundle { BUNDLE_FORMAT } else { SINGLE_FORMAT }.into());
-    meta.insert("components".into(), configs.keys().map(|c| c.name()).collect::<Vec<_>>().join(","));
+    meta.insert(
+        "components".into(),
+        configs.keys().map(|c| c.name()).collect::<Vec<_>>().join(","),
+    );
     if opts.dtype == FloatDType::F16 {
         cast_floats_f16(&mut tensors, keeps_f32);
     }
-    meta.insert("dtype".into(), match opts.dtype { FloatDType::F32 => "f32", FloatDType::F16 => "f16" }.into());
+    meta.insert(
+        "dtype".into(),
+        match opts.dtype {
+            FloatDType::F32 => "f32",
+            FloatDType::F16 => "f16",
+        }
+        .into(),
+    );
     let out_store = WeightStore::from_parts(&opts.out, tensors, meta);
     let configs = schema::validate_all(&out_store)?;
     write_safetensors(&opts.out, &out_store.tensors, &out_store.metadata)?;
@@ -169,14 +186,22 @@ fn resolve_dataset(
     if let Some(t) = tensors.get("mean") {
         match Dataset::from_channels(t.numel()) {
             Some(d) => found.push(("--mean".into(), d)),
-            None => return Err(Error::invalid(format!("--mean has {} channels: neither t2m (263) nor kit (251)", t.numel()))),
+            None => {
+                return Err(Error::invalid(format!(
+                    "--mean has {} channels: neither t2m (263) nor kit (251)",
+                    t.numel()
+                )))
+            }
         }
     }
     if let Some(d) = opts.dataset {
         found.push(("--dataset".into(), d));
     }
     if let Some((src, d)) = found.iter().find(|(_, d)| *d != found[0].1) {
-        return Err(Error::invalid(format!("dataset conflict: {} says {}, {src} says {d}", found[0].0, found[0].1)));
+        return Err(Error::invalid(format!(
+            "dataset conflict: {} says {}, {src} says {d}",
+            found[0].0, found[0].1
+        )));
     }
     Ok(found.first().map(|(_, d)| *d))
 }
@@ -194,7 +219,10 @@ pub fn load_component(path: &Path, c: Component) -> Result<(WeightStore, String)
         WeightStore::from_bytes(path, &bytes)?
     };
     if !bundle::detect(&store).contains(&c) {
-        return Err(Error::format(path, format!("holds no {c} weights (found: {:?})", bundle::detect(&store))));
+        return Err(Error::format(
+            path,
+            format!("holds no {c} weights (found: {:?})", bundle::detect(&store)),
+        ));
     }
     Ok((bundle::component(&store, c)?, sha))
 }
@@ -202,12 +230,22 @@ pub fn load_component(path: &Path, c: Component) -> Result<(WeightStore, String)
 /// The tensors of `store` that the schema expects (drops ignored keys such as the vision tower).
 fn keep_expected(store: &WeightStore, cfg: &Config) -> Result<BTreeMap<String, StoredTensor>> {
     let names: BTreeSet<String> = expected_keys(cfg)?.into_iter().map(|e| e.name).collect();
-    Ok(store.tensors.iter().filter(|(k, _)| names.contains(*k)).map(|(k, v)| (k.clone(), v.clone())).collect())
+    Ok(store
+        .tensors
+        .iter()
+        .filter(|(k, _)| names.contains(*k))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect())
 }
 
 /// Renames a HuggingFace CLIP text tower to OpenAI names (exact: concatenation and transpose).
-pub fn hf_clip_to_openai(path: &Path, t: &BTreeMap<String, StoredTensor>, cfg: &Config) -> Result<BTreeMap<String, StoredTensor>> {
-    let get = |k: &str| t.get(k).ok_or_else(|| Error::format(path, format!("missing tensor `{k}`")));
+pub fn hf_clip_to_openai(
+    path: &Path,
+    t: &BTreeMap<String, StoredTensor>,
+    cfg: &Config,
+) -> Result<BTreeMap<String, StoredTensor>> {
+    let get =
+        |k: &str| t.get(k).ok_or_else(|| Error::format(path, format!("missing tensor `{k}`")));
     let mut out = BTreeMap::new();
     let mv = |out: &mut BTreeMap<String, StoredTensor>, from: &str, to: &str| -> Result<()> {
         out.insert(to.to_string(), get(from)?.clone());
@@ -216,13 +254,20 @@ pub fn hf_clip_to_openai(path: &Path, t: &BTreeMap<String, StoredTensor>, cfg: &
     mv(&mut out, "text_model.embeddings.token_embedding.weight", "token_embedding.weight")?;
     mv(&mut out, "text_model.embeddings.position_embedding.weight", "positional_embedding")?;
     for i in 0..cfg.req("layers")? {
-        let (h, o) = (format!("text_model.encoder.layers.{i}"), format!("transformer.resblocks.{i}"));
+        let (h, o) =
+            (format!("text_model.encoder.layers.{i}"), format!("transformer.resblocks.{i}"));
         for (suffix, osuffix) in [("weight", "in_proj_weight"), ("bias", "in_proj_bias")] {
             let parts = ["q", "k", "v"].map(|p| format!("{h}.self_attn.{p}_proj.{suffix}"));
             let qkv = parts.iter().map(|p| get(p)).collect::<Result<Vec<_>>>()?;
             out.insert(format!("{o}.attn.{osuffix}"), concat_rows(path, &qkv)?);
         }
-        for (a, b) in [("self_attn.out_proj", "attn.out_proj"), ("layer_norm1", "ln_1"), ("layer_norm2", "ln_2"), ("mlp.fc1", "mlp.c_fc"), ("mlp.fc2", "mlp.c_proj")] {
+        for (a, b) in [
+            ("self_attn.out_proj", "attn.out_proj"),
+            ("layer_norm1", "ln_1"),
+            ("layer_norm2", "ln_2"),
+            ("mlp.fc1", "mlp.c_fc"),
+            ("mlp.fc2", "mlp.c_proj"),
+        ] {
             for s in ["weight", "bias"] {
                 mv(&mut out, &format!("{h}.{a}.{s}"), &format!("{o}.{b}.{s}"))?;
             }

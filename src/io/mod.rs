@@ -21,10 +21,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
-pub mod weights;
-pub mod pickle;
-pub mod checkpoint;
-pub mod schema;
 pub mod bundle;
-pub mod synth;
+pub mod checkpoint;
 pub mod convert;
+pub mod pickle;
+pub mod schema;
+pub mod synth;
+pub mod weights;

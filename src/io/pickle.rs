@@ -172,7 +172,14 @@ pub fn describe(v: &Value) -> String {
 /// Unpickles `data` (the contents of `data.pkl`); `path` is used in error messages.
 pub fn unpickle(path: &Path, data: &[u8]) -> Result<Unpickled> {
     if data.len() > MAX_PICKLE_BYTES {
-        return Err(Error::format(path, format!("pickle of {} bytes is larger than the {} byte limit", data.len(), MAX_PICKLE_BYTES)));
+        return Err(Error::format(
+            path,
+            format!(
+                "pickle of {} bytes is larger than the {} byte limit",
+                data.len(),
+                MAX_PICKLE_BYTES
+            ),
+        ));
     }
     let mut vm = Vm {
         path: path.to_path_buf(),
@@ -190,8 +197,8 @@ pub fn unpickle(path: &Path, data: &[u8]) -> Result<Unpickled> {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use super::vm::long_le;
+    use super::*;
 
     fn p(b: &[u8]) -> Result<Unpickled> {
         unpickle(Path::new("t.pkl"), b)

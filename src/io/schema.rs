@@ -8,8 +8,8 @@
 
 mod expr;
 
-pub use expr::Vars;
 pub use crate::io::bundle::{detect, validate_all};
+pub use expr::Vars;
 
 use crate::error::{Error, Result};
 use crate::io::weights::{DType, WeightStore};
@@ -44,7 +44,8 @@ impl Component {
         static S: OnceLock<[Schema; 3]> = OnceLock::new();
         let all = S.get_or_init(|| {
             let parse = |name: &str, src: &str| -> Schema {
-                serde_json::from_str(src).unwrap_or_else(|e| panic!("weights_schema/{name}.json is invalid: {e}"))
+                serde_json::from_str(src)
+                    .unwrap_or_else(|e| panic!("weights_schema/{name}.json is invalid: {e}"))
             };
             [
                 parse("clip_text", include_str!("../../weights_schema/clip_text.json")),
@@ -94,7 +95,8 @@ pub struct Ignore {
 
 impl Ignore {
     fn matches(&self, key: &str) -> bool {
-        self.keys.iter().any(|k| k == key) || self.prefixes.iter().any(|p| key.starts_with(p.as_str()))
+        self.keys.iter().any(|k| k == key)
+            || self.prefixes.iter().any(|p| key.starts_with(p.as_str()))
     }
 }
 
@@ -217,7 +219,9 @@ impl Config {
     }
     /// Symbol `name`, or an error naming it.
     pub fn req(&self, name: &str) -> Result<usize> {
-        self.get(name).ok_or_else(|| Error::invalid(format!("{} config has no symbol `{name}`", self.component)))
+        self.get(name).ok_or_else(|| {
+            Error::invalid(format!("{} config has no symbol `{name}`", self.component))
+        })
     }
     /// The dataset (`t2m` or `kit`) a VQ-VAE was built for.
     pub fn dataset(&self) -> Option<&str> {
@@ -377,7 +381,9 @@ pub(crate) fn check_table(
     for c in &variant.constraints {
         match expr::check(c, &cfg.symbols) {
             Ok(true) => {}
-            Ok(false) => push(problems, format!("constraint `{c}` fails ({})", show_symbols(&cfg.symbols))),
+            Ok(false) => {
+                push(problems, format!("constraint `{c}` fails ({})", show_symbols(&cfg.symbols)))
+            }
             Err(m) => push(problems, format!("constraint `{c}`: {m}")),
         }
     }
@@ -392,14 +398,30 @@ pub(crate) fn check_table(
     for e in &expected {
         match table.get(&e.name) {
             None if e.optional => {}
-            None => push(problems, format!("missing tensor `{}` (expected shape {:?})", e.name, e.shape)),
+            None => push(
+                problems,
+                format!("missing tensor `{}` (expected shape {:?})", e.name, e.shape),
+            ),
             Some((dt, shape)) => {
                 if *shape != e.shape {
-                    push(problems, format!("tensor `{}`: expected shape {:?}, got {:?}", e.name, e.shape, shape));
+                    push(
+                        problems,
+                        format!(
+                            "tensor `{}`: expected shape {:?}, got {:?}",
+                            e.name, e.shape, shape
+                        ),
+                    );
                 }
                 let allowed = if e.float { &schema.dtypes.float } else { &schema.dtypes.int };
                 if !allowed.iter().any(|a| a == dt.name()) {
-                    push(problems, format!("tensor `{}`: dtype {dt}, expected one of {}", e.name, allowed.join("/")));
+                    push(
+                        problems,
+                        format!(
+                            "tensor `{}`: dtype {dt}, expected one of {}",
+                            e.name,
+                            allowed.join("/")
+                        ),
+                    );
                 }
             }
         }
@@ -417,18 +439,26 @@ fn show_symbols(s: &BTreeMap<String, usize>) -> String {
 }
 
 /// Infers one symbol.
-fn infer(rule: &SymbolRule, table: &ShapeTable, meta: &BTreeMap<String, String>, vars: &Vars) -> std::result::Result<usize, String> {
+fn infer(
+    rule: &SymbolRule,
+    table: &ShapeTable,
+    meta: &BTreeMap<String, String>,
+    vars: &Vars,
+) -> std::result::Result<usize, String> {
     let mut tried = Vec::new();
     for f in &rule.from {
         let key = expr::expand(&f.key, vars)?;
         if let Some((_, shape)) = table.get(&key) {
-            let x = *shape.get(f.dim).ok_or_else(|| format!("tensor `{key}` has rank {}, needs dim {}", shape.len(), f.dim))?;
+            let x = *shape.get(f.dim).ok_or_else(|| {
+                format!("tensor `{key}` has rank {}, needs dim {}", shape.len(), f.dim)
+            })?;
             return match &f.value {
                 None => Ok(x),
                 Some(e) => {
                     let mut v = vars.clone();
                     v.insert("x".into(), x);
-                    expr::eval_usize(e, &v).map_err(|m| format!("from `{key}` dim {} = {x}: {m}", f.dim))
+                    expr::eval_usize(e, &v)
+                        .map_err(|m| format!("from `{key}` dim {} = {x}: {m}", f.dim))
                 }
             };
         }
@@ -449,7 +479,11 @@ fn infer(rule: &SymbolRule, table: &ShapeTable, meta: &BTreeMap<String, String>,
     }
     if let Some(k) = &rule.meta {
         if let Some(s) = meta.get(k) {
-            return s.trim().trim_matches('"').parse().map_err(|_| format!("metadata `{k}` = {s:?} is not an integer"));
+            return s
+                .trim()
+                .trim_matches('"')
+                .parse()
+                .map_err(|_| format!("metadata `{k}` = {s:?} is not an integer"));
         }
     }
     if let Some(d) = rule.default {
@@ -493,7 +527,11 @@ fn expand_keys(variant: &Variant, vars: &Vars) -> std::result::Result<Vec<Expect
                 .collect::<std::result::Result<Vec<_>, _>>()
                 .map_err(|m| format!("shape of `{name}`: {m}"))?;
             let init = rule.init.clone().unwrap_or_else(|| {
-                if name.ends_with("bias") { "bias".into() } else { "fan_in".into() }
+                if name.ends_with("bias") {
+                    "bias".into()
+                } else {
+                    "fan_in".into()
+                }
             });
             out.push(ExpectedKey {
                 name,
@@ -511,10 +549,8 @@ fn expand_keys(variant: &Variant, vars: &Vars) -> std::result::Result<Vec<Expect
 /// Every tensor a component with `config` has (optional ones included, in schema order).
 pub fn expected_keys(config: &Config) -> Result<Vec<ExpectedKey>> {
     let schema = config.component.schema();
-    let variant = schema
-        .variants
-        .iter()
-        .find(|v| v.name == config.variant)
-        .ok_or_else(|| Error::invalid(format!("{} schema has no variant `{}`", config.component, config.variant)))?;
+    let variant = schema.variants.iter().find(|v| v.name == config.variant).ok_or_else(|| {
+        Error::invalid(format!("{} schema has no variant `{}`", config.component, config.variant))
+    })?;
     expand_keys(variant, &config.symbols).map_err(Error::invalid)
 }

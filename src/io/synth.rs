@@ -30,15 +30,67 @@ pub fn synth_configs(dataset: Dataset, small: bool) -> Vec<(&'static str, Config
     let ch = dataset.channels();
     let (vq, tr, clip) = if small {
         (
-            sym(&[("width", 64), ("code_dim", 32), ("nb_code", 64), ("down_t", 2), ("stride_t", 2), ("depth", 2), ("out_channels", ch), ("dilation_growth_rate", 3)]),
-            sym(&[("embed_dim", 64), ("clip_dim", 64), ("num_vq", 64), ("block_size", 51), ("num_layers", 2), ("num_layers_cross", 2), ("fc_rate", 4), ("n_head", 2), ("word_len", 77)]),
-            sym(&[("width", 64), ("layers", 2), ("vocab", 49408), ("context", 77), ("embed_dim", 64), ("transformer_heads", 2)]),
+            sym(&[
+                ("width", 64),
+                ("code_dim", 32),
+                ("nb_code", 64),
+                ("down_t", 2),
+                ("stride_t", 2),
+                ("depth", 2),
+                ("out_channels", ch),
+                ("dilation_growth_rate", 3),
+            ]),
+            sym(&[
+                ("embed_dim", 64),
+                ("clip_dim", 64),
+                ("num_vq", 64),
+                ("block_size", 51),
+                ("num_layers", 2),
+                ("num_layers_cross", 2),
+                ("fc_rate", 4),
+                ("n_head", 2),
+                ("word_len", 77),
+            ]),
+            sym(&[
+                ("width", 64),
+                ("layers", 2),
+                ("vocab", 49408),
+                ("context", 77),
+                ("embed_dim", 64),
+                ("transformer_heads", 2),
+            ]),
         )
     } else {
         (
-            sym(&[("width", 512), ("code_dim", 512), ("nb_code", 512), ("down_t", 2), ("stride_t", 2), ("depth", 3), ("out_channels", ch), ("dilation_growth_rate", 3)]),
-            sym(&[("embed_dim", 1024), ("clip_dim", 512), ("num_vq", 512), ("block_size", 51), ("num_layers", 9), ("num_layers_cross", 2), ("fc_rate", 4), ("n_head", 16), ("word_len", 77)]),
-            sym(&[("width", 512), ("layers", 12), ("vocab", 49408), ("context", 77), ("embed_dim", 512), ("transformer_heads", 8)]),
+            sym(&[
+                ("width", 512),
+                ("code_dim", 512),
+                ("nb_code", 512),
+                ("down_t", 2),
+                ("stride_t", 2),
+                ("depth", 3),
+                ("out_channels", ch),
+                ("dilation_growth_rate", 3),
+            ]),
+            sym(&[
+                ("embed_dim", 1024),
+                ("clip_dim", 512),
+                ("num_vq", 512),
+                ("block_size", 51),
+                ("num_layers", 9),
+                ("num_layers_cross", 2),
+                ("fc_rate", 4),
+                ("n_head", 16),
+                ("word_len", 77),
+            ]),
+            sym(&[
+                ("width", 512),
+                ("layers", 12),
+                ("vocab", 49408),
+                ("context", 77),
+                ("embed_dim", 512),
+                ("transformer_heads", 8),
+            ]),
         )
     };
     let mut vq = Config::new(Component::Vqvae, "official", vq);
@@ -56,7 +108,10 @@ pub fn synth_shapes(dataset: Dataset, small: bool) -> ShapeTable {
     let mut t = ShapeTable::new();
     for (prefix, cfg) in synth_configs(dataset, small) {
         for e in expected_keys(&cfg).expect("built-in synth config expands") {
-            t.insert(format!("{prefix}{}", e.name), (if e.float { DType::F32 } else { DType::I64 }, e.shape));
+            t.insert(
+                format!("{prefix}{}", e.name),
+                (if e.float { DType::F32 } else { DType::I64 }, e.shape),
+            );
         }
     }
     for s in ["mean", "std"] {
@@ -66,7 +121,11 @@ pub fn synth_shapes(dataset: Dataset, small: bool) -> ShapeTable {
 }
 
 /// A synthetic bundle (f32): tensors and metadata (marked `synthetic`).
-pub fn synth_bundle(dataset: Dataset, seed: u64, small: bool) -> (BTreeMap<String, StoredTensor>, BTreeMap<String, String>) {
+pub fn synth_bundle(
+    dataset: Dataset,
+    seed: u64,
+    small: bool,
+) -> (BTreeMap<String, StoredTensor>, BTreeMap<String, String>) {
     let mut tensors = BTreeMap::new();
     let mut meta = BTreeMap::new();
     for (prefix, cfg) in synth_configs(dataset, small) {

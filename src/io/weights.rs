@@ -81,7 +81,9 @@ impl StoredTensor {
     pub fn to_f32(&self) -> Vec<f32> {
         let b = &self.bytes;
         match self.dtype {
-            DType::F32 => b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+            DType::F32 => {
+                b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+            }
             DType::F16 => b
                 .chunks_exact(2)
                 .map(|c| half::f16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32())
@@ -90,7 +92,10 @@ impl StoredTensor {
                 .chunks_exact(2)
                 .map(|c| half::bf16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32())
                 .collect(),
-            DType::I32 => b.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32).collect(),
+            DType::I32 => b
+                .chunks_exact(4)
+                .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32)
+                .collect(),
             DType::I64 => b
                 .chunks_exact(8)
                 .map(|c| i64::from_le_bytes(c.try_into().expect("chunk of 8")) as f32)
@@ -100,21 +105,34 @@ impl StoredTensor {
 
     /// An f32 tensor from values. Panics if `values` does not fit `shape` (a programming error).
     pub fn from_f32(shape: &[usize], values: &[f32]) -> Self {
-        assert_eq!(shape.iter().product::<usize>(), values.len(), "values do not fit shape {shape:?}");
+        assert_eq!(
+            shape.iter().product::<usize>(),
+            values.len(),
+            "values do not fit shape {shape:?}"
+        );
         let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         StoredTensor { dtype: DType::F32, shape: shape.to_vec(), bytes }
     }
 
     /// An f16 tensor from f32 values, rounded to nearest-even f16.
     pub fn from_f16(shape: &[usize], values: &[f32]) -> Self {
-        assert_eq!(shape.iter().product::<usize>(), values.len(), "values do not fit shape {shape:?}");
-        let bytes = values.iter().flat_map(|v| half::f16::from_f32(*v).to_bits().to_le_bytes()).collect();
+        assert_eq!(
+            shape.iter().product::<usize>(),
+            values.len(),
+            "values do not fit shape {shape:?}"
+        );
+        let bytes =
+            values.iter().flat_map(|v| half::f16::from_f32(*v).to_bits().to_le_bytes()).collect();
         StoredTensor { dtype: DType::F16, shape: shape.to_vec(), bytes }
     }
 
     /// An i32 tensor from values.
     pub fn from_i32(shape: &[usize], values: &[i32]) -> Self {
-        assert_eq!(shape.iter().product::<usize>(), values.len(), "values do not fit shape {shape:?}");
+        assert_eq!(
+            shape.iter().product::<usize>(),
+            values.len(),
+            "values do not fit shape {shape:?}"
+        );
         let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         StoredTensor { dtype: DType::I32, shape: shape.to_vec(), bytes }
     }
@@ -123,7 +141,10 @@ impl StoredTensor {
     pub fn to_i32(&self) -> Option<Vec<i32>> {
         match self.dtype {
             DType::I32 => Some(
-                self.bytes.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                self.bytes
+                    .chunks_exact(4)
+                    .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
             ),
             DType::I64 => self
                 .bytes
@@ -277,7 +298,11 @@ impl WeightStore {
 }
 
 /// Converts one safetensors view into an owned tensor, mapping the dtypes we do not keep.
-fn stored_from_view(dtype: StDtype, shape: &[usize], data: &[u8]) -> std::result::Result<StoredTensor, String> {
+fn stored_from_view(
+    dtype: StDtype,
+    shape: &[usize],
+    data: &[u8],
+) -> std::result::Result<StoredTensor, String> {
     let shape = shape.to_vec();
     let keep = |d: DType| StoredTensor { dtype: d, shape: shape.clone(), bytes: data.to_vec() };
     Ok(match dtype {
@@ -293,11 +318,17 @@ fn stored_from_view(dtype: StDtype, shape: &[usize], data: &[u8]) -> std::result
         }
         // f64 weights narrow to f32 (the engine computes in f32 anyway).
         StDtype::F64 => {
-            let v: Vec<f32> =
-                data.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8")) as f32).collect();
+            let v: Vec<f32> = data
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8")) as f32)
+                .collect();
             StoredTensor::from_f32(&shape, &v)
         }
-        other => return Err(format!("unsupported dtype {other:?} (supported: F32, F16, BF16, I32, I64, F64, BOOL, U8)")),
+        other => {
+            return Err(format!(
+                "unsupported dtype {other:?} (supported: F32, F16, BF16, I32, I64, F64, BOOL, U8)"
+            ))
+        }
     })
 }
 
@@ -311,7 +342,12 @@ pub fn safetensors_bytes(
         if t.bytes.len() != t.numel() * t.dtype.size() {
             return Err(Error::Shape {
                 name: name.clone(),
-                expected: format!("{} bytes for {:?} {}", t.numel() * t.dtype.size(), t.shape, t.dtype),
+                expected: format!(
+                    "{} bytes for {:?} {}",
+                    t.numel() * t.dtype.size(),
+                    t.shape,
+                    t.dtype
+                ),
                 got: format!("{} bytes", t.bytes.len()),
             });
         }
@@ -333,7 +369,11 @@ pub fn write_safetensors(
 }
 
 /// Writes f32 tensors (e.g. `embed-text` outputs) as an f32 safetensors file.
-pub fn save_f32_tensors(path: &Path, tensors: &[(&str, &Tensor)], metadata: &BTreeMap<String, String>) -> Result<()> {
+pub fn save_f32_tensors(
+    path: &Path,
+    tensors: &[(&str, &Tensor)],
+    metadata: &BTreeMap<String, String>,
+) -> Result<()> {
     let map = tensors
         .iter()
         .map(|(name, t)| Ok((name.to_string(), checked_f32(name, &t.shape, &t.data)?)))

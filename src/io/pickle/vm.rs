@@ -76,7 +76,8 @@ impl<'a> Vm<'a> {
     }
     fn line(&mut self) -> R<&'a str> {
         let rest = &self.data[self.pos..];
-        let nl = rest.iter().position(|&b| b == b'\n').ok_or("truncated pickle: unterminated line")?;
+        let nl =
+            rest.iter().position(|&b| b == b'\n').ok_or("truncated pickle: unterminated line")?;
         self.pos += nl + 1;
         std::str::from_utf8(&rest[..nl]).map_err(|_| "line is not UTF-8".to_string())
     }
@@ -350,7 +351,8 @@ impl<'a> Vm<'a> {
         Ok(())
     }
     fn get(&mut self, i: u32) -> R<()> {
-        let v = self.memo.get(&i).cloned().ok_or_else(|| format!("memo key {i} was never stored"))?;
+        let v =
+            self.memo.get(&i).cloned().ok_or_else(|| format!("memo key {i} was never stored"))?;
         self.stack.push(v);
         Ok(())
     }
@@ -391,10 +393,14 @@ impl<'a> Vm<'a> {
                     Value::Int(i) => i.to_string(),
                     other => return Err(format!("storage key is {}", describe(other))),
                 };
-                let numel = usize::try_from(*numel).map_err(|_| format!("storage `{key}` has negative size"))?;
+                let numel = usize::try_from(*numel)
+                    .map_err(|_| format!("storage `{key}` has negative size"))?;
                 Ok(StorageRef { key, dtype: *dtype, numel })
             }
-            _ => Err("persistent id is not ('storage', torch.<T>Storage, key, location, numel)".into()),
+            _ => {
+                Err("persistent id is not ('storage', torch.<T>Storage, key, location, numel)"
+                    .into())
+            }
         }
     }
 
@@ -402,7 +408,12 @@ impl<'a> Vm<'a> {
     fn call(&mut self, func: &Value, args: Vec<Value>) -> R<Value> {
         let g = match func {
             Value::Global(g) => *g,
-            other => return Err(format!("REDUCE on {} (only allow-listed globals are callable)", describe(other))),
+            other => {
+                return Err(format!(
+                    "REDUCE on {} (only allow-listed globals are callable)",
+                    describe(other)
+                ))
+            }
         };
         match g {
             Global::OrderedDict => {
@@ -420,11 +431,15 @@ impl<'a> Vm<'a> {
                     Value::Storage(s) => (**s).clone(),
                     other => return Err(format!("_rebuild_tensor storage is {}", describe(other))),
                 };
-                let offset = as_usize(&args[1]).ok_or("storage offset is not a non-negative int")?;
+                let offset =
+                    as_usize(&args[1]).ok_or("storage offset is not a non-negative int")?;
                 let size = self.usize_tuple(&args[2]).map_err(|e| format!("tensor size: {e}"))?;
-                let stride = self.usize_tuple(&args[3]).map_err(|e| format!("tensor stride: {e}"))?;
+                let stride =
+                    self.usize_tuple(&args[3]).map_err(|e| format!("tensor stride: {e}"))?;
                 if size.len() != stride.len() {
-                    return Err(format!("tensor size {size:?} and stride {stride:?} differ in rank"));
+                    return Err(format!(
+                        "tensor size {size:?} and stride {stride:?} differ in rank"
+                    ));
                 }
                 self.tensors.push(TensorRef { storage, offset, size, stride });
                 Ok(Value::Tensor(self.tensors.len() - 1))
@@ -433,7 +448,9 @@ impl<'a> Vm<'a> {
                 Some(v @ Value::Tensor(_)) => Ok(v.clone()),
                 _ => Err("_rebuild_parameter without a tensor".into()),
             },
-            Global::Storage(_) => Err("a torch storage class may only appear in a persistent id".into()),
+            Global::Storage(_) => {
+                Err("a torch storage class may only appear in a persistent id".into())
+            }
         }
     }
 
@@ -442,7 +459,10 @@ impl<'a> Vm<'a> {
         if items.len() > 16 {
             return Err(format!("rank {} is too large", items.len()));
         }
-        items.iter().map(|x| as_usize(x).ok_or_else(|| "not a non-negative int".to_string())).collect()
+        items
+            .iter()
+            .map(|x| as_usize(x).ok_or_else(|| "not a non-negative int".to_string()))
+            .collect()
     }
 }
 
@@ -500,4 +520,3 @@ fn unsupported(op: u8) -> String {
     };
     format!("unsupported pickle opcode 0x{op:02x} ({name})")
 }
-

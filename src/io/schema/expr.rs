@@ -48,7 +48,8 @@ pub fn expand(template: &str, vars: &Vars) -> Result<String, String> {
     let mut rest = template;
     while let Some(open) = rest.find('{') {
         out.push_str(&rest[..open]);
-        let close = rest[open..].find('}').ok_or_else(|| format!("unclosed `{{` in `{template}`"))? + open;
+        let close =
+            rest[open..].find('}').ok_or_else(|| format!("unclosed `{{` in `{template}`"))? + open;
         out.push_str(&eval(&rest[open + 1..close], vars)?.to_string());
         rest = &rest[close + 1..];
     }
@@ -131,7 +132,9 @@ impl Parser<'_> {
             v = match op {
                 '*' => v.checked_mul(r).ok_or("overflow")?,
                 _ if r == 0 => return Err(format!("division by zero in `{}`", self.src)),
-                '/' if v % r != 0 => return Err(format!("{v} is not a multiple of {r} in `{}`", self.src)),
+                '/' if v % r != 0 => {
+                    return Err(format!("{v} is not a multiple of {r} in `{}`", self.src))
+                }
                 '/' => v / r,
                 _ => v % r,
             };
@@ -139,7 +142,11 @@ impl Parser<'_> {
         Ok(v)
     }
     fn atom(&mut self) -> Result<i64, String> {
-        let t = self.toks.get(self.pos).cloned().ok_or_else(|| format!("incomplete expression `{}`", self.src))?;
+        let t = self
+            .toks
+            .get(self.pos)
+            .cloned()
+            .ok_or_else(|| format!("incomplete expression `{}`", self.src))?;
         self.pos += 1;
         match t {
             Tok::Num(n) => Ok(n),
