@@ -579,6 +579,10 @@ fn convert_single_components_keep_official_names() {
         WeightStore::open(&fixture("clip_text.weights.safetensors")).unwrap().tensors
     );
     assert_eq!(got.metadata["transformer_heads"], "2");
+    // inspect reads a .pth directly (state_dict picked automatically).
+    let (text, v) = inspect::report(&fixture("trans.pth")).unwrap();
+    v.unwrap();
+    assert!(text.contains("component transformer: 116 tensors"), "{text}");
     // --dataset contradicting the VQ-VAE is refused.
     let e = convert(&ConvertOptions {
         vqvae: Some(fixture("vqvae_kit.weights.safetensors")),
@@ -677,4 +681,17 @@ fn synth_small_file_round_trips() {
     let (text, v) = inspect::report(&out).unwrap();
     v.unwrap();
     assert!(text.contains("component clip_text") && text.contains("F16"), "{text}");
+}
+
+/// Generates the full released-size bundle (~1.3 GB in memory) and validates it. Slow and
+/// large, so opt-in: `cargo test --test weights -- --ignored`.
+#[test]
+#[ignore]
+fn synth_full_size_bundle_in_memory() {
+    let t0 = std::time::Instant::now();
+    let (t, m) = synth_bundle(Dataset::T2m, 1, false);
+    let store = WeightStore::from_parts("synth-full", t, m);
+    let cfgs = schema::validate_all(&store).unwrap();
+    assert_eq!(cfgs[&Component::Transformer].transformer().unwrap().embed_dim, 1024);
+    eprintln!("full synth: {} tensors, {:.2} GB, {:?}", store.tensors.len(), store.nbytes() as f64 / 1e9, t0.elapsed());
 }
