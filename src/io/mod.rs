@@ -1,7 +1,5 @@
 //! Files in and out: weights, checkpoints, tokenizer, motion exports.
 
-pub mod motion;
-pub mod npy;
 
 use crate::error::{Error, Result};
 use std::path::Path;
@@ -24,11 +22,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
-pub mod weights;
-pub mod pickle;
-pub mod checkpoint;
-pub mod schema;
 pub mod bundle;
-pub mod synth;
+pub mod checkpoint;
 pub mod convert;
+pub mod motion;
+pub mod npy;
+pub mod pickle;
+pub mod schema;
+pub mod synth;
 pub mod tokenizer;
+pub mod weights;
