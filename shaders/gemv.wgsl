@@ -10,7 +10,12 @@ struct Params {
     x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef X4
+// Rows are 4-aligned (k, offset and stride multiples of 4): one vec4 load per 4 inputs.
+@group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
+#else
 @group(0) @binding(1) var<storage, read> x: array<f32>;
+#endif
 #ifdef W_F16
 @group(0) @binding(2) var<storage, read> w: array<vec2<u32>>;
 fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(unpack2x16float(v.x), unpack2x16float(v.y)); }
@@ -26,6 +31,13 @@ fn w4(i: u32) -> vec4<f32> { return w[i]; }
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
 #endif
 
+#ifdef X4
+fn xv(row: u32, k0: u32) -> vec4<f32> {
+    var v = x[(p.x_offset + row * p.x_stride + k0) / 4u];
+    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    return v;
+}
+#else
 fn xv(row: u32, k0: u32) -> vec4<f32> {
     let b = p.x_offset + row * p.x_stride;
     var v: vec4<f32>;
@@ -38,6 +50,7 @@ fn xv(row: u32, k0: u32) -> vec4<f32> {
     if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
     return v;
 }
+#endif
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -48,11 +61,24 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     for (var r = 0u; r < GEMV_MAX_M; r++) { acc[r] = 0.0; }
     let base = col * p.w_stride4;
     let kb_n = (p.k + 3u) / 4u;
+    if (p.m == 1u) {
+        // One row (batch-1 decode): two independent accumulators, no row loop.
+        var s0 = 0.0;
+        var s1 = 0.0;
+        var kb = 0u;
+        for (; kb + 1u < kb_n; kb += 2u) {
+            s0 += dot(xv(0u, kb * 4u), w4(base + kb));
+            s1 += dot(xv(0u, kb * 4u + 4u), w4(base + kb + 1u));
+        }
+        if (kb < kb_n) { s0 += dot(xv(0u, kb * 4u), w4(base + kb)); }
+        acc[0] = s0 + s1;
+    } else {
     for (var kb = 0u; kb < kb_n; kb++) {
         let wv = w4(base + kb);
         for (var r = 0u; r < p.m; r++) {
             acc[r] += dot(xv(r, kb * 4u), wv);
         }
+    }
     }
     for (var r = 0u; r < p.m; r++) {
         var v = acc[r];

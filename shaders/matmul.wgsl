@@ -12,7 +12,12 @@ struct Params {
     x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef X4
+// Rows are 4-aligned (k, offset and stride multiples of 4): one vec4 load per 4 inputs.
+@group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
+#else
 @group(0) @binding(1) var<storage, read> x: array<f32>;
+#endif
 #ifdef W_F16
 @group(0) @binding(2) var<storage, read> w: array<vec2<u32>>;
 fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(unpack2x16float(v.x), unpack2x16float(v.y)); }
@@ -28,6 +33,14 @@ fn w4(i: u32) -> vec4<f32> { return w[i]; }
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
 #endif
 
+#ifdef X4
+fn x4(row: u32, k0: u32) -> vec4<f32> {
+    var v = x[(p.x_offset + row * p.x_stride + k0) / 4u];
+    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    return v;
+}
+fn x4_tail(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
+#else
 fn x4(row: u32, k0: u32) -> vec4<f32> {
     let b = p.x_offset + row * p.x_stride + k0;
     var v = vec4<f32>(x[b], x[b + 1u], x[b + 2u], x[b + 3u]);
@@ -45,6 +58,7 @@ fn x4_tail(row: u32, k0: u32) -> vec4<f32> {
     if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
     return v;
 }
+#endif
 
 fn store(row: u32, col: u32, acc: f32) {
     if (row >= p.m || col >= p.n) { return; }

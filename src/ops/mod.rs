@@ -20,23 +20,31 @@ pub use spec::*;
 
 use crate::gpu::{GpuWeight, WeightDType};
 
-/// Defines for a kernel variant: f16 weights and/or a fused residual.
-pub(crate) fn weight_variant(w: &GpuWeight, residual: bool) -> &'static [&'static str] {
-    match (w.dtype, residual) {
-        (WeightDType::F32, false) => &[],
-        (WeightDType::F32, true) => &["RESIDUAL"],
-        (WeightDType::F16, false) => &["W_F16"],
-        (WeightDType::F16, true) => &["W_F16", "RESIDUAL"],
-    }
+/// Every combination of the weight-reading kernels' defines (f16 weights, fused residual,
+/// 4-aligned input rows), indexed by [`weight_variant`].
+const WEIGHT_VARIANTS: [&[&str]; 8] = [
+    &[],
+    &["RESIDUAL"],
+    &["W_F16"],
+    &["W_F16", "RESIDUAL"],
+    &["X4"],
+    &["RESIDUAL", "X4"],
+    &["W_F16", "X4"],
+    &["W_F16", "RESIDUAL", "X4"],
+];
+
+/// Defines for a kernel variant: f16 weights, a fused residual, vec4 input rows.
+pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool) -> &'static [&'static str] {
+    WEIGHT_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1 | (x4 as usize) << 2]
 }
 
 /// Every kernel variant the engine can dispatch (validated by naga in `tests/shaders.rs`).
 pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
     let mut v = Vec::new();
-    let wv: [&'static [&'static str]; 4] = [&[], &["RESIDUAL"], &["W_F16"], &["W_F16", "RESIDUAL"]];
     for shader in ["matmul", "gemv", "conv1d"] {
-        for d in wv {
+        let n = if shader == "conv1d" { 4 } else { 8 };
+        for d in &WEIGHT_VARIANTS[..n] {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
     }
