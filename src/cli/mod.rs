@@ -1,0 +1,3 @@
+//! Subcommands of the `attt2m` binary (wired into `src/main.rs`).
+
+pub mod sample;

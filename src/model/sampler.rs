@@ -1,0 +1,108 @@
+//! Autoregressive code generation (spec §4.1) on the backend: per step one recorded pass
+//! (the new row of every sequence through the cached decoder, logits, `sample`) and one small
+//! readback of the sampled ids, which feed the next step's `tok_emb` lookup.
+
+use crate::backend::Backend;
+use crate::model::transformer::{Conditioning, Transformer};
+use crate::ops::SampleSpec;
+use crate::{Error, Result, Tensor};
+
+/// How codes are drawn.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleOptions {
+    /// Argmax (the official `if_categorial=False`) instead of a multinomial draw.
+    pub greedy: bool,
+    /// Seed of the draws; sequence r of a batch draws from its own stream of `(seed, r)`.
+    pub seed: u64,
+    /// Softmax temperature (1 = the official sampler).
+    pub temperature: f32,
+    /// Keep only the k most likely classes (0 = all, the official sampler).
+    pub top_k: usize,
+    /// END is masked until a sequence has this many codes. The official code crashes when END
+    /// comes first (spec §4.1 step 5), hence the default 1.
+    pub min_tokens: usize,
+    /// Cap on the codes per sequence (at most `block_size - 1`, the official cap of 50).
+    pub max_tokens: Option<usize>,
+}
+
+impl Default for SampleOptions {
+    fn default() -> Self {
+        SampleOptions { greedy: false, seed: 0, temperature: 1.0, top_k: 0, min_tokens: 1, max_tokens: None }
+    }
+}
+
+/// Stacks `(word [words, clip] or [1, words, clip], sentence [clip] or [1, clip])` pairs into
+/// `[batch, words, clip]` and `[batch, clip]`, checking shapes and values.
+pub fn stack_conditions<B: Backend>(t: &Transformer<B>, conds: &[(Tensor, Tensor)]) -> Result<(Tensor, Tensor)> {
+    let clip = t.config.clip_dim;
+    let mut words = None;
+    let (mut w, mut s) = (Vec::new(), Vec::new());
+    for (i, (word, sentence)) in conds.iter().enumerate() {
+        let (batch, n) = t.check_features(word, sentence).map_err(|e| Error::invalid(format!("condition {i}: {e}")))?;
+        if batch != 1 {
+            return Err(Error::invalid(format!("condition {i}: one text per condition, got a batch of {batch}")));
+        }
+        if *words.get_or_insert(n) != n {
+            return Err(Error::invalid(format!("condition {i}: {n} word positions, condition 0 has {}", words.unwrap())));
+        }
+        w.extend_from_slice(&word.data);
+        s.extend_from_slice(&sentence.data);
+    }
+    let words = words.unwrap_or(0);
+    Ok((Tensor::new(vec![conds.len(), words, clip], w)?, Tensor::new(vec![conds.len(), clip], s)?))
+}
+
+/// Generates one code sequence per condition, all in one batch (END excluded). Each sequence
+/// stops at END or at the cap; finished sequences keep riding along in the batch with their
+/// output frozen, so a sequence gets the same greedy codes alone or in any batch.
+pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions) -> Result<Vec<Vec<u32>>> {
+    let cfg = t.config;
+    if conds.is_empty() {
+        return Ok(Vec::new());
+    }
+    if !opts.greedy && !(opts.temperature > 0.0 && opts.temperature.is_finite()) {
+        return Err(Error::invalid(format!("temperature must be positive and finite, got {}", opts.temperature)));
+    }
+    let cap = cfg.block_size - 1;
+    let max = opts.max_tokens.unwrap_or(cap).min(cap);
+    if max == 0 {
+        return Ok(vec![Vec::new(); conds.len()]);
+    }
+    let (word, sentence) = stack_conditions(t, conds)?;
+    let (batch, words) = (word.shape[0], word.shape[1]);
+    let mut dec = t.decoder(b, batch, words)?;
+    let (wt, st) = (b.input(&word), b.input(&sentence));
+    let mut logits = dec.prefill(b, t, &Conditioning { word: &wt, sentence: &st }, &[], false)?;
+    let end = cfg.end_id();
+    let mut out = vec![Vec::new(); batch];
+    let mut done = vec![false; batch];
+    for step in 0u32.. {
+        // All live sequences have `step` codes: END is masked for the whole batch alike.
+        let spec = SampleSpec {
+            greedy: opts.greedy,
+            seed: opts.seed,
+            step,
+            temperature: if opts.greedy { 1.0 } else { opts.temperature },
+            top_k: opts.top_k,
+            mask_id: ((step as usize) < opts.min_tokens).then_some(end),
+        };
+        let ids = b.sample(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec);
+        let ids = b.read_ids(&ids)?;
+        for (r, &id) in ids.iter().enumerate() {
+            if done[r] {
+                continue;
+            }
+            if id == end {
+                done[r] = true;
+            } else {
+                out[r].push(id);
+                done[r] = out[r].len() >= max;
+            }
+        }
+        if done.iter().all(|&d| d) {
+            break;
+        }
+        logits = dec.step(b, t, &ids)?;
+    }
+    Ok(out)
+}
