@@ -11,6 +11,7 @@ pub mod config;
 pub mod global;
 pub mod layers;
 pub mod local;
+pub mod synthetic;
 
 pub use config::TransformerConfig;
 

@@ -1,0 +1,252 @@
+//! The global-local transformer against the official PyTorch goldens (`trans` fixture, small
+//! config: embed 128, 4 heads, 2+2 blocks, 2 cross blocks, 64 codes) on both backends, the
+//! cached decoder against full recompute, batched generation, and a full-size synthetic check.
+
+#[path = "ops/harness.rs"]
+mod harness;
+
+use attt2m::backend::Backend;
+use attt2m::gpu::WeightDType;
+use attt2m::io::weights::WeightStore;
+use attt2m::model::sampler::{generate, SampleOptions};
+use attt2m::model::transformer::synthetic::{synthetic_transformer, transformer_shapes};
+use attt2m::model::transformer::{config::sinusoidal_table, Conditioning, Transformer};
+use attt2m::{Rng, Tensor};
+use harness::*;
+use std::path::Path;
+
+const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/official");
+
+struct Fixture {
+    weights: WeightStore,
+    word: Tensor,
+    sentence: Tensor,
+    idxs: Vec<u32>,
+    logits: Tensor,
+    logits_empty: Tensor,
+    greedy: Vec<u32>,
+}
+
+fn fixture() -> Fixture {
+    let weights = WeightStore::open(&Path::new(DIR).join("trans.weights.safetensors")).unwrap();
+    let io = WeightStore::open(&Path::new(DIR).join("trans.io.safetensors")).unwrap();
+    let ids = |n: &str| io.i32s(n).unwrap().1.into_iter().map(|v| v as u32).collect::<Vec<u32>>();
+    Fixture {
+        word: io.f32("word_emb").unwrap(),
+        sentence: io.f32("clip_feature").unwrap(),
+        idxs: ids("idxs"),
+        logits: io.f32("logits").unwrap(),
+        logits_empty: io.f32("logits_empty_prefix").unwrap(),
+        greedy: ids("greedy_ids"),
+        weights,
+    }
+}
+
+fn row(t: &Tensor, r: usize) -> Tensor {
+    let v = *t.shape.last().unwrap();
+    Tensor { shape: vec![v], data: t.data[r * v..(r + 1) * v].to_vec() }
+}
+
+/// Logits of the fixture prefix three ways: full recompute, one cached prefill of all rows,
+/// and prefill + one cached step per code. Returns the worst error of each against the golden.
+fn check_logits<B: Backend>(b: &mut B, f: &Fixture, label: &str) -> [f32; 3] {
+    let t = Transformer::load(b, &f.weights).unwrap();
+    let k = f.idxs.len();
+    let full = t.forward_full(b, &f.word, &f.sentence, &f.idxs).unwrap();
+    assert_close(&format!("{label} full"), &full, &f.logits, 1e-4, 0.0);
+    let empty = t.forward_full(b, &f.word, &f.sentence, &[]).unwrap();
+    assert_close(&format!("{label} empty prefix"), &empty, &f.logits_empty, 1e-4, 0.0);
+
+    let mut dec = t.decoder(b, 1, 77).unwrap();
+    let (w, s) = (b.input(&f.word), b.input(&f.sentence));
+    let l = dec.prefill(b, &t, &Conditioning { word: &w, sentence: &s }, &f.idxs, true).unwrap();
+    let prefilled = b.read(&[&l]).unwrap().remove(0);
+    assert_close(&format!("{label} cached prefill"), &prefilled, &f.logits, 1e-4, 0.0);
+
+    let (w, s) = (b.input(&f.word), b.input(&f.sentence));
+    let l = dec.prefill(b, &t, &Conditioning { word: &w, sentence: &s }, &[], false).unwrap();
+    let mut rows = vec![b.read(&[&l]).unwrap().remove(0)];
+    assert_close(&format!("{label} cached empty prefix"), &rows[0], &f.logits_empty, 1e-4, 0.0);
+    for &id in &f.idxs {
+        let l = dec.step(b, &t, &[id]).unwrap();
+        rows.push(b.read(&[&l]).unwrap().remove(0));
+    }
+    assert_eq!(dec.len(), k + 1);
+    let mut step_err = 0f32;
+    for (r, got) in rows.iter().enumerate() {
+        let got = Tensor { shape: vec![got.numel()], data: got.data.clone() };
+        assert_close(&format!("{label} cached step {r}"), &got, &row(&f.logits, r), 1e-4, 0.0);
+        step_err = step_err.max(max_abs(&got, &row(&f.logits, r)));
+    }
+    let errs = [max_abs(&full, &f.logits).max(max_abs(&empty, &f.logits_empty)), max_abs(&prefilled, &f.logits), step_err];
+    eprintln!("{label}: max |err| full {:.2e}, cached prefill {:.2e}, cached steps {:.2e}", errs[0], errs[1], errs[2]);
+    errs
+}
+
+fn greedy(b: &mut impl Backend, f: &Fixture) -> Vec<u32> {
+    let t = Transformer::load(b, &f.weights).unwrap();
+    let opts = SampleOptions { greedy: true, ..Default::default() };
+    generate(b, &t, &[(f.word.clone(), f.sentence.clone())], &opts).unwrap().remove(0)
+}
+
+#[test]
+fn config_from_shapes() {
+    let f = fixture();
+    let b = &mut cpu();
+    let t = Transformer::load(b, &f.weights).unwrap();
+    let c = t.config;
+    assert_eq!((c.embed_dim, c.clip_dim, c.num_vq, c.block_size), (128, 512, 64, 51));
+    assert_eq!((c.num_layers_base, c.num_layers_head, c.num_layers_cross, c.fc_rate, c.n_head), (2, 2, 2, 4, 4));
+    assert_eq!(c.word_positions, Some(77));
+    // The computed table reproduces the checkpoint's `pos_embed.embed`.
+    let stored = f.weights.f32("trans_base.pos_embed.embed").unwrap();
+    let computed = Tensor { shape: stored.shape.clone(), data: sinusoidal_table(51, 128) };
+    assert_close("sinusoidal table", &computed, &stored, 1e-5, 0.0);
+}
+
+#[test]
+fn logits_cpu() {
+    check_logits(&mut cpu(), &fixture(), "cpu");
+}
+
+#[test]
+fn logits_gpu() {
+    let f = fixture();
+    let _g = lock();
+    check_logits(&mut gpu_backend(WeightDType::F32), &f, "gpu f32");
+}
+
+#[test]
+fn logits_gpu_f16_weights() {
+    let f = fixture();
+    let _g = lock();
+    let run = |dtype| {
+        let b = &mut gpu_backend(dtype);
+        let t = Transformer::load(b, &f.weights).unwrap();
+        t.forward_full(b, &f.word, &f.sentence, &f.idxs).unwrap()
+    };
+    let (f32s, f16s) = (run(WeightDType::F32), run(WeightDType::F16));
+    let err = max_abs(&f16s, &f32s);
+    let scale = f32s.data.iter().fold(0f32, |m, v| m.max(v.abs()));
+    eprintln!("gpu f16 weights vs f32: max |diff| {err:.2e} (logits up to {scale:.2})");
+    assert_close("f16 vs f32", &f16s, &f32s, 2e-2, 0.0);
+}
+
+#[test]
+fn greedy_ids_cpu() {
+    let f = fixture();
+    assert_eq!(greedy(&mut cpu(), &f), f.greedy);
+}
+
+#[test]
+fn greedy_ids_gpu() {
+    let f = fixture();
+    let _g = lock();
+    assert_eq!(greedy(&mut gpu_backend(WeightDType::F32), &f), f.greedy);
+}
+
+/// Two texts plus a repeat of the first in one batch: each row decodes as it would alone.
+fn batch_matches_single<B: Backend>(b: &mut B, f: &Fixture) {
+    let t = Transformer::load(b, &f.weights).unwrap();
+    let mut rng = Rng::new(5);
+    let other = (
+        Tensor { shape: vec![77, 512], data: f.word.data.iter().map(|v| v + rng.range(-0.5, 0.5)).collect() },
+        Tensor { shape: vec![512], data: f.sentence.data.iter().map(|v| -v + rng.range(-0.5, 0.5)).collect() },
+    );
+    let first = (f.word.clone().reshape(&[77, 512]).unwrap(), f.sentence.clone().reshape(&[512]).unwrap());
+    let conds = vec![first.clone(), other.clone(), first];
+    let opts = SampleOptions { greedy: true, ..Default::default() };
+    let batched = generate(b, &t, &conds, &opts).unwrap();
+    for (i, c) in conds.iter().enumerate() {
+        let alone = generate(b, &t, std::slice::from_ref(c), &opts).unwrap().remove(0);
+        assert_eq!(batched[i], alone, "row {i}");
+    }
+    assert_eq!(batched[0], f.greedy);
+    assert_ne!(batched[1], batched[0], "the second text should decode differently");
+    // A cap shorter than END: every row stops at it.
+    let capped = generate(b, &t, &conds, &SampleOptions { max_tokens: Some(5), ..opts.clone() }).unwrap();
+    for (c, full) in capped.iter().zip(&batched) {
+        assert_eq!(c[..], full[..full.len().min(5)]);
+    }
+}
+
+#[test]
+fn batched_generation_cpu() {
+    batch_matches_single(&mut cpu(), &fixture());
+}
+
+#[test]
+fn batched_generation_gpu() {
+    let f = fixture();
+    let _g = lock();
+    batch_matches_single(&mut gpu_backend(WeightDType::F32), &f);
+}
+
+#[test]
+fn multinomial_is_seeded_per_row() {
+    let f = fixture();
+    let _g = lock();
+    let b = &mut gpu_backend(WeightDType::F32);
+    let t = Transformer::load(b, &f.weights).unwrap();
+    let conds = vec![(f.word.clone(), f.sentence.clone()); 4];
+    let opts = SampleOptions { seed: 42, ..Default::default() };
+    let a = generate(b, &t, &conds, &opts).unwrap();
+    let again = generate(b, &t, &conds, &opts).unwrap();
+    assert_eq!(a, again, "same seed, same samples");
+    assert!(a.iter().any(|s| s != &a[0]), "samples of one batch should differ: {a:?}");
+    assert!(a.iter().all(|s| !s.is_empty() && s.iter().all(|&i| i < 64)));
+    // The CPU reference draws the same ids (identical sampling arithmetic).
+    let c = &mut cpu();
+    let tc = Transformer::load(c, &f.weights).unwrap();
+    assert_eq!(generate(c, &tc, &conds, &opts).unwrap(), a);
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    let f = fixture();
+    let b = &mut cpu();
+    let t = Transformer::load(b, &f.weights).unwrap();
+    let opts = SampleOptions { greedy: true, ..Default::default() };
+    let bad_shape = (Tensor::zeros(&[76, 512]), f.sentence.clone());
+    let e = generate(b, &t, &[bad_shape], &opts).unwrap_err().to_string();
+    assert!(e.contains("77"), "{e}");
+    let mut nan = f.word.clone();
+    nan.data[100] = f32::NAN;
+    let e = generate(b, &t, &[(nan, f.sentence.clone())], &opts).unwrap_err().to_string();
+    assert!(e.contains("non-finite"), "{e}");
+    let e = t.forward_full(b, &f.word, &f.sentence, &[66]).unwrap_err().to_string();
+    assert!(e.contains("66"), "{e}");
+    let mut missing = f.weights.clone();
+    missing.tensors.remove("trans_base.cross_att.1.attn.proj.weight");
+    let e = Transformer::load(b, &missing).err().unwrap().to_string();
+    assert!(e.contains("trans_base.cross_att.1.attn.proj.weight"), "{e}");
+}
+
+/// Full released size (embed 1024, 9+9 blocks, 2 cross, 513 classes, 16 heads) with random
+/// weights: the cached decoder matches full recompute on the GPU for a few steps.
+#[test]
+fn full_size_cached_matches_full_gpu() {
+    let listing = std::fs::read_to_string(Path::new(DIR).join("state_dict_keys.txt")).unwrap();
+    let store = synthetic_transformer(&transformer_shapes(&listing).unwrap(), 16, 7);
+    let mut rng = Rng::new(3);
+    let (word, sentence) = (rng.tensor(&[1, 77, 512], 1.0), rng.tensor(&[1, 512], 1.0));
+    let ids = [3u32, 500, 17];
+    let _g = lock();
+    let b = &mut gpu_backend(WeightDType::F32);
+    let t = Transformer::load(b, &store).unwrap();
+    drop(store);
+    let c = t.config;
+    assert_eq!((c.embed_dim, c.num_layers_base, c.num_layers_head, c.num_layers_cross, c.classes(), c.n_head), (1024, 9, 9, 2, 513, 16));
+    let full = t.forward_full(b, &word, &sentence, &ids).unwrap();
+    let mut dec = t.decoder(b, 1, 77).unwrap();
+    let (w, s) = (b.input(&word), b.input(&sentence));
+    let l = dec.prefill(b, &t, &Conditioning { word: &w, sentence: &s }, &[], false).unwrap();
+    let mut got = b.read(&[&l]).unwrap().remove(0).data;
+    for &id in &ids {
+        let l = dec.step(b, &t, &[id]).unwrap();
+        got.extend(b.read(&[&l]).unwrap().remove(0).data);
+    }
+    let got = Tensor { shape: full.shape.clone(), data: got };
+    eprintln!("full size: cached vs full max |diff| {:.2e}", max_abs(&got, &full));
+    assert_close("full size cached vs full", &got, &full, 1e-3, 1e-4);
+}
