@@ -223,30 +223,49 @@ fn bad_inputs_are_errors() {
 }
 
 /// Full released size (embed 1024, 9+9 blocks, 2 cross, 513 classes, 16 heads) with random
-/// weights: the cached decoder matches full recompute on the GPU for a few steps.
+/// weights: a batch of 3 through the cached decoder (single-row GEMV steps) matches full
+/// recompute (9 rows, the tiled matmul path) on the GPU for a few steps.
 #[test]
 fn full_size_cached_matches_full_gpu() {
+    let t0 = std::time::Instant::now();
     let listing = std::fs::read_to_string(Path::new(DIR).join("state_dict_keys.txt")).unwrap();
     let store = synthetic_transformer(&transformer_shapes(&listing).unwrap(), 16, 7);
     let mut rng = Rng::new(3);
-    let (word, sentence) = (rng.tensor(&[1, 77, 512], 1.0), rng.tensor(&[1, 512], 1.0));
-    let ids = [3u32, 500, 17];
+    let batch = 3;
+    let (word, sentence) = (rng.tensor(&[batch, 77, 512], 1.0), rng.tensor(&[batch, 512], 1.0));
+    let ids: Vec<u32> = vec![3, 500, 0, 511, 512, 250];
+    let k = ids.len() / batch;
     let _g = lock();
     let b = &mut gpu_backend(WeightDType::F32);
     let t = Transformer::load(b, &store).unwrap();
     drop(store);
+    let t_load = t0.elapsed();
     let c = t.config;
     assert_eq!((c.embed_dim, c.num_layers_base, c.num_layers_head, c.num_layers_cross, c.classes(), c.n_head), (1024, 9, 9, 2, 513, 16));
     let full = t.forward_full(b, &word, &sentence, &ids).unwrap();
-    let mut dec = t.decoder(b, 1, 77).unwrap();
+    let t_full = t0.elapsed();
+    let mut dec = t.decoder(b, batch, 77).unwrap();
     let (w, s) = (b.input(&word), b.input(&sentence));
     let l = dec.prefill(b, &t, &Conditioning { word: &w, sentence: &s }, &[], false).unwrap();
-    let mut got = b.read(&[&l]).unwrap().remove(0).data;
-    for &id in &ids {
-        let l = dec.step(b, &t, &[id]).unwrap();
-        got.extend(b.read(&[&l]).unwrap().remove(0).data);
+    let mut rows = vec![b.read(&[&l]).unwrap().remove(0)];
+    for step in 0..k {
+        let step_ids: Vec<u32> = (0..batch).map(|r| ids[r * k + step]).collect();
+        let l = dec.step(b, &t, &step_ids).unwrap();
+        rows.push(b.read(&[&l]).unwrap().remove(0));
     }
-    let got = Tensor { shape: full.shape.clone(), data: got };
-    eprintln!("full size: cached vs full max |diff| {:.2e}", max_abs(&got, &full));
+    // rows[p] is [batch, 1, classes]; full is [batch, k + 1, classes].
+    let v = c.classes();
+    let mut got = Tensor::zeros(&full.shape);
+    for (p, r) in rows.iter().enumerate() {
+        for bi in 0..batch {
+            got.data[(bi * (k + 1) + p) * v..][..v].copy_from_slice(&r.data[bi * v..(bi + 1) * v]);
+        }
+    }
+    let spread = full.data.iter().fold(0f32, |m, x| m.max(x.abs()));
+    eprintln!(
+        "full size: cached vs full max |diff| {:.2e} (|logits| up to {spread:.2}); load {:.1?}, full {:.1?}, cached {:.1?}",
+        max_abs(&got, &full), t_load, t_full - t_load, t0.elapsed() - t_full
+    );
+    assert!(spread > 0.1, "degenerate logits");
     assert_close("full size cached vs full", &got, &full, 1e-3, 1e-4);
 }
