@@ -30,10 +30,10 @@ pub struct SampleArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Softmax temperature (multinomial only).
-    #[arg(long, requires = "seed", default_value_t = 1.0)]
+    #[arg(long, conflicts_with = "greedy", default_value_t = 1.0)]
     pub temperature: f32,
     /// Keep only the K most likely classes (multinomial only; 0 = all).
-    #[arg(long, requires = "seed", default_value_t = 0)]
+    #[arg(long, conflicts_with = "greedy", default_value_t = 0)]
     pub top_k: usize,
     /// Draw N samples in one batch; the output becomes an array of arrays.
     #[arg(long)]

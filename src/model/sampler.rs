@@ -60,7 +60,8 @@ pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Ten
     if conds.is_empty() {
         return Ok(Vec::new());
     }
-    if !opts.greedy && !(opts.temperature > 0.0 && opts.temperature.is_finite()) {
+    let temperature_ok = opts.temperature > 0.0 && opts.temperature.is_finite();
+    if !opts.greedy && !temperature_ok {
         return Err(Error::invalid(format!("temperature must be positive and finite, got {}", opts.temperature)));
     }
     let cap = cfg.block_size - 1;

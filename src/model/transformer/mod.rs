@@ -91,7 +91,7 @@ impl<B: Backend> Transformer<B> {
     /// unbatched input, else `[batch, k + 1, classes]`.
     pub fn forward_full(&self, b: &mut B, word: &Tensor, sentence: &Tensor, ids: &[u32]) -> Result<Tensor> {
         let (batch, words) = self.check_features(word, sentence)?;
-        if ids.len() % batch != 0 {
+        if !ids.len().is_multiple_of(batch) {
             return Err(Error::invalid(format!("{} ids do not split over a batch of {batch}", ids.len())));
         }
         let k = ids.len() / batch;
@@ -117,9 +117,9 @@ impl<B: Backend> Transformer<B> {
             &[bt, w, c] if c == clip => (bt, w),
             s => return Err(Error::invalid(format!("word features: expected shape [words, {clip}] or [batch, words, {clip}], got {s:?}"))),
         };
-        let ok = match sentence.shape.as_slice() {
-            &[c] => c == clip && batch == 1,
-            &[bt, c] => c == clip && bt == batch,
+        let ok = match *sentence.shape.as_slice() {
+            [c] => c == clip && batch == 1,
+            [bt, c] => c == clip && bt == batch,
             _ => false,
         };
         if !ok {
@@ -249,7 +249,7 @@ impl<B: Backend> Decoder<B> {
                 self.batch, self.words, b.shape(cond.word), b.shape(cond.sentence)
             )));
         }
-        if prefix.len() % self.batch != 0 {
+        if !prefix.len().is_multiple_of(self.batch) {
             return Err(Error::invalid(format!("{} prefix ids do not split over a batch of {}", prefix.len(), self.batch)));
         }
         let k = prefix.len() / self.batch;
