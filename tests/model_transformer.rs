@@ -269,3 +269,29 @@ fn full_size_cached_matches_full_gpu() {
     assert!(spread > 0.1, "degenerate logits");
     assert_close("full size cached vs full", &got, &full, 1e-3, 1e-4);
 }
+
+/// A head that always prefers END: END is masked until `min_tokens` codes exist, then stops.
+#[test]
+fn min_tokens_masks_end() {
+    let f = fixture();
+    let mut w = f.weights.clone();
+    let c = 128;
+    let v: Vec<f32> = (0..c).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
+    w.tensors.insert("trans_head.ln_f.weight".into(), attt2m::io::weights::StoredTensor::from_f32(&[c], &vec![0.0; c]));
+    w.tensors.insert("trans_head.ln_f.bias".into(), attt2m::io::weights::StoredTensor::from_f32(&[c], &v));
+    let mut head = w.f32("trans_head.head.weight").unwrap();
+    for (i, x) in head.data[64 * c..65 * c].iter_mut().enumerate() {
+        *x = 10.0 * v[i];
+    }
+    w.tensors.insert("trans_head.head.weight".into(), attt2m::io::weights::StoredTensor::from_f32(&[65, c], &head.data));
+    let b = &mut cpu();
+    let t = Transformer::load(b, &w).unwrap();
+    let conds = [(f.word.clone(), f.sentence.clone())];
+    for min in [0, 1, 3] {
+        let opts = SampleOptions { greedy: true, min_tokens: min, ..Default::default() };
+        let ids = generate(b, &t, &conds, &opts).unwrap().remove(0);
+        assert_eq!(ids.len(), min, "min_tokens {min}: {ids:?}");
+        let opts = SampleOptions { seed: 1, min_tokens: min, ..Default::default() };
+        assert_eq!(generate(b, &t, &conds, &opts).unwrap()[0].len(), min);
+    }
+}
