@@ -4,6 +4,7 @@ pub mod clip;
 pub mod convert;
 pub mod inspect;
 pub mod joints;
+pub mod sample;
 pub mod selftest;
 pub mod synth;
 
@@ -29,6 +30,8 @@ pub enum Command {
     Tokenize(clip::TokenizeArgs),
     /// CLIP word and sentence features of texts, to a safetensors file.
     EmbedText(clip::EmbedTextArgs),
+    /// Sample motion codes from CLIP features with the global-local transformer.
+    Sample(sample::SampleArgs),
     /// Convert official checkpoints (.pth) and CLIP weights into engine safetensors (or a bundle).
     Convert(convert::ConvertArgs),
     /// Describe a weights file: components, configuration, sizes, schema verdict.
@@ -48,6 +51,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => selftest::run_bench(&a),
         Command::Tokenize(a) => clip::run_tokenize(&a),
         Command::EmbedText(a) => clip::run_embed_text(&a),
+        Command::Sample(a) => sample::run(&a),
         Command::Convert(a) => convert::run(&a),
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a),
