@@ -1,21 +1,38 @@
-// Strided row copy: out[dst] = src[src] over (batch, rows, cols) with element offsets, row and
+// Strided row copy: dst[..] = src[..] over (batch, rows, cols) with element offsets, row and
 // batch strides on both sides. Writes K/V into preallocated caches at a position, picks rows.
+// Each invocation copies one contiguous run of up to COPY_RUN elements of one row, so there is
+// no per-element index arithmetic (integer division does not vectorise on CPUs) and no loop runs
+// anywhere near llvmpipe's 65535-iteration cap.
+
+const COPY_RUN: u32 = 64u;
 
 struct Params {
     batch: u32, rows: u32, cols: u32,
     src_off: u32, src_rs: u32, src_bs: u32, dst_off: u32, dst_rs: u32, dst_bs: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef COPY_VEC4
+// 4-aligned rows: the same copy in vec4s (offsets, strides and cols are in vec4 units here).
+@group(0) @binding(1) var<storage, read> src: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> dst: array<vec4<f32>>;
+#else
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+#endif
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let i = linear_id(wid, nwg, lid);
-    if (i >= p.batch * p.rows * p.cols) { return; }
-    let c = i % p.cols;
-    let r = (i / p.cols) % p.rows;
-    let b = i / (p.cols * p.rows);
-    dst[p.dst_off + b * p.dst_bs + r * p.dst_rs + c] = src[p.src_off + b * p.src_bs + r * p.src_rs + c];
+    let runs = (p.cols + COPY_RUN - 1u) / COPY_RUN;
+    if (i >= p.batch * p.rows * runs) { return; }
+    let c0 = (i % runs) * COPY_RUN;
+    let r = (i / runs) % p.rows;
+    let b = i / (runs * p.rows);
+    let s = p.src_off + b * p.src_bs + r * p.src_rs;
+    let d = p.dst_off + b * p.dst_bs + r * p.dst_rs;
+    let c1 = min(c0 + COPY_RUN, p.cols);
+    for (var c = c0; c < c1; c++) {
+        dst[d + c] = src[s + c];
+    }
 }

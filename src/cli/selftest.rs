@@ -34,6 +34,9 @@ pub struct BenchArgs {
     /// Skip the scalar reference timings.
     #[arg(long)]
     pub no_reference: bool,
+    /// Only kernels whose name contains this.
+    #[arg(long)]
+    pub filter: Option<String>,
 }
 
 /// Runs the selftest; errors (non-zero exit) if any operator is out of tolerance.
@@ -65,7 +68,7 @@ pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let copy = diag::run_case(&cases::copy_probe(), &gpu, args.reps, false)?;
     let copy_gbps = copy.gbps;
     let mut outcomes = Vec::new();
-    for c in &cases::full() {
+    for c in cases::full().iter().filter(|c| args.filter.as_deref().is_none_or(|f| c.op.contains(f))) {
         outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference)?);
     }
     if args.json {

@@ -63,6 +63,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("codebook", "norms_main", &["CB_NORMS"]),
         ("sample", "main", &[]),
         ("copy", "main", &[]),
+        ("copy", "main", &["COPY_VEC4"]),
     ] {
         v.push(Kernel { shader, entry, defines });
     }
