@@ -4,6 +4,7 @@ pub mod clip;
 pub mod convert;
 pub mod inspect;
 pub mod joints;
+pub mod plan;
 pub mod sample;
 pub mod selftest;
 pub mod synth;
@@ -40,6 +41,8 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Joint positions (and BVH / JSON / GIF / npy exports) from 263/251-d features.
     Joints(joints::JointsArgs),
+    /// Print the buffer plan of one forward step (dispatches, shared allocations, peak memory).
+    Plan(plan::PlanArgs),
     /// List the adapters wgpu can see.
     Adapters,
 }
@@ -56,6 +59,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a),
         Command::Joints(a) => joints::run(&a),
+        Command::Plan(a) => plan::run(&a),
         Command::Adapters => {
             let list = crate::gpu::context::list_adapters();
             if list.is_empty() {
