@@ -5,9 +5,11 @@
 //! [`model`] the paper's stages, [`io`] files in and out.
 
 pub mod backend;
+pub mod cli;
 pub mod error;
 pub mod gpu;
 pub mod io;
+pub mod model;
 pub mod ops;
 pub mod reference;
 pub mod tensor;

@@ -1,0 +1,3 @@
+//! The paper's stages, each written once over [`crate::backend::Backend`].
+
+pub mod vqvae;

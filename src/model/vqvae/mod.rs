@@ -1,0 +1,203 @@
+//! Stage 1 of AttT2M: the body-part spatio-temporal VQ-VAE (spec §2). The encoder turns
+//! normalised motion features into code ids (the BPST spatial transformer, then a TCN, then the
+//! nearest codebook entry); the decoder turns code ids back into normalised features, 2^down_t
+//! frames per code.
+//!
+//! Frame counts: like the official convolutions, the encoder floors. A clip of T frames gives
+//! ⌊⌊T/2⌋/2⌋ codes (down_t 2) and every frame, the trailing T mod 4 included, reaches the encoder
+//! exactly as in PyTorch; the decoder returns 4 frames per code, so a reconstruction of a clip
+//! whose length is not a multiple of 4 is shorter than the clip. Fewer frames than give one code
+//! (4) are an error.
+
+pub mod bpst;
+pub mod config;
+pub mod decoder;
+pub mod mask;
+pub mod quantizer;
+pub mod tcn;
+
+pub use config::VqConfig;
+
+use crate::backend::Backend;
+use crate::io::weights::WeightStore;
+use crate::{Error, Result, Tensor};
+use config::Names;
+
+/// The VQ-VAE (`HumanVQVAE.vqvae`) on backend `B`.
+pub struct VqVae<B: Backend> {
+    cfg: VqConfig,
+    bpst: bpst::Bpst<B>,
+    encoder: tcn::EncoderTcn<B>,
+    quantizer: quantizer::Quantizer<B>,
+    decoder: decoder::Decoder<B>,
+}
+
+/// Intermediate results of one encode pass (for fixture checks and inspection).
+#[derive(Clone, Debug)]
+pub struct EncodeParts {
+    /// Output of the body-part spatial transformer, `[T, parts · d_model]` (TCN input).
+    pub bpst_features: Tensor,
+    /// TCN output before quantisation, `[T', code_dim]`.
+    pub encoder_out: Tensor,
+    /// Nearest code of each latent, `T'` ids.
+    pub codes: Vec<u32>,
+}
+
+/// Result of [`VqVae::reconstruct`].
+#[derive(Clone, Debug)]
+pub struct Reconstruction {
+    /// The codes of the input.
+    pub codes: Vec<u32>,
+    /// Decoded normalised features, `[2^down_t · codes.len(), channels]`.
+    pub motion: Tensor,
+}
+
+impl<B: Backend> VqVae<B> {
+    /// Loads every VQ-VAE tensor from `store` (names `vqvae.*` as in the official checkpoints,
+    /// or without the prefix), inferring the configuration from the shapes. A missing or
+    /// mis-shaped tensor is an error naming it and the expected shape.
+    pub fn load(b: &mut B, store: &WeightStore) -> Result<Self> {
+        let n = Names::new(store);
+        let cfg = VqConfig::infer(&n)?;
+        Ok(VqVae {
+            bpst: bpst::Bpst::load(b, &n, &cfg)?,
+            encoder: tcn::EncoderTcn::load(b, &n, &cfg)?,
+            quantizer: quantizer::Quantizer::load(b, &n, &cfg)?,
+            decoder: decoder::Decoder::load(b, &n, &cfg)?,
+            cfg,
+        })
+    }
+
+    /// The inferred configuration.
+    pub fn config(&self) -> &VqConfig {
+        &self.cfg
+    }
+
+    /// Checks a normalised motion, `[T, C]` or `[1, T, C]`, and returns it as `[T, C]`.
+    pub fn check_motion(&self, motion: &Tensor) -> Result<Tensor> {
+        let c = self.cfg.channels;
+        let shape = &motion.shape;
+        let (t, ch) = match shape.as_slice() {
+            [t, ch] | [1, t, ch] => (*t, *ch),
+            _ => return Err(Error::invalid(format!("motion: expected shape (T, {c}) or (1, T, {c}), got {shape:?}"))),
+        };
+        if ch != c {
+            return Err(Error::invalid(format!(
+                "motion has {ch} channels but this VQ-VAE ({:?}) takes {c}-d features",
+                self.cfg.dataset
+            )));
+        }
+        let min = self.cfg.min_frames();
+        if t < min {
+            return Err(Error::invalid(format!("motion has {t} frames; the encoder needs at least {min} (one code)")));
+        }
+        if let Some(i) = motion.data.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(format!("motion: non-finite value {} at frame {}, channel {}", motion.data[i], i / c, i % c)));
+        }
+        Tensor::new(vec![t, c], motion.data.clone())
+    }
+
+    /// Checks code ids: non-empty and below `nb_code`.
+    pub fn check_codes(&self, codes: &[u32]) -> Result<()> {
+        if codes.is_empty() {
+            return Err(Error::invalid("codes: empty sequence (need at least one code)"));
+        }
+        if let Some((i, &c)) = codes.iter().enumerate().find(|(_, &c)| c as usize >= self.cfg.nb_code) {
+            return Err(Error::invalid(format!("code {c} at position {i} is out of range: the codebook has {} codes", self.cfg.nb_code)));
+        }
+        Ok(())
+    }
+
+    /// Records the encoder on `[T, C]` `x`: returns (BPST features `[T, 640]`, encoder output
+    /// `[1, T', code_dim]`, code ids `[T']`). Nothing runs until the backend's fetch.
+    pub fn record_encode(&self, b: &mut B, x: &B::T, frames: usize) -> (B::T, B::T, B::T) {
+        let feats = self.bpst.forward(b, x, frames);
+        let f3 = b.reshape(&feats, &[1, frames, self.cfg.bpst_dim()]);
+        let z = self.encoder.forward(b, &f3);
+        let ids = self.quantizer.quantize(b, &z);
+        (feats, z, ids)
+    }
+
+    /// Records the decoder on `batch` sequences of `len` ids each, stored contiguously in `ids`
+    /// from `offset`: returns `[batch, 2^down_t · len, C]`.
+    pub fn record_decode(&self, b: &mut B, ids: &B::T, offset: usize, batch: usize, len: usize) -> B::T {
+        let z = self.quantizer.dequantize(b, ids, offset, batch * len);
+        let z = b.reshape(&z, &[batch, len, self.cfg.code_dim]);
+        self.decoder.forward(b, &z)
+    }
+
+    /// Encodes a normalised motion (`[T, C]`) to `⌊T / 4⌋` code ids (one pass, one read).
+    pub fn encode(&self, b: &mut B, motion: &Tensor) -> Result<Vec<u32>> {
+        let m = self.check_motion(motion)?;
+        let x = b.input(&m);
+        let (_, _, ids) = self.record_encode(b, &x, m.shape[0]);
+        b.read_ids(&ids)
+    }
+
+    /// [`VqVae::encode`] keeping the BPST features and the TCN output.
+    pub fn encode_parts(&self, b: &mut B, motion: &Tensor) -> Result<EncodeParts> {
+        let m = self.check_motion(motion)?;
+        let x = b.input(&m);
+        let (feats, z, ids) = self.record_encode(b, &x, m.shape[0]);
+        let (mut f, mut i) = b.fetch(&[&feats, &z], &[&ids])?;
+        let z = f.pop().expect("encoder_out");
+        let latents = z.numel() / self.cfg.code_dim;
+        Ok(EncodeParts {
+            encoder_out: z.reshape(&[latents, self.cfg.code_dim])?,
+            bpst_features: f.pop().expect("bpst_features"),
+            codes: i.pop().expect("codes"),
+        })
+    }
+
+    /// Decodes code ids to normalised features `[2^down_t · L, C]` (one pass, one read).
+    pub fn decode(&self, b: &mut B, codes: &[u32]) -> Result<Tensor> {
+        Ok(self.decode_batch(b, &[codes.to_vec()])?.remove(0))
+    }
+
+    /// Decodes several code sequences in one pass: sequences of equal length share a batched
+    /// decoder run (lengths never mix, so every output equals its own [`VqVae::decode`]).
+    pub fn decode_batch(&self, b: &mut B, seqs: &[Vec<u32>]) -> Result<Vec<Tensor>> {
+        if seqs.is_empty() {
+            return Ok(Vec::new());
+        }
+        for (k, s) in seqs.iter().enumerate() {
+            self.check_codes(s).map_err(|e| if seqs.len() > 1 { Error::invalid(format!("sequence {k}: {e}")) } else { e })?;
+        }
+        let mut lens: Vec<usize> = seqs.iter().map(|s| s.len()).collect();
+        lens.sort_unstable();
+        lens.dedup();
+        let mut outs = Vec::new();
+        let mut members = Vec::new();
+        for &len in &lens {
+            let group: Vec<usize> = (0..seqs.len()).filter(|&k| seqs[k].len() == len).collect();
+            let ids: Vec<u32> = group.iter().flat_map(|&k| seqs[k].iter().copied()).collect();
+            let idt = b.input_ids(&ids);
+            outs.push(self.record_decode(b, &idt, 0, group.len(), len));
+            members.push(group);
+        }
+        let refs: Vec<&B::T> = outs.iter().collect();
+        let got = b.read(&refs)?;
+        let mut result: Vec<Option<Tensor>> = vec![None; seqs.len()];
+        for (t, group) in got.into_iter().zip(members) {
+            let (frames, c) = (t.shape[1], t.shape[2]);
+            for (j, &k) in group.iter().enumerate() {
+                let data = t.data[j * frames * c..(j + 1) * frames * c].to_vec();
+                result[k] = Some(Tensor::new(vec![frames, c], data)?);
+            }
+        }
+        Ok(result.into_iter().map(|t| t.expect("every sequence decoded")).collect())
+    }
+
+    /// Encode then decode in one pass (the VQ-VAE forward at inference).
+    pub fn reconstruct(&self, b: &mut B, motion: &Tensor) -> Result<Reconstruction> {
+        let m = self.check_motion(motion)?;
+        let x = b.input(&m);
+        let (_, _, ids) = self.record_encode(b, &x, m.shape[0]);
+        let latents = self.cfg.latents(m.shape[0]);
+        let out = self.record_decode(b, &ids, 0, 1, latents);
+        let (mut f, mut i) = b.fetch(&[&out], &[&ids])?;
+        let t = f.pop().expect("reconstruction");
+        let (frames, c) = (t.shape[1], t.shape[2]);
+        Ok(Reconstruction { codes: i.pop().expect("codes"), motion: t.reshape(&[frames, c])? })
+    }
+}
