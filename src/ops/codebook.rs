@@ -1,4 +1,5 @@
-//! Codebook nearest neighbour (`shaders/codebook.wgsl`). The codebook is an f32 weight matrix.
+//! Codebook nearest neighbour (`shaders/codebook.wgsl`), one workgroup per row. The codebook is
+//! an f32 weight matrix.
 
 use crate::gpu::graph::Access;
 use crate::gpu::{groups_for, BufRef, GTensor, GpuWeight, Graph, Kernel, WeightDType};
@@ -17,7 +18,7 @@ pub fn nearest_code(g: &mut Graph, x: &GTensor, codebook: &GpuWeight) -> GTensor
         k,
         &[rows as u32, dim as u32, codebook.rows as u32, (codebook.stride / 4) as u32],
         &[(&x.buf, Access::Read), (&cb, Access::Read), (&out.buf, Access::Write)],
-        groups_for(rows),
+        groups_for(rows * crate::gpu::WG as usize),
     );
     out
 }

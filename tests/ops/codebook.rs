@@ -41,3 +41,35 @@ fn ties_take_the_first_index() {
     let _g = lock();
     assert_eq!(run(&mut gpu_backend(WeightDType::F32), &x, &cb), want);
 }
+
+/// Rows far from every code (distances close together) at the released size and past it: one
+/// invocation scanning 512 x 512 used to cross llvmpipe's 65535-iteration loop limiter.
+#[test]
+fn released_size_with_close_distances() {
+    for (i, &(rows, dim, codes)) in [(49, 512, 512), (5, 512, 1024), (3, 1024, 1024), (2, 3, 130)].iter().enumerate() {
+        let mut rng = Rng::new(100 + i as u64);
+        let cb = rng.tensor(&[codes, dim], 0.5);
+        let x = rng.tensor(&[rows, dim], 0.5);
+        let want = run(&mut cpu(), &x, &cb);
+        let _g = lock();
+        let got = run(&mut gpu_backend(WeightDType::F32), &x, &cb);
+        assert_eq!(got, want, "codebook {rows}x{dim} of {codes}");
+    }
+}
+
+/// Equal codes scanned by different invocations of the workgroup: the first index still wins.
+#[test]
+fn ties_across_invocations_take_the_first_index() {
+    let (dim, codes) = (8, 200);
+    let mut rng = Rng::new(9);
+    let mut cb = rng.tensor(&[codes, dim], 1.0);
+    let target: Vec<f32> = (0..dim).map(|d| d as f32 * 0.1).collect();
+    for k in [70, 134, 6, 199] {
+        cb.data[k * dim..(k + 1) * dim].copy_from_slice(&target);
+    }
+    let x = Tensor::new(vec![1, dim], target).unwrap();
+    let want = run(&mut cpu(), &x, &cb);
+    assert_eq!(want, vec![6]);
+    let _g = lock();
+    assert_eq!(run(&mut gpu_backend(WeightDType::F32), &x, &cb), want);
+}

@@ -1,0 +1,1 @@
+//! Bad weights and inputs give clear errors, never panics (placeholder, filled below).
