@@ -46,8 +46,9 @@ fn squeeze(t: Tensor) -> Tensor {
     t.reshape(&s).unwrap()
 }
 
-/// Largest errors of one backend on one fixture.
+/// Largest errors of one backend on one fixture (printed).
 #[derive(Debug)]
+#[allow(dead_code)]
 struct Errors {
     bpst: f32,
     encoder_out: f32,

@@ -76,17 +76,28 @@ impl<B: Backend> Layer<B> {
         })
     }
 
-    /// `x`: `[frames · seq, d]`.
-    fn forward(&self, b: &mut B, x: &B::T, spec: &AttnSpec, mask: &B::T) -> B::T {
+    /// `x`: `[frames · seq, d]`; returns the first `keep` rows of every frame's output,
+    /// `[frames · keep, d]`. Every row but attention's keys and values is independent, so rows
+    /// nobody reads later (the joint tokens after the last layer) are never computed.
+    fn forward(&self, b: &mut B, x: &B::T, spec: &AttnSpec, mask: &B::T, keep: usize) -> B::T {
         let d = spec.heads * spec.head_dim;
+        let seq = spec.kv_len;
         let qkv = self.in_proj.forward(b, x, Act::None, None);
-        let (rs, bs) = (3 * d, spec.q_len * 3 * d);
+        let (rs, bs) = (3 * d, seq * 3 * d);
         let q = (&qkv, strides(0, rs, bs));
         let k = (&qkv, strides(d, rs, bs));
         let v = (&qkv, strides(2 * d, rs, bs));
-        let a = b.attention(q, k, v, spec, Some(mask));
-        let a = b.reshape(&a, &[spec.batch * spec.q_len, d]);
-        let y = self.out_proj.forward(b, &a, Act::None, Some(x));
+        // Query rows 0..keep read the first `keep` rows of the [seq, seq] mask, as they should.
+        let spec = AttnSpec { q_len: keep, ..*spec };
+        let a = b.attention(q, k, v, &spec, Some(mask));
+        let a = b.reshape(&a, &[spec.batch * keep, d]);
+        let res = if keep == seq {
+            x.clone()
+        } else {
+            let r = b.select(x, strides(0, d, seq * d), spec.batch, keep, d);
+            b.reshape(&r, &[spec.batch * keep, d])
+        };
+        let y = self.out_proj.forward(b, &a, Act::None, Some(&res));
         let x = self.norm1.forward(b, &y);
         let f = self.linear1.forward(b, &x, Act::Gelu, None);
         let y = self.linear2.forward(b, &f, Act::None, Some(&x));
@@ -247,11 +258,12 @@ impl<B: Backend> Bpst<B> {
             mask: MaskKind::Additive,
             q_pos0: 0,
         };
-        for layer in &self.layers {
-            s = layer.forward(b, &s, &spec, &self.mask);
+        // Only the part tokens are read out, and they lead each frame's sequence: the last
+        // layer computes just those rows, giving [frames, parts · d] directly (part-major).
+        let last = self.layers.len() - 1;
+        for (l, layer) in self.layers.iter().enumerate() {
+            s = layer.forward(b, &s, &spec, &self.mask, if l == last { np } else { seq });
         }
-        // The part tokens lead each frame's sequence, so the readout is one strided copy.
-        let out = b.select(&s, strides(0, np * d, seq * d), frames, 1, np * d);
-        b.reshape(&out, &[frames, np * d])
+        b.reshape(&s, &[frames, np * d])
     }
 }
