@@ -125,9 +125,10 @@ fn kit_fixture_gpu_f32() {
     check_case(&mut gpu_backend(WeightDType::F32), "vqvae_kit", F32_ATOL, true);
 }
 
-/// f16 weights (codebook kept f32): features within F16_ATOL; codes are reported, and the decoder
+/// f16 weights (codebook kept f32): measured max abs 1.9e-3 (BPST features), 1.8e-4 (encoder
+/// output), 4.4e-5 (decoded); all codes equal. Checked within F16_ATOL; codes are reported, the decoder
 /// is judged on the golden codes.
-const F16_ATOL: f32 = 2e-2;
+const F16_ATOL: f32 = 5e-3;
 
 #[test]
 fn fixtures_gpu_f16_weights() {
