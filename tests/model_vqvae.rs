@@ -225,3 +225,55 @@ fn released_configuration_gpu_matches_reference() {
     assert_eq!(dg.shape, vec![196, 263]);
     assert_close("released decoded", &dg, &dc, 1e-3, 1e-3);
 }
+
+/// Sizes inferred from the fixture weights, and the per-token feature indices of spec §2.1.
+#[test]
+fn config_and_token_layout() {
+    use attt2m::io::motion::Dataset;
+    use attt2m::model::vqvae::bpst::token_sources;
+    let mut c = cpu();
+    let t2m = VqVae::load(&mut c, &open("official/vqvae_t2m.weights.safetensors")).unwrap();
+    let k = t2m.config();
+    assert_eq!((k.dataset, k.channels, k.joints, k.tokens(), k.seq_len()), (Dataset::HumanML3D, 263, 22, 23, 28));
+    assert_eq!((k.width, k.code_dim, k.nb_code, k.down_t, k.stride_t, k.depth), (64, 64, 64, 2, 2, 3));
+    assert_eq!((k.d_model, k.heads, k.ffn, k.layers, k.token_dim, k.token_hidden, k.parts), (128, 4, 512, 2, 32, 512, 5));
+    assert_eq!(k.dilations(), vec![9, 3, 1]);
+    assert_eq!((k.latents(170), k.min_frames()), (42, 4));
+    let kit = VqVae::load(&mut c, &open("official/vqvae_kit.weights.safetensors")).unwrap();
+    let k = kit.config();
+    assert_eq!((k.dataset, k.channels, k.joints, k.tokens(), k.seq_len()), (Dataset::Kit, 251, 21, 22, 27));
+    assert_eq!((k.width, k.code_dim, k.nb_code), (48, 48, 32));
+
+    let s = token_sources(22);
+    assert_eq!(s.len(), 23);
+    assert_eq!(s[0], vec![0, 1, 2, 3, 193, 194, 195]);
+    assert_eq!(s[1], vec![4, 5, 6, 67, 68, 69, 70, 71, 72, 196, 197, 198]);
+    assert_eq!(s[21], vec![64, 65, 66, 187, 188, 189, 190, 191, 192, 256, 257, 258]);
+    assert_eq!(s[22], vec![259, 260, 261, 262]);
+    let s = token_sources(21);
+    assert_eq!(s.len(), 22);
+    assert_eq!(s[0], vec![0, 1, 2, 3, 184, 185, 186]);
+    assert_eq!(s[1], vec![4, 5, 6, 64, 65, 66, 67, 68, 69, 187, 188, 189]);
+    assert_eq!(s[20], vec![61, 62, 63, 178, 179, 180, 181, 182, 183, 244, 245, 246]);
+    assert_eq!(s[21], vec![247, 248, 249, 250]);
+    // Every channel is used exactly once.
+    for (j, c) in [(22usize, 263usize), (21, 251)] {
+        let mut all: Vec<usize> = token_sources(j).concat();
+        all.sort_unstable();
+        assert_eq!(all, (0..c).collect::<Vec<_>>());
+    }
+}
+
+/// Without the `pe` buffer the table is recomputed: same features.
+#[test]
+fn pe_buffer_is_optional() {
+    let mut w = open("official/vqvae_t2m.weights.safetensors");
+    let io = open("official/vqvae_t2m.io.safetensors");
+    let motion = io.f32("motion").unwrap();
+    let mut c = cpu();
+    let with = VqVae::load(&mut c, &w).unwrap().encode_parts(&mut c, &motion).unwrap();
+    w.tensors.remove("vqvae.encoder.spatial_transformer.joint_pos_encoder.pe").unwrap();
+    let without = VqVae::load(&mut c, &w).unwrap().encode_parts(&mut c, &motion).unwrap();
+    assert_close("pe recomputed", &without.bpst_features, &with.bpst_features, 1e-5, 0.0);
+    assert_eq!(without.codes, with.codes);
+}
