@@ -7,6 +7,7 @@
 pub mod backend;
 pub mod cli;
 pub mod diag;
+pub mod engine;
 pub mod error;
 pub mod gpu;
 pub mod io;

@@ -2,12 +2,14 @@
 
 pub mod clip;
 pub mod convert;
+pub mod generate;
 pub mod inspect;
 pub mod joints;
 pub mod plan;
 pub mod sample;
 pub mod selftest;
 pub mod synth;
+pub mod vq;
 
 use clap::{Parser, Subcommand};
 
@@ -27,12 +29,20 @@ pub enum Command {
     Selftest(selftest::SelftestArgs),
     /// Kernel throughput (and, with weights, end-to-end phases) on this adapter.
     Bench(selftest::BenchArgs),
+    /// Text to motion files (.bvh, .npy, .json, .gif), batched over prompts and samples.
+    Generate(generate::GenerateArgs),
     /// CLIP token ids of texts (77 per text, as clip.tokenize(truncate=True)).
     Tokenize(clip::TokenizeArgs),
     /// CLIP word and sentence features of texts, to a safetensors file.
     EmbedText(clip::EmbedTextArgs),
     /// Sample motion codes from CLIP features with the global-local transformer.
     Sample(sample::SampleArgs),
+    /// Motion features to VQ-VAE code ids (body-part encoder + quantizer).
+    Encode(vq::EncodeArgs),
+    /// Code ids to motion features (codebook + temporal-conv decoder).
+    Decode(vq::DecodeArgs),
+    /// Encode then decode, and print the reconstruction error.
+    Reconstruct(vq::ReconstructArgs),
     /// Convert official checkpoints (.pth) and CLIP weights into engine safetensors (or a bundle).
     Convert(convert::ConvertArgs),
     /// Describe a weights file: components, configuration, sizes, schema verdict.
@@ -52,9 +62,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Selftest(a) => selftest::run_selftest(&a),
         Command::Bench(a) => selftest::run_bench(&a),
+        Command::Generate(a) => generate::run(&a),
         Command::Tokenize(a) => clip::run_tokenize(&a),
         Command::EmbedText(a) => clip::run_embed_text(&a),
         Command::Sample(a) => sample::run(&a),
+        Command::Encode(a) => vq::run_encode(&a),
+        Command::Decode(a) => vq::run_decode(&a),
+        Command::Reconstruct(a) => vq::run_reconstruct(&a),
         Command::Convert(a) => convert::run(&a),
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a),

@@ -4,3 +4,4 @@
 pub mod clip;
 pub mod sampler;
 pub mod transformer;
+pub mod vqvae;

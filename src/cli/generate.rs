@@ -1,0 +1,201 @@
+//! `attt2m generate`: text to motion files (BVH, npy, JSON, GIF), batched over prompts and samples.
+
+use crate::engine::{Engine, EngineOptions, GenerateOptions};
+use crate::io::motion::{export, SUPPORTED_EXTENSIONS};
+use crate::model::sampler::SampleOptions;
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// What `generate` prints when no weights are found.
+pub const NO_WEIGHTS_HELP: &str = "no weights: pass --weights BUNDLE or set ATTT2M_WEIGHTS.
+To build a bundle from the released AttT2M files (nothing but attt2m is needed):
+  1. Download the AttT2M pretrained models (Google Drive id 1UguYU5YSmhOanzPp79AsLxTeyIjPHEZA,
+     see github.com/ZcyMonkey/AttT2M) and unpack them: pretrain_models/HumanML3D/{VQVAE,Trans}/...
+  2. Get CLIP ViT-B/32 weights: `model.safetensors` of huggingface.co/openai/clip-vit-base-patch32.
+  3. Get HumanML3D's Mean.npy and Std.npy (T2M-GPT's evaluator bundle, checkpoints/t2m/VQVAEV3_CB1024_CMT_H1024_NRES3/meta/{mean,std}.npy).
+  4. attt2m convert --vqvae pretrain_models/HumanML3D/VQVAE/net_last.pth \\
+       --transformer pretrain_models/HumanML3D/Trans/net_best_fid.pth \\
+       --clip model.safetensors --mean mean.npy --std std.npy --dataset t2m \\
+       --out attt2m-humanml3d.safetensors
+To try the pipeline without them: attt2m synth --dataset t2m --seed 1 --out synth.safetensors (the motion is noise).";
+
+/// Options of `attt2m generate`.
+#[derive(clap::Args, Debug)]
+pub struct GenerateArgs {
+    /// Bundle written by `attt2m convert` (default: `$ATTT2M_WEIGHTS`).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// A prompt (repeatable).
+    #[arg(long)]
+    pub text: Vec<String>,
+    /// A file with one prompt per line (blank lines skipped).
+    #[arg(long)]
+    pub prompts: Option<PathBuf>,
+    /// Output file(s); the format follows the extension: .bvh, .npy (joints), .json, .gif.
+    /// With several motions, `walk.bvh` becomes `walk-p0-s0.bvh`, `walk-p0-s1.bvh`, … (prompt, sample).
+    #[arg(long, required = true)]
+    pub out: Vec<PathBuf>,
+    /// Also write the de-normalized 263/251-d features (.npy).
+    #[arg(long)]
+    pub features_out: Option<PathBuf>,
+    /// Also write the code ids (.json).
+    #[arg(long)]
+    pub codes_out: Option<PathBuf>,
+    /// Samples per prompt.
+    #[arg(long, default_value_t = 1)]
+    pub samples: usize,
+    /// Seed of the multinomial draws (the same seed gives the same files).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Argmax instead of sampling.
+    #[arg(long)]
+    pub greedy: bool,
+    /// Softmax temperature.
+    #[arg(long, default_value_t = 1.0)]
+    pub temperature: f32,
+    /// Keep only the k most likely codes (0 = all, as the official sampler).
+    #[arg(long, default_value_t = 0)]
+    pub top_k: usize,
+    /// END is masked until this many codes exist (the official code crashes on an early END).
+    #[arg(long, default_value_t = 1)]
+    pub min_tokens: usize,
+    /// At most this many codes (50 = the official cap, 200 frames).
+    #[arg(long)]
+    pub max_tokens: Option<usize>,
+    /// Store weights as f16 on the device.
+    #[arg(long)]
+    pub f16: bool,
+    /// Adapter name substring.
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// A HuggingFace tokenizer.json instead of the embedded CLIP tokenizer.
+    #[arg(long)]
+    pub tokenizer: Option<PathBuf>,
+    /// No progress bars or summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Reads the prompts of `--text` and `--prompts`.
+pub fn prompts(args: &GenerateArgs) -> anyhow::Result<Vec<String>> {
+    let mut v = args.text.clone();
+    if let Some(p) = &args.prompts {
+        let s = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read prompts file", p.display()))?;
+        let lines: Vec<String> = s.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect();
+        if lines.is_empty() {
+            bail!("{}: the prompts file has no prompts (one per line)", p.display());
+        }
+        v.extend(lines);
+    }
+    if v.is_empty() {
+        bail!("no prompt: give --text \"...\" or --prompts FILE");
+    }
+    Ok(v)
+}
+
+/// The path of motion `(prompt, sample)` for output `base` when `many` motions are written.
+pub fn numbered(base: &Path, many: bool, prompt: usize, sample: usize) -> PathBuf {
+    if !many {
+        return base.to_path_buf();
+    }
+    let stem = base.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = base.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+    base.with_file_name(format!("{stem}-p{prompt}-s{sample}{ext}"))
+}
+
+fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
+    for o in &args.out {
+        let ext = o.extension().and_then(|e| e.to_str()).map(str::to_lowercase).unwrap_or_default();
+        if !SUPPORTED_EXTENSIONS.contains(&ext.as_str()) {
+            bail!("{}: unknown output format `.{ext}` (supported: {})", o.display(), SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", "));
+        }
+    }
+    let mut all: Vec<&PathBuf> = args.out.iter().collect();
+    all.extend(args.features_out.iter());
+    all.extend(args.codes_out.iter());
+    for o in all {
+        let dir = o.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            bail!("{}: cannot write here: {} is not a directory", o.display(), dir.display());
+        }
+    }
+    Ok(())
+}
+
+fn spinner(quiet: bool, msg: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new_spinner();
+    pb.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap());
+    pb.set_message(msg.to_string());
+    pb.enable_steady_tick(Duration::from_millis(120));
+    pb
+}
+
+/// Runs `attt2m generate`.
+pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
+    let texts = prompts(args)?;
+    check_outputs(args)?;
+    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
+    let Some(weights) = weights else { bail!(NO_WEIGHTS_HELP) };
+    if !weights.exists() {
+        bail!("{}: no such file.\n{NO_WEIGHTS_HELP}", weights.display());
+    }
+    let pb = spinner(args.quiet, &format!("loading {}", weights.display()));
+    let opts = EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: args.tokenizer.clone() };
+    let mut engine = Engine::open(&weights, &opts)?;
+    pb.finish_and_clear();
+    let sampling = SampleOptions {
+        greedy: args.greedy,
+        seed: args.seed,
+        temperature: args.temperature,
+        top_k: args.top_k,
+        min_tokens: args.min_tokens,
+        max_tokens: args.max_tokens,
+    };
+    let pb = spinner(args.quiet, &format!("generating {} motion(s)", texts.len() * args.samples));
+    let gen = engine.generate(&texts, &GenerateOptions { sampling, samples: args.samples })?;
+    pb.finish_and_clear();
+    let many = gen.motions.len() > 1;
+    for g in &gen.motions {
+        if g.truncated && g.sample == 0 {
+            eprintln!("warning: prompt {} was longer than CLIP's 77 tokens and was truncated", g.prompt);
+        }
+        for o in &args.out {
+            export(&g.motion, &numbered(o, many, g.prompt, g.sample), &g.text)?;
+        }
+        if let Some(f) = &args.features_out {
+            let feats = g.motion.features.as_ref().expect("generated motions carry features");
+            crate::io::npy::write_npy_f32(numbered(f, many, g.prompt, g.sample), feats)?;
+        }
+    }
+    if let Some(c) = &args.codes_out {
+        let all: Vec<&Vec<u32>> = gen.motions.iter().map(|g| &g.codes).collect();
+        let json = if many { serde_json::to_string(&all)? } else { serde_json::to_string(all[0])? };
+        crate::io::write_atomic(c, json.as_bytes())?;
+    }
+    if !args.quiet {
+        let t = &gen.times;
+        let per = t.sample.as_secs_f64() * 1e3 / t.steps.max(1) as f64;
+        eprintln!(
+            "{} motion(s) on {}: load {:.2}s, tokenize {:.1}ms, CLIP {:.1}ms, sampling {:.2}s ({} steps, {:.1} ms/step), decode {:.1}ms, joints {:.1}ms",
+            gen.motions.len(),
+            engine.backend.gpu.info.name,
+            engine.load_time.as_secs_f64(),
+            t.tokenize.as_secs_f64() * 1e3,
+            t.clip.as_secs_f64() * 1e3,
+            t.sample.as_secs_f64(),
+            t.steps,
+            per,
+            t.decode.as_secs_f64() * 1e3,
+            t.joints.as_secs_f64() * 1e3
+        );
+        for g in &gen.motions {
+            eprintln!("  prompt {} sample {}: {} codes, {} frames", g.prompt, g.sample, g.codes.len(), g.motion.num_frames());
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,220 @@
+//! The text-to-motion pipeline as a library: load a bundle once, then generate motions from text.
+//!
+//! ```no_run
+//! use attt2m::engine::{Engine, EngineOptions, GenerateOptions};
+//! let mut engine = Engine::open("attt2m-humanml3d.safetensors".as_ref(), &EngineOptions::default())?;
+//! let out = engine.generate(&["a person walks in a circle clockwise"], &GenerateOptions::default())?;
+//! attt2m::io::motion::export(&out.motions[0].motion, "walk.bvh".as_ref(), &out.motions[0].text)?;
+//! # Ok::<(), attt2m::Error>(())
+//! ```
+
+use crate::backend::{Backend, GpuBackend};
+use crate::gpu::{Gpu, WeightDType};
+use crate::io::motion::joints::{denormalize, Motion};
+use crate::io::tokenizer::ClipTokenizer;
+use crate::io::weights::WeightStore;
+use crate::model::clip::ClipText;
+use crate::model::sampler::{generate, SampleOptions};
+use crate::model::transformer::Transformer;
+use crate::model::vqvae::VqVae;
+use crate::{Error, Result, Tensor};
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How to open an engine on the GPU.
+#[derive(Clone, Debug, Default)]
+pub struct EngineOptions {
+    /// Adapter name substring (None: `$ATTT2M_ADAPTER`, else the best adapter).
+    pub adapter: Option<String>,
+    /// Store weights as f16 on the device (half the memory and bandwidth, f32 accumulation).
+    pub f16: bool,
+    /// A HuggingFace `tokenizer.json` instead of the embedded CLIP tokenizer.
+    pub tokenizer: Option<std::path::PathBuf>,
+}
+
+/// How to generate.
+#[derive(Clone, Debug)]
+pub struct GenerateOptions {
+    /// Sampling: greedy or seeded multinomial, temperature, top-k, length bounds.
+    pub sampling: SampleOptions,
+    /// Samples per text (each its own draw stream).
+    pub samples: usize,
+}
+
+impl Default for GenerateOptions {
+    fn default() -> Self {
+        GenerateOptions { sampling: SampleOptions::default(), samples: 1 }
+    }
+}
+
+/// One generated motion.
+#[derive(Clone, Debug)]
+pub struct Generated {
+    /// The prompt.
+    pub text: String,
+    /// Index of the prompt in the request.
+    pub prompt: usize,
+    /// Sample number for this prompt.
+    pub sample: usize,
+    /// Whether the prompt was cut to CLIP's 77 tokens.
+    pub truncated: bool,
+    /// The motion codes (END excluded).
+    pub codes: Vec<u32>,
+    /// De-normalized features, joints, fps and skeleton.
+    pub motion: Motion,
+}
+
+/// Wall time of each phase of a request.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Tokenization.
+    pub tokenize: Duration,
+    /// CLIP text tower (all prompts in one batch).
+    pub clip: Duration,
+    /// Autoregressive sampling (all sequences in one batch).
+    pub sample: Duration,
+    /// Sampling steps run (the longest sequence's length, plus the END step).
+    pub steps: usize,
+    /// VQ decoder.
+    pub decode: Duration,
+    /// De-normalization and joint recovery.
+    pub joints: Duration,
+}
+
+/// The result of [`Engine::generate`].
+#[derive(Clone, Debug)]
+pub struct Generation {
+    /// One entry per (prompt, sample), prompt-major.
+    pub motions: Vec<Generated>,
+    /// Where the time went.
+    pub times: PhaseTimes,
+}
+
+/// A loaded AttT2M: tokenizer, CLIP text tower, transformer, VQ-VAE and feature statistics on
+/// one backend. Load once, generate many times.
+pub struct Engine<B: Backend> {
+    /// The backend (device) everything lives on.
+    pub backend: B,
+    tokenizer: ClipTokenizer,
+    clip: ClipText<B>,
+    transformer: Transformer<B>,
+    vqvae: VqVae<B>,
+    mean: Tensor,
+    std: Tensor,
+    /// Metadata of the bundle.
+    pub metadata: std::collections::BTreeMap<String, String>,
+    /// Time it took to read and upload the weights.
+    pub load_time: Duration,
+}
+
+impl Engine<GpuBackend> {
+    /// Opens a bundle (`attt2m convert … --out BUNDLE` or `attt2m synth`) on the GPU.
+    pub fn open(path: &Path, opts: &EngineOptions) -> Result<Self> {
+        let t = Instant::now();
+        let store = WeightStore::open(path)?;
+        let gpu = Arc::new(Gpu::new(opts.adapter.as_deref())?);
+        let dtype = if opts.f16 { WeightDType::F16 } else { WeightDType::F32 };
+        let tokenizer = match &opts.tokenizer {
+            Some(p) => ClipTokenizer::from_file(p)?,
+            None => ClipTokenizer::embedded()?,
+        };
+        let mut e = Engine::load(GpuBackend::new(gpu, dtype), &store, tokenizer)?;
+        e.backend.gpu.wait()?;
+        e.load_time = t.elapsed();
+        Ok(e)
+    }
+}
+
+impl<B: Backend> Engine<B> {
+    /// Builds an engine on `backend` from a bundle already in memory.
+    pub fn load(mut backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
+        let t = Instant::now();
+        for key in ["mean", "std"] {
+            if !store.contains(key) {
+                return Err(Error::format(
+                    &store.path,
+                    format!("not a bundle: no `{key}` tensor (feature statistics). Build one with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`"),
+                ));
+            }
+        }
+        let clip = ClipText::load(&mut backend, store)?;
+        let transformer = Transformer::load(&mut backend, store)?;
+        let vqvae = VqVae::load(&mut backend, store)?;
+        let c = vqvae.config().channels;
+        let mean = store.f32_shaped("mean", &[c])?;
+        let std = store.f32_shaped("std", &[c])?;
+        if transformer.config.num_vq != vqvae.config().nb_code {
+            return Err(Error::format(
+                &store.path,
+                format!("the transformer predicts {} codes but the VQ-VAE codebook has {}", transformer.config.num_vq, vqvae.config().nb_code),
+            ));
+        }
+        Ok(Engine { backend, tokenizer, clip, transformer, vqvae, mean, std, metadata: store.metadata.clone(), load_time: t.elapsed() })
+    }
+
+    /// The tokenizer (for attention-map labels and the `tokenize` command).
+    pub fn tokenizer(&self) -> &ClipTokenizer {
+        &self.tokenizer
+    }
+
+    /// Frames per second of the dataset the model was trained on.
+    pub fn fps(&self) -> f32 {
+        if self.vqvae.config().channels == 251 { 12.5 } else { 20.0 }
+    }
+
+    /// Generates `opts.samples` motions for each text, all in one batch on the backend.
+    pub fn generate<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions) -> Result<Generation> {
+        if texts.is_empty() {
+            return Err(Error::invalid("no prompts given"));
+        }
+        if opts.samples == 0 {
+            return Err(Error::invalid("--samples must be at least 1"));
+        }
+        let mut times = PhaseTimes::default();
+        let t = Instant::now();
+        let mut tokens = Vec::with_capacity(texts.len());
+        let mut truncated = Vec::with_capacity(texts.len());
+        for text in texts {
+            let (ids, cut) = self.tokenizer.encode(text.as_ref())?;
+            tokens.push(ids);
+            truncated.push(cut);
+        }
+        times.tokenize = t.elapsed();
+
+        let t = Instant::now();
+        let (word, sentence) = self.clip.embed(&mut self.backend, &tokens)?;
+        times.clip = t.elapsed();
+
+        // Batch rows are prompt-major: row = prompt * samples + sample.
+        let (ctx, w) = (word.shape[1], word.shape[2]);
+        let e = sentence.shape[1];
+        let mut conds = Vec::with_capacity(texts.len() * opts.samples);
+        for p in 0..texts.len() {
+            let wp = Tensor::new(vec![ctx, w], word.data[p * ctx * w..(p + 1) * ctx * w].to_vec())?;
+            let sp = Tensor::new(vec![e], sentence.data[p * e..(p + 1) * e].to_vec())?;
+            for _ in 0..opts.samples {
+                conds.push((wp.clone(), sp.clone()));
+            }
+        }
+        let t = Instant::now();
+        let codes = generate(&mut self.backend, &self.transformer, &conds, &opts.sampling)?;
+        times.sample = t.elapsed();
+        times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
+
+        let t = Instant::now();
+        let feats = self.vqvae.decode_batch(&mut self.backend, &codes)?;
+        times.decode = t.elapsed();
+
+        let t = Instant::now();
+        let mut motions = Vec::with_capacity(codes.len());
+        for (row, (c, f)) in codes.into_iter().zip(feats).enumerate() {
+            let (prompt, sample) = (row / opts.samples, row % opts.samples);
+            let raw = denormalize(&f, &self.mean, &self.std)?;
+            let motion = Motion::from_features(raw)?;
+            motions.push(Generated { text: texts[prompt].as_ref().to_string(), prompt, sample, truncated: truncated[prompt], codes: c, motion });
+        }
+        times.joints = t.elapsed();
+        Ok(Generation { motions, times })
+    }
+}
