@@ -1,5 +1,5 @@
 // Decode-shaped linear layer (a few rows, GEMV_MAX_M at most): one invocation per output column
-// streams that weight row once, contiguously, and reuses it for every input row. On llvmpipe this
+// streams that weight row contiguously and reuses it for up to 4 input rows at a time. On llvmpipe this
 // per-invocation contiguous read pattern is the fast one. Same params and variants as matmul.wgsl.
 
 const GEMV_MAX_M: u32 = 8u;
@@ -52,42 +52,41 @@ fn xv(row: u32, k0: u32) -> vec4<f32> {
 }
 #endif
 
+fn finish(r: u32, col: u32, acc: f32) {
+    if (r >= p.m) { return; }
+    var v = acc;
+    if (p.has_bias != 0u) { v += bias[col]; }
+    v = activate(v, p.act);
+    let o = p.out_offset + r * p.out_stride + col;
+#ifdef RESIDUAL
+    v += res[o];
+#endif
+    out[o] = v;
+}
+
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let col = linear_id(wid, nwg, lid);
     if (col >= p.n) { return; }
-    var acc: array<f32, GEMV_MAX_M>;
-    for (var r = 0u; r < GEMV_MAX_M; r++) { acc[r] = 0.0; }
     let base = col * p.w_stride4;
     let kb_n = (p.k + 3u) / 4u;
-    if (p.m == 1u) {
-        // One row (batch-1 decode): two independent accumulators, no row loop.
-        var s0 = 0.0;
-        var s1 = 0.0;
-        var kb = 0u;
-        for (; kb + 1u < kb_n; kb += 2u) {
-            s0 += dot(xv(0u, kb * 4u), w4(base + kb));
-            s1 += dot(xv(0u, kb * 4u + 4u), w4(base + kb + 1u));
+    // Rows in blocks of 4 with register accumulators (no private arrays: llvmpipe spills them);
+    // the weight row is re-streamed once per block, from cache.
+    for (var r0 = 0u; r0 < p.m; r0 += 4u) {
+        var a0 = 0.0; var a1 = 0.0; var a2 = 0.0; var a3 = 0.0;
+        let r1 = min(r0 + 1u, p.m - 1u); let r2 = min(r0 + 2u, p.m - 1u); let r3 = min(r0 + 3u, p.m - 1u);
+        if (p.m - r0 == 1u) {
+            for (var kb = 0u; kb < kb_n; kb++) { a0 += dot(xv(r0, kb * 4u), w4(base + kb)); }
+        } else {
+            for (var kb = 0u; kb < kb_n; kb++) {
+                let wv = w4(base + kb);
+                a0 += dot(xv(r0, kb * 4u), wv);
+                a1 += dot(xv(r1, kb * 4u), wv);
+                a2 += dot(xv(r2, kb * 4u), wv);
+                a3 += dot(xv(r3, kb * 4u), wv);
+            }
         }
-        if (kb < kb_n) { s0 += dot(xv(0u, kb * 4u), w4(base + kb)); }
-        acc[0] = s0 + s1;
-    } else {
-    for (var kb = 0u; kb < kb_n; kb++) {
-        let wv = w4(base + kb);
-        for (var r = 0u; r < p.m; r++) {
-            acc[r] += dot(xv(r, kb * 4u), wv);
-        }
-    }
-    }
-    for (var r = 0u; r < p.m; r++) {
-        var v = acc[r];
-        if (p.has_bias != 0u) { v += bias[col]; }
-        v = activate(v, p.act);
-        let o = p.out_offset + r * p.out_stride + col;
-#ifdef RESIDUAL
-        v += res[o];
-#endif
-        out[o] = v;
+        finish(r0, col, a0); finish(r0 + 1u, col, a1); finish(r0 + 2u, col, a2); finish(r0 + 3u, col, a3);
     }
 }

@@ -196,6 +196,7 @@ impl Graph {
     /// outputs into one staging buffer, submit, wait, read back once. Returns each output's raw
     /// little-endian bytes.
     pub fn run(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Vec<Vec<u8>>> {
+        let t0 = std::time::Instant::now();
         let plan = self.plan(outputs);
         let slots: Vec<Arc<wgpu::Buffer>> =
             plan.slot_bytes.iter().map(|&b| gpu.take_buffer(b)).collect::<Result<_>>()?;
@@ -281,6 +282,22 @@ impl Graph {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        if std::env::var("ATTT2M_PROFILE").as_deref() == Ok("2") {
+            // Profiling only: each dispatch in its own submission, timed.
+            for (i, d) in self.dispatches.iter().enumerate() {
+                let t = std::time::Instant::now();
+                let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                    pass.set_pipeline(&pipelines[i]);
+                    pass.set_bind_group(0, &bind_groups[i], &[]);
+                    pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+                }
+                gpu.queue.submit([enc.finish()]);
+                gpu.wait()?;
+                eprintln!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
+            }
+        }
         let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("forward") });
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("forward"), timestamp_writes: None });
@@ -298,6 +315,7 @@ impl Graph {
             }
             off += sz;
         }
+        let t_encoded = t0.elapsed();
         gpu.queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("forward pass rejected: {e}")));
@@ -326,6 +344,9 @@ impl Graph {
             res
         };
         gpu.recycle(slots);
+        if std::env::var_os("ATTT2M_PROFILE").is_some() {
+            eprintln!("graph: {} dispatches, encoded in {:?}, total {:?}", self.dispatches.len(), t_encoded, t0.elapsed());
+        }
         Ok(result)
     }
 
