@@ -122,10 +122,11 @@ fn load_stats(s: &StatsArgs) -> anyhow::Result<Option<(Tensor, Tensor)>> {
 
 fn load_motion(path: &Path, stats: &Option<(Tensor, Tensor)>) -> anyhow::Result<Tensor> {
     let m = read_npy_f32(path)?;
-    if !matches!(m.shape.len(), 2) && !(m.shape.len() == 3 && m.shape[0] == 1) {
-        bail!("{}: expected motion of shape (T, C) or (1, T, C), got {:?}", path.display(), m.shape);
-    }
-    let m = m.clone().reshape(&m.shape[m.shape.len() - 2..])?;
+    let shape = match m.shape.as_slice() {
+        [t, c] | [1, t, c] => vec![*t, *c],
+        s => bail!("{}: expected motion of shape (T, C) or (1, T, C), got {s:?}", path.display()),
+    };
+    let m = m.reshape(&shape)?;
     Ok(match stats {
         Some((mean, std)) => normalize(&m, mean, std).with_context(|| format!("normalising {}", path.display()))?,
         None => m,

@@ -136,7 +136,7 @@ impl VqConfig {
         }
         let d_model = n.dim(&format!("{ST}parameter_part"), 3, 2)?;
         let heads = s.meta_usize("bpst_heads").unwrap_or(4);
-        if heads == 0 || d_model % heads != 0 || (d_model / heads) % 4 != 0 || d_model / heads > 128 {
+        if heads == 0 || !d_model.is_multiple_of(heads) || !(d_model / heads).is_multiple_of(4) || d_model / heads > 128 {
             return Err(Error::invalid(format!(
                 "{}: body-part transformer width {d_model} with {heads} heads: the head dim must be a multiple of 4 up to 128",
                 s.path.display()
