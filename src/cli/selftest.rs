@@ -37,6 +37,21 @@ pub struct BenchArgs {
     /// Only kernels whose name contains this.
     #[arg(long)]
     pub filter: Option<String>,
+    /// Also run text-to-motion end to end on synthetic weights of the released shapes.
+    #[arg(long)]
+    pub e2e: bool,
+    /// Only the end-to-end part (implies --e2e).
+    #[arg(long)]
+    pub e2e_only: bool,
+    /// Codes per sequence in the end-to-end runs (END is masked until then; 50 = the official cap).
+    #[arg(long, default_value_t = 50)]
+    pub codes: usize,
+    /// Batch sizes of the end-to-end runs.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1, 8])]
+    pub batches: Vec<usize>,
+    /// Store weights as f16 in the end-to-end runs.
+    #[arg(long)]
+    pub f16: bool,
 }
 
 /// Runs the selftest; errors (non-zero exit) if any operator is out of tolerance.
@@ -67,17 +82,26 @@ pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
     let copy = diag::run_case(&cases::copy_probe(), &gpu, args.reps, false)?;
     let copy_gbps = copy.gbps;
-    let mut outcomes = Vec::new();
-    for c in cases::full().iter().filter(|c| args.filter.as_deref().is_none_or(|f| c.op.contains(f))) {
-        outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference)?);
-    }
-    if args.json {
-        let j = serde_json::json!({ "adapter": gpu.describe(), "copy_gbps": copy_gbps, "kernels": outcomes });
-        println!("{}", serde_json::to_string_pretty(&j)?);
-    } else {
+    if !args.json {
         println!("adapter: {}", gpu.describe());
         println!("copy bandwidth (WGSL copy kernel, 32 MiB): {:.2} GB/s", copy_gbps.unwrap_or(0.0));
-        print!("{}", diag::table(&outcomes, copy_gbps));
+    }
+    let mut outcomes = Vec::new();
+    if !args.e2e_only {
+        for c in cases::full().iter().filter(|c| args.filter.as_deref().is_none_or(|f| c.op.contains(f))) {
+            outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference)?);
+        }
+        if !args.json {
+            print!("{}", diag::table(&outcomes, copy_gbps));
+        }
+    }
+    let mut e2e = Vec::new();
+    if args.e2e || args.e2e_only {
+        e2e = crate::diag::e2e::run(&gpu, args.f16, args.codes, &args.batches, !args.json)?;
+    }
+    if args.json {
+        let j = serde_json::json!({ "adapter": gpu.describe(), "copy_gbps": copy_gbps, "kernels": outcomes, "end_to_end": e2e });
+        println!("{}", serde_json::to_string_pretty(&j)?);
     }
     Ok(())
 }

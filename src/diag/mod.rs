@@ -2,6 +2,7 @@
 //! model's real sizes, run on the device and in the scalar reference, checked and timed.
 
 pub mod cases;
+pub mod e2e;
 
 use crate::backend::{Backend, CpuBackend, GpuBackend};
 use crate::gpu::{Gpu, WeightDType};
