@@ -32,3 +32,16 @@ fn activate(v: f32, act: u32) -> f32 {
         default: { return v; }
     }
 }
+
+// Two f16 values packed in a u32 (low half first) to f32, with integer ops: llvmpipe lowers
+// unpack2x16float to slow scalar code. Normals and zero/subnormals are exact; weights hold no
+// inf or NaN.
+fn half2(u: u32) -> vec2<f32> {
+    let h = vec2<u32>(u & 0xffffu, u >> 16u);
+    let sign = (h & vec2<u32>(0x8000u)) << vec2<u32>(16u);
+    let mag = h & vec2<u32>(0x7fffu);
+    let normal = bitcast<vec2<f32>>(sign | ((mag << vec2<u32>(13u)) + vec2<u32>(0x38000000u)));
+    // Exponent 0: value = mantissa * 2^-24.
+    let sub = bitcast<vec2<f32>>(sign | bitcast<vec2<u32>>(vec2<f32>(mag) * 5.9604644775390625e-8));
+    return select(normal, sub, mag < vec2<u32>(0x0400u));
+}

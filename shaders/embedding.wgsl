@@ -5,7 +5,7 @@ struct Params { rows: u32, c: u32, stride: u32, ids_offset: u32, n_ids: u32 }
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef W_F16
 @group(0) @binding(1) var<storage, read> table: array<u32>;
-fn tval(i: u32) -> f32 { let v = unpack2x16float(table[i / 2u]); return select(v.x, v.y, (i & 1u) == 1u); }
+fn tval(i: u32) -> f32 { let v = half2(table[i / 2u]); return select(v.x, v.y, (i & 1u) == 1u); }
 #else
 @group(0) @binding(1) var<storage, read> table: array<f32>;
 fn tval(i: u32) -> f32 { return table[i]; }

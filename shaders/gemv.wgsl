@@ -18,7 +18,7 @@ struct Params {
 #endif
 #ifdef W_F16
 @group(0) @binding(2) var<storage, read> w: array<vec2<u32>>;
-fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(unpack2x16float(v.x), unpack2x16float(v.y)); }
+fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(half2(v.x), half2(v.y)); }
 #else
 @group(0) @binding(2) var<storage, read> w: array<vec4<f32>>;
 fn w4(i: u32) -> vec4<f32> { return w[i]; }

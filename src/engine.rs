@@ -61,6 +61,10 @@ pub struct Generated {
     pub truncated: bool,
     /// The motion codes (END excluded).
     pub codes: Vec<u32>,
+    /// The prompt's 77 CLIP token ids.
+    pub tokens: Vec<u32>,
+    /// The prompt's CLIP word features `[77, width]` (for attention maps).
+    pub word_features: Tensor,
     /// De-normalized features, joints, fps and skeleton.
     pub motion: Motion,
 }
@@ -163,6 +167,13 @@ impl<B: Backend> Engine<B> {
         if self.vqvae.config().channels == 251 { 12.5 } else { 20.0 }
     }
 
+    /// The motion-word cross-attention maps of a generated motion: one `[codes, 77]` map per
+    /// cross-attention block, averaged over heads, with the token strings for the rows.
+    pub fn attention_maps(&mut self, g: &Generated) -> Result<(Vec<Tensor>, Vec<String>)> {
+        let maps = self.transformer.cross_attention_maps(&mut self.backend, &g.word_features, &g.codes)?;
+        Ok((maps, self.tokenizer.token_strings(&g.tokens)))
+    }
+
     /// Generates `opts.samples` motions for each text, all in one batch on the backend.
     pub fn generate<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions) -> Result<Generation> {
         if texts.is_empty() {
@@ -212,7 +223,8 @@ impl<B: Backend> Engine<B> {
             let (prompt, sample) = (row / opts.samples, row % opts.samples);
             let raw = denormalize(&f, &self.mean, &self.std)?;
             let motion = Motion::from_features(raw)?;
-            motions.push(Generated { text: texts[prompt].as_ref().to_string(), prompt, sample, truncated: truncated[prompt], codes: c, motion });
+            let word_features = conds[row].0.clone();
+            motions.push(Generated { text: texts[prompt].as_ref().to_string(), prompt, sample, truncated: truncated[prompt], codes: c, tokens: tokens[prompt].clone(), word_features, motion });
         }
         times.joints = t.elapsed();
         Ok(Generation { motions, times })

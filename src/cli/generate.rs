@@ -40,6 +40,10 @@ pub struct GenerateArgs {
     /// Also write the de-normalized 263/251-d features (.npy).
     #[arg(long)]
     pub features_out: Option<PathBuf>,
+    /// Also write the motion-word cross-attention maps (.png): rows text tokens, columns codes,
+    /// one panel per cross-attention block.
+    #[arg(long)]
+    pub attention_png: Option<PathBuf>,
     /// Also write the code ids (.json).
     #[arg(long)]
     pub codes_out: Option<PathBuf>,
@@ -115,6 +119,7 @@ fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
     let mut all: Vec<&PathBuf> = args.out.iter().collect();
     all.extend(args.features_out.iter());
     all.extend(args.codes_out.iter());
+    all.extend(args.attention_png.iter());
     for o in all {
         let dir = o.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
@@ -166,6 +171,10 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         }
         for o in &args.out {
             export(&g.motion, &numbered(o, many, g.prompt, g.sample), &g.text)?;
+        }
+        if let Some(a) = &args.attention_png {
+            let (maps, tokens) = engine.attention_maps(g)?;
+            crate::io::attention_map::write_png(&numbered(a, many, g.prompt, g.sample), &maps, &tokens, &g.text)?;
         }
         if let Some(f) = &args.features_out {
             let feats = g.motion.features.as_ref().expect("generated motions carry features");

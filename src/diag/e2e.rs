@@ -52,7 +52,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
     let (tensors, meta) = crate::io::synth::synth_bundle(Dataset::T2m, 1, false);
     let store = WeightStore::from_parts("synthetic (released shapes)", tensors, meta);
     if print {
-        println!("\\nend to end, synthetic weights of the released HumanML3D shapes ({:.1} s to synthesise)", t.elapsed().as_secs_f64());
+        println!("\nend to end, synthetic weights of the released HumanML3D shapes ({:.1} s to synthesise)", t.elapsed().as_secs_f64());
         println!("{:>5} {:>4} {:>8} {:>9} {:>9} {:>6} {:>10} {:>9} {:>10} {:>9} {:>9} {:>12} {:>11} {:>12}", "batch", "w", "load s", "token ms", "CLIP ms", "steps", "ms/step", "codes/s", "decode ms", "joints ms", "total s", "weights MiB", "states MiB", "interm. MiB");
     }
     let dtype = if f16 { WeightDType::F16 } else { WeightDType::F32 };

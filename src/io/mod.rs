@@ -22,6 +22,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
+pub mod attention_map;
 pub mod bundle;
 pub mod checkpoint;
 pub mod convert;

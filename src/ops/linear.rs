@@ -47,7 +47,8 @@ pub fn linear_into(
     let (n, k) = (w.rows, w.cols);
     let gemv_max = const_u32("gemv", "GEMV_MAX_M") as usize;
     let kernel = match kernel {
-        LinearKernel::Auto if m <= gemv_max => LinearKernel::Gemv,
+        // The 4x4-tiled matmul beats the GEMV from two rows up (measured on llvmpipe).
+        LinearKernel::Auto if m == 1 => LinearKernel::Gemv,
         LinearKernel::Auto => LinearKernel::Matmul,
         k => k,
     };

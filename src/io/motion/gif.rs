@@ -188,7 +188,8 @@ fn glyph_drop(c: char) -> usize {
 /// Height of one text line in font rows (7 + 2 for descenders + 1 gap).
 const LINE_ROWS: usize = 10;
 
-fn glyph(c: char) -> &'static [u8; 7] {
+/// The 5x7 bitmap of `c` (bit 4 is the leftmost column); `?` for characters outside ASCII.
+pub(crate) fn glyph(c: char) -> &'static [u8; 7] {
     let i = c as u32;
     if (32..=126).contains(&i) {
         &FONT[(i - 32) as usize]

@@ -54,6 +54,17 @@ impl<B: Backend> CrossBlock<B> {
 
     /// Updates the code embeddings `x` `[batch, n, dim]` of codes `i0..i0 + n`.
     pub fn forward(&self, b: &mut B, x: &B::T, words: &WordKv<B>, i0: usize) -> B::T {
+        self.forward_inner(b, x, words, i0, false).0
+    }
+
+    /// [`CrossBlock::forward`] plus the motion-word attention weights
+    /// `[batch, heads, n, words]` (the paper's attention visualisation).
+    pub fn forward_with_weights(&self, b: &mut B, x: &B::T, words: &WordKv<B>, i0: usize) -> (B::T, B::T) {
+        let (x, w) = self.forward_inner(b, x, words, i0, true);
+        (x, w.expect("weights requested"))
+    }
+
+    fn forward_inner(&self, b: &mut B, x: &B::T, words: &WordKv<B>, i0: usize, want_weights: bool) -> (B::T, Option<B::T>) {
         let c = self.dim;
         let n = b.shape(x)[1];
         let h = self.ln1.forward(b, x);
@@ -69,6 +80,7 @@ impl<B: Backend> CrossBlock<B> {
             mask: MaskKind::Causal,
             q_pos0: i0,
         };
+        let weights = want_weights.then(|| b.attention_weights((&q, strides(0, c, n * c)), (words.kv, strides(0, 2 * c, kv_bs)), &spec, None));
         let att = b.attention(
             (&q, strides(0, c, n * c)),
             (words.kv, strides(0, 2 * c, kv_bs)),
@@ -78,6 +90,6 @@ impl<B: Backend> CrossBlock<B> {
         );
         let x = self.proj.forward(b, &att, LinearOpts::default(), Some(x));
         let h = self.ln2.forward(b, &x);
-        self.mlp.forward(b, &h, &x)
+        (self.mlp.forward(b, &h, &x), weights)
     }
 }

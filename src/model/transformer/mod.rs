@@ -109,6 +109,46 @@ impl<B: Backend> Transformer<B> {
         Ok(out)
     }
 
+    /// The motion-word cross-attention weights of the codes `ids` for one text (`word`
+    /// `[words, clip]`): one `[k, words]` map per cross block, averaged over heads. Code i only
+    /// sees words `0..=i` (the official mask), so the rest of its row is zero.
+    pub fn cross_attention_maps(&self, b: &mut B, word: &Tensor, ids: &[u32]) -> Result<Vec<Tensor>> {
+        let sentence = Tensor::zeros(&[self.config.clip_dim]);
+        let (_, words) = self.check_features(word, &sentence)?;
+        let k = ids.len();
+        if k == 0 {
+            return Err(Error::invalid("no codes to draw attention for"));
+        }
+        self.check_ids(ids, k + 1)?;
+        let c = self.config.embed_dim;
+        let wt = b.input(&word.clone().reshape(&[1, words, self.config.clip_dim])?);
+        let wp = self.word_emb.forward(b, &wt, LinearOpts::default(), None);
+        let idt = b.input_ids(ids);
+        let e = b.embedding(&self.tok_emb, &idt, 0, k);
+        let mut x = b.reshape(&e, &[1, k, c]);
+        let mut maps = Vec::with_capacity(self.cross.len());
+        for blk in &self.cross {
+            let kv = blk.word_kv(b, &wp);
+            let (nx, w) = blk.forward_with_weights(b, &x, &WordKv { kv: &kv, batch: 1, words }, 0);
+            x = nx;
+            maps.push(w);
+        }
+        let refs: Vec<&B::T> = maps.iter().collect();
+        let got = b.read(&refs)?;
+        got.into_iter()
+            .map(|w| {
+                let heads = w.shape[1];
+                let mut avg = vec![0f32; k * words];
+                for h in 0..heads {
+                    for (i, v) in avg.iter_mut().enumerate() {
+                        *v += w.data[h * k * words + i] / heads as f32;
+                    }
+                }
+                Tensor::new(vec![k, words], avg)
+            })
+            .collect()
+    }
+
     /// Validates host features; returns `(batch, words)`.
     pub fn check_features(&self, word: &Tensor, sentence: &Tensor) -> Result<(usize, usize)> {
         let clip = self.config.clip_dim;

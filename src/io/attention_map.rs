@@ -1,0 +1,102 @@
+//! The motion-word attention picture of the paper's visualisation section, as a PNG: one panel
+//! per cross-attention block, rows the text tokens (by their strings), columns the generated
+//! codes, cells the head-averaged attention weight.
+
+use crate::error::Result;
+use crate::io::motion::gif::glyph;
+use crate::Tensor;
+use std::path::Path;
+
+const CELL_W: usize = 12;
+const CELL_H: usize = 10;
+const LABEL_W: usize = 6 * 14;
+const GAP: usize = 24;
+const TOP: usize = 26;
+
+/// A colour ramp from white through orange to dark red (values in 0..=1).
+fn ramp(v: f32) -> [u8; 3] {
+    let stops: [(f32, [f32; 3]); 4] = [(0.0, [255.0, 255.0, 255.0]), (0.3, [253.0, 204.0, 138.0]), (0.65, [227.0, 74.0, 51.0]), (1.0, [127.0, 0.0, 0.0])];
+    let v = v.clamp(0.0, 1.0);
+    for w in stops.windows(2) {
+        let ((a, ca), (b, cb)) = (w[0], w[1]);
+        if v <= b {
+            let t = (v - a) / (b - a);
+            return [0, 1, 2].map(|i| (ca[i] + t * (cb[i] - ca[i])) as u8);
+        }
+    }
+    [127, 0, 0]
+}
+
+struct Canvas {
+    w: usize,
+    h: usize,
+    px: Vec<u8>,
+}
+
+impl Canvas {
+    fn fill(&mut self, x: usize, y: usize, w: usize, h: usize, c: [u8; 3]) {
+        for yy in y..(y + h).min(self.h) {
+            for xx in x..(x + w).min(self.w) {
+                let o = (yy * self.w + xx) * 3;
+                self.px[o..o + 3].copy_from_slice(&c);
+            }
+        }
+    }
+    fn text(&mut self, x: usize, y: usize, s: &str, max_chars: usize) {
+        for (i, ch) in s.chars().take(max_chars).enumerate() {
+            let g = glyph(ch);
+            for (row, bits) in g.iter().enumerate() {
+                for col in 0..5 {
+                    if bits & (0x10 >> col) != 0 {
+                        self.fill(x + i * 6 + col, y + row, 1, 1, [30, 30, 30]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Renders the maps (`[codes, words]` each) with row labels `tokens` (one per word position;
+/// only rows up to the last one any code can see, or EOT, are drawn).
+pub fn render_png(maps: &[Tensor], tokens: &[String], caption: &str) -> Result<Vec<u8>> {
+    let k = maps.first().map_or(0, |m| m.shape[0]);
+    let words = maps.first().map_or(0, |m| m.shape[1]);
+    let eot = tokens.iter().position(|t| t == "<eot>").unwrap_or(words.saturating_sub(1));
+    let rows = (eot + 1).max(k.min(words)).min(words);
+    let panel_w = LABEL_W + k * CELL_W;
+    let width = (maps.len() * (panel_w + GAP)).max(6 * caption.len().min(120) + 8);
+    let height = TOP + 14 + rows * CELL_H + 24;
+    let mut c = Canvas { w: width, h: height, px: vec![255; width * height * 3] };
+    c.text(4, 4, caption, width / 6);
+    for (p, m) in maps.iter().enumerate() {
+        let x0 = p * (panel_w + GAP);
+        c.text(x0 + LABEL_W, TOP - 12, &format!("cross-attention block {p}"), 40);
+        let max = m.data.iter().cloned().fold(1e-12f32, f32::max);
+        for r in 0..rows {
+            let label = tokens.get(r).map(String::as_str).filter(|s| !s.is_empty()).unwrap_or("<pad>");
+            c.text(x0 + 2, TOP + r * CELL_H + 1, label, LABEL_W / 6 - 1);
+            for j in 0..k {
+                let v = m.data[j * words + r] / max;
+                c.fill(x0 + LABEL_W + j * CELL_W, TOP + r * CELL_H, CELL_W - 1, CELL_H - 1, ramp(v));
+            }
+        }
+        for j in (0..k).step_by(5) {
+            c.text(x0 + LABEL_W + j * CELL_W, TOP + rows * CELL_H + 4, &j.to_string(), 3);
+        }
+        c.text(x0 + LABEL_W, TOP + rows * CELL_H + 14, "generated code", 20);
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().map_err(|e| crate::Error::invalid(format!("png: {e}")))?;
+        wr.write_image_data(&c.px).map_err(|e| crate::Error::invalid(format!("png: {e}")))?;
+    }
+    Ok(out)
+}
+
+/// [`render_png`] written atomically to `path`.
+pub fn write_png(path: &Path, maps: &[Tensor], tokens: &[String], caption: &str) -> Result<()> {
+    crate::io::write_atomic(path, &render_png(maps, tokens, caption)?)
+}
