@@ -1,0 +1,155 @@
+//! `attt2m generate` end to end on a small synthetic bundle (lavapipe in CI): every output format,
+//! byte-identical reruns for a seed, the attention map, and clear failures on bad input. Also the
+//! library API on both backends.
+
+use attt2m::backend::{CpuBackend, GpuBackend};
+use attt2m::engine::{Engine, GenerateOptions};
+use attt2m::gpu::{Gpu, WeightDType};
+use attt2m::io::tokenizer::ClipTokenizer;
+use attt2m::io::weights::WeightStore;
+use attt2m::model::sampler::SampleOptions;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Arc, OnceLock};
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_attt2m"));
+    c.env_remove("ATTT2M_WEIGHTS");
+    c
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("attt2m-cli-generate-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A small synthetic bundle, written once per test binary.
+fn bundle() -> &'static Path {
+    static B: OnceLock<PathBuf> = OnceLock::new();
+    B.get_or_init(|| {
+        let p = tmp("bundle").join("small.safetensors");
+        let o = bin().args(["synth", "--dataset", "t2m", "--seed", "5", "--small", "--out"]).arg(&p).output().unwrap();
+        assert!(o.status.success(), "synth failed: {}", String::from_utf8_lossy(&o.stderr));
+        p
+    })
+}
+
+fn generate(dir: &Path, extra: &[&str]) -> std::process::Output {
+    bin()
+        .args(["generate", "--quiet", "--weights"])
+        .arg(bundle())
+        .args(["--text", "a person walks in a circle", "--seed", "11", "--max-tokens", "6"])
+        .args(["--out", "m.bvh", "--out", "m.npy", "--out", "m.json", "--out", "m.gif", "--features-out", "f.npy", "--attention-png", "att.png", "--codes-out", "codes.json"])
+        .args(extra)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn writes_every_format_and_reruns_byte_identically() {
+    let (a, b) = (tmp("a"), tmp("b"));
+    for d in [&a, &b] {
+        let o = generate(d, &[]);
+        assert!(o.status.success(), "generate failed: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    for f in ["m.bvh", "m.npy", "m.json", "m.gif", "f.npy", "att.png", "codes.json"] {
+        let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+        assert!(!x.is_empty(), "{f} is empty");
+        assert_eq!(x, y, "{f} differs between two runs with the same seed");
+    }
+    let codes: Vec<u32> = serde_json::from_slice(&std::fs::read(a.join("codes.json")).unwrap()).unwrap();
+    assert!(!codes.is_empty() && codes.len() <= 6);
+    let joints = attt2m::io::npy::read_npy_f32(a.join("m.npy")).unwrap();
+    assert_eq!(joints.shape, vec![4 * codes.len(), 22, 3]);
+    let feats = attt2m::io::npy::read_npy_f32(a.join("f.npy")).unwrap();
+    assert_eq!(feats.shape, vec![4 * codes.len(), 263]);
+    let bvh = attt2m::io::motion::bvh::parse_bvh(&std::fs::read_to_string(a.join("m.bvh")).unwrap()).unwrap();
+    assert_eq!(bvh.num_joints(), 22);
+    // The PNG decodes and is not blank.
+    let dec = png::Decoder::new(std::io::Cursor::new(std::fs::read(a.join("att.png")).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size()];
+    r.next_frame(&mut buf).unwrap();
+    assert!(buf.iter().any(|&v| v < 200), "attention map is blank");
+}
+
+#[test]
+fn samples_and_prompts_are_numbered() {
+    let d = tmp("many");
+    std::fs::write(d.join("prompts.txt"), "a person jumps\n\na person sits down\n").unwrap();
+    let o = bin()
+        .args(["generate", "--quiet", "--weights"])
+        .arg(bundle())
+        .args(["--prompts", "prompts.txt", "--samples", "2", "--max-tokens", "3", "--out", "m.npy"])
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for p in 0..2 {
+        for s in 0..2 {
+            assert!(d.join(format!("m-p{p}-s{s}.npy")).exists(), "missing m-p{p}-s{s}.npy");
+        }
+    }
+}
+
+fn fails(args: &[&str], dir: &Path, needle: &str) {
+    let o = bin().args(args).current_dir(dir).output().unwrap();
+    assert!(!o.status.success(), "{args:?} should fail");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(needle), "{args:?}: stderr lacks `{needle}`:\n{err}");
+}
+
+#[test]
+fn bad_input_is_a_clear_error_and_writes_nothing() {
+    let d = tmp("bad");
+    let w = bundle().to_str().unwrap();
+    fails(&["generate", "--text", "walk", "--out", "x.bvh"], &d, "attt2m convert");
+    fails(&["generate", "--weights", "nope.safetensors", "--text", "walk", "--out", "x.bvh"], &d, "no such file");
+    fails(&["generate", "--weights", w, "--text", "walk", "--out", "x.fbx"], &d, "unknown output format");
+    fails(&["generate", "--weights", w, "--text", "walk", "--out", "no/such/dir/x.bvh"], &d, "cannot write here");
+    std::fs::write(d.join("empty.txt"), "\n\n").unwrap();
+    fails(&["generate", "--weights", w, "--prompts", "empty.txt", "--out", "x.bvh"], &d, "no prompts");
+    // A bundle without feature statistics.
+    let store = WeightStore::open(bundle()).unwrap();
+    let mut t = store.tensors.clone();
+    t.remove("mean");
+    t.remove("std");
+    let nostats = d.join("nostats.safetensors");
+    attt2m::io::weights::write_safetensors(&nostats, &t, &store.metadata).unwrap();
+    fails(&["generate", "--weights", nostats.to_str().unwrap(), "--text", "walk", "--out", "x.bvh"], &d, "mean");
+    let left: Vec<_> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert!(left.iter().all(|f| !f.starts_with('x') && !f.contains(".tmp")), "outputs left behind: {left:?}");
+}
+
+#[test]
+fn library_api_gives_the_same_greedy_codes_on_gpu_and_reference() {
+    let store = WeightStore::open(bundle()).unwrap();
+    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(8), ..Default::default() }, samples: 1 };
+    let texts = ["a person walks forward", "a person turns around"];
+    let mut cpu = Engine::load(CpuBackend::new(), &store, ClipTokenizer::embedded().unwrap()).unwrap();
+    let want = cpu.generate(&texts, &opts).unwrap();
+    let gpu = Arc::new(Gpu::new(None).unwrap());
+    let mut e = Engine::load(GpuBackend::new(gpu, WeightDType::F32), &store, ClipTokenizer::embedded().unwrap()).unwrap();
+    let got = e.generate(&texts, &opts).unwrap();
+    for (g, w) in got.motions.iter().zip(&want.motions) {
+        assert_eq!(g.codes, w.codes, "prompt {}", g.prompt);
+        let err = g.motion.joints.data.iter().zip(&w.motion.joints.data).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        assert!(err < 1e-3, "joints differ by {err}");
+    }
+    let (maps, tokens) = e.attention_maps(&got.motions[0]).unwrap();
+    assert_eq!(maps.len(), 2);
+    assert_eq!(tokens[0], "<sot>");
+    let k = got.motions[0].codes.len();
+    for m in &maps {
+        assert_eq!(m.shape, vec![k, 77]);
+        for i in 0..k {
+            // Code i attends to word positions 0..=i only; each row sums to 1.
+            let row = &m.data[i * 77..(i + 1) * 77];
+            assert!(row[i + 1..].iter().all(|&v| v == 0.0));
+            assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+        }
+    }
+}
