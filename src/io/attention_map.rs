@@ -1,9 +1,9 @@
 //! The motion-word attention picture of the paper's visualisation section, as a PNG: one panel
 //! per cross-attention block, rows the text tokens (by their strings), columns the generated
-//! codes, cells the head-averaged attention weight.
+//! codes, cells the head-averaged attention weight (each column scaled to its maximum).
 
 use crate::error::Result;
-use crate::io::motion::gif::glyph;
+use crate::io::motion::gif::{glyph, glyph_drop};
 use crate::Tensor;
 use std::path::Path;
 
@@ -44,11 +44,11 @@ impl Canvas {
     }
     fn text(&mut self, x: usize, y: usize, s: &str, max_chars: usize) {
         for (i, ch) in s.chars().take(max_chars).enumerate() {
-            let g = glyph(ch);
+            let (g, drop) = (glyph(ch), glyph_drop(ch));
             for (row, bits) in g.iter().enumerate() {
                 for col in 0..5 {
                     if bits & (0x10 >> col) != 0 {
-                        self.fill(x + i * 6 + col, y + row, 1, 1, [30, 30, 30]);
+                        self.fill(x + i * 6 + col, y + row + drop, 1, 1, [30, 30, 30]);
                     }
                 }
             }
@@ -71,12 +71,14 @@ pub fn render_png(maps: &[Tensor], tokens: &[String], caption: &str) -> Result<V
     for (p, m) in maps.iter().enumerate() {
         let x0 = p * (panel_w + GAP);
         c.text(x0 + LABEL_W, TOP - 12, &format!("cross-attention block {p}"), 40);
-        let max = m.data.iter().cloned().fold(1e-12f32, f32::max);
+        // Each code's column is scaled to its own maximum: code i spreads one unit of attention
+        // over i + 1 words, so a shared scale would wash out every column but the first.
+        let col_max: Vec<f32> = (0..k).map(|j| m.data[j * words..(j + 1) * words].iter().cloned().fold(1e-12f32, f32::max)).collect();
         for r in 0..rows {
             let label = tokens.get(r).map(String::as_str).filter(|s| !s.is_empty()).unwrap_or("<pad>");
             c.text(x0 + 2, TOP + r * CELL_H + 1, label, LABEL_W / 6 - 1);
             for j in 0..k {
-                let v = m.data[j * words + r] / max;
+                let v = m.data[j * words + r] / col_max[j];
                 c.fill(x0 + LABEL_W + j * CELL_W, TOP + r * CELL_H, CELL_W - 1, CELL_H - 1, ramp(v));
             }
         }

@@ -177,7 +177,7 @@ const FONT: [[u8; 7]; 95] = [
 
 /// Rows a glyph is drawn below the top of its cell: letters with descenders (g, p, q, y) are
 /// stored with their x-height part in rows 0..5 and drawn two rows lower, `j` one row lower.
-fn glyph_drop(c: char) -> usize {
+pub(crate) fn glyph_drop(c: char) -> usize {
     match c {
         'g' | 'p' | 'q' | 'y' => 2,
         'j' => 1,
