@@ -14,20 +14,7 @@ struct Params {
 }
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
-#ifdef W_F16
-@group(0) @binding(2) var<storage, read> w: array<vec2<u32>>;
-fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(half2(v.x), half2(v.y)); }
-#else
-@group(0) @binding(2) var<storage, read> w: array<vec4<f32>>;
-fn w4(i: u32) -> vec4<f32> { return w[i]; }
-#endif
-@group(0) @binding(3) var<storage, read> bias: array<f32>;
-#ifdef RESIDUAL
-@group(0) @binding(4) var<storage, read> res: array<f32>;
-@group(0) @binding(5) var<storage, read_write> out: array<f32>;
-#else
-@group(0) @binding(4) var<storage, read_write> out: array<f32>;
-#endif
+#include weight_io
 
 // Input row feeding output step `t` through tap `j`, or -1 when it falls in the zero padding.
 fn src_row(t: u32, j: u32) -> i32 {

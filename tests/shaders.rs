@@ -1,7 +1,7 @@
 //! Every WGSL kernel variant the engine can dispatch parses and validates with naga, so a broken
 //! shader fails here rather than on a user's device.
 
-use attt2m::gpu::shaders::{expand, SOURCES};
+use attt2m::gpu::shaders::{expand, SNIPPETS, SOURCES};
 use attt2m::ops::all_kernels;
 
 #[test]
@@ -14,9 +14,9 @@ fn every_kernel_variant_validates() {
         v.validate(&module).unwrap_or_else(|e| panic!("{k:?} does not validate: {e:?}"));
         assert!(module.entry_points.iter().any(|e| e.name == k.entry), "{k:?}: no entry point `{}`", k.entry);
     }
-    // Every shader file is used by at least one variant (common.wgsl is prepended to all).
+    // Every shader file is used by at least one variant (snippets are included by the others).
     for (stem, _) in SOURCES {
-        assert!(*stem == "common" || kernels.iter().any(|k| k.shader == *stem), "shaders/{stem}.wgsl is never dispatched");
+        assert!(SNIPPETS.contains(stem) || kernels.iter().any(|k| k.shader == *stem), "shaders/{stem}.wgsl is never dispatched");
     }
     // And every file in shaders/ is registered.
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");

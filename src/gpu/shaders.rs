@@ -15,6 +15,7 @@ pub struct Kernel {
 /// Every shader file, by stem. `tests/shaders.rs` validates each with naga.
 pub const SOURCES: &[(&str, &str)] = &[
     ("common", include_str!("../../shaders/common.wgsl")),
+    ("weight_io", include_str!("../../shaders/weight_io.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
@@ -40,8 +41,11 @@ pub fn source(stem: &str) -> &'static str {
         .unwrap_or_else(|| panic!("unknown shader `{stem}`"))
 }
 
-/// The full WGSL of a kernel variant: `common.wgsl` prepended, `#ifdef NAME` / `#ifndef NAME` /
-/// `#else` / `#endif` lines resolved against `defines`.
+/// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
+pub const SNIPPETS: &[&str] = &["common", "weight_io"];
+
+/// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
+/// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`.
 pub fn expand(kernel: &Kernel) -> String {
     let mut out = String::new();
     preprocess(source("common"), kernel.defines, &mut out);
@@ -66,6 +70,10 @@ fn preprocess(src: &str, defines: &[&str], out: &mut String) {
             top.0 = !top.0;
         } else if t.starts_with("#endif") {
             stack.pop().expect("#endif without #ifdef");
+        } else if let Some(name) = t.strip_prefix("#include ") {
+            if active(&stack) {
+                preprocess(source(name.trim()), defines, out);
+            }
         } else if active(&stack) {
             out.push_str(line);
             out.push('\n');
