@@ -104,3 +104,39 @@ fn bad_inputs_leave_no_output() {
     check(parse(&dir, &w, &s, &["--greedy", "--cpu", "--vqvae", vq.to_str().unwrap()]).unwrap(), "10 codes");
     check(parse(&dir, &w, &dir.join("missing.npy"), &["--greedy", "--cpu"]).unwrap(), "missing.npy");
 }
+
+#[test]
+fn clip_and_text_compute_the_features_themselves() {
+    let dir = std::env::temp_dir().join(format!("attt2m-sample-clip-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let exe = env!("CARGO_BIN_EXE_attt2m");
+    let bundle = dir.join("small.safetensors");
+    let o = std::process::Command::new(exe).args(["synth", "--dataset", "t2m", "--seed", "3", "--small", "--out"]).arg(&bundle).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = "a person walks forward";
+    // Features through embed-text, saved as .npy.
+    let feats = dir.join("feats.safetensors");
+    let o = std::process::Command::new(exe).args(["embed-text", "--clip"]).arg(&bundle).arg("--out").arg(&feats).arg(text).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let st = attt2m::io::weights::WeightStore::open(&feats).unwrap();
+    let (w, s) = (st.f32("word_features").unwrap(), st.f32("sentence_features").unwrap());
+    attt2m::io::npy::write_npy_f32(dir.join("w.npy"), &w).unwrap();
+    attt2m::io::npy::write_npy_f32(dir.join("s.npy"), &s).unwrap();
+    let run = |extra: &[&str], out: &str| {
+        let o = std::process::Command::new(exe)
+            .args(["sample", "--transformer"])
+            .arg(&bundle)
+            .args(["--greedy", "--max-tokens", "6", "--out", out])
+            .args(extra)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(dir.join(out)).unwrap()
+    };
+    let from_text = run(&["--clip", bundle.to_str().unwrap(), "--text", text], "a.json");
+    let from_npy = run(&["--word-features", "w.npy", "--sentence-feature", "s.npy"], "b.json");
+    assert_eq!(from_text, from_npy);
+    let ids: Vec<u32> = serde_json::from_str(&from_text).unwrap();
+    assert!(!ids.is_empty() && ids.len() <= 6);
+}

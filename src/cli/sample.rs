@@ -18,11 +18,20 @@ pub struct SampleArgs {
     #[arg(long)]
     pub transformer: PathBuf,
     /// CLIP word features, f32 `.npy` of shape (77, 512) or (1, 77, 512).
-    #[arg(long)]
-    pub word_features: PathBuf,
+    #[arg(long, required_unless_present = "text", requires = "sentence_feature", conflicts_with = "text")]
+    pub word_features: Option<PathBuf>,
     /// CLIP sentence feature, f32 `.npy` of shape (512,) or (1, 512).
+    #[arg(long, requires = "word_features")]
+    pub sentence_feature: Option<PathBuf>,
+    /// CLIP text weights (or a bundle holding them): compute the features of `--text` instead.
+    #[arg(long, requires = "text")]
+    pub clip: Option<PathBuf>,
+    /// The text to condition on (with `--clip`).
+    #[arg(long, requires = "clip")]
+    pub text: Option<String>,
+    /// A HuggingFace tokenizer.json instead of the embedded CLIP tokenizer (with `--text`).
     #[arg(long)]
-    pub sentence_feature: PathBuf,
+    pub tokenizer: Option<PathBuf>,
     /// Greedy argmax decoding.
     #[arg(long, conflicts_with = "seed", required_unless_present = "seed")]
     pub greedy: bool,
@@ -64,34 +73,55 @@ pub struct SampleArgs {
 /// Runs `attt2m sample`.
 pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
     let store = WeightStore::open(&args.transformer)?;
-    let (word, sentence) = conditioning(args)?;
     let ids = if args.cpu {
-        sample_on(&mut CpuBackend::new(), &store, args, word, sentence)?
+        let mut b = CpuBackend::new();
+        let (word, sentence) = conditioning(&mut b, args)?;
+        sample_on(&mut b, &store, args, word, sentence)?
     } else {
         let gpu = std::sync::Arc::new(Gpu::new(args.adapter.as_deref())?);
         let dtype = if args.f16 { WeightDType::F16 } else { WeightDType::F32 };
-        sample_on(&mut GpuBackend::new(gpu, dtype), &store, args, word, sentence)?
+        let mut b = GpuBackend::new(gpu, dtype);
+        let (word, sentence) = conditioning(&mut b, args)?;
+        sample_on(&mut b, &store, args, word, sentence)?
     };
     let json = if args.samples.is_some() { serde_json::to_string(&ids)? } else { serde_json::to_string(&ids[0])? };
     write_atomic(&args.out, format!("{json}\n").as_bytes())?;
     Ok(())
 }
 
-/// The CLIP features of the one text. Extension point: `--clip/--text` will compute them here
-/// with the CLIP text tower instead of reading `.npy` files.
-fn conditioning(args: &SampleArgs) -> anyhow::Result<(Tensor, Tensor)> {
-    let word = read_npy_f32(&args.word_features)?;
-    let sentence = read_npy_f32(&args.sentence_feature)?;
+/// The CLIP features of the one text: computed by the CLIP text tower from `--clip/--text`, or
+/// read from the `.npy` files.
+fn conditioning<B: Backend>(b: &mut B, args: &SampleArgs) -> anyhow::Result<(Tensor, Tensor)> {
+    if let (Some(clip), Some(text)) = (&args.clip, &args.text) {
+        let tok = match &args.tokenizer {
+            Some(p) => crate::io::tokenizer::ClipTokenizer::from_file(p)?,
+            None => crate::io::tokenizer::ClipTokenizer::embedded()?,
+        };
+        let (ids, truncated) = tok.encode(text)?;
+        if truncated {
+            eprintln!("warning: --text is longer than CLIP's 77 tokens and was truncated");
+        }
+        let model = crate::model::clip::ClipText::load(b, &WeightStore::open(clip)?).with_context(|| format!("loading {}", clip.display()))?;
+        let (word, sentence) = model.embed(b, &[ids])?;
+        let (ctx, w) = (word.shape[1], word.shape[2]);
+        let e = sentence.shape[1];
+        return Ok((word.reshape(&[ctx, w])?, sentence.reshape(&[e])?));
+    }
+    let (Some(wf), Some(sf)) = (&args.word_features, &args.sentence_feature) else {
+        bail!("give --word-features W.npy --sentence-feature S.npy, or --clip FILE --text \"...\"");
+    };
+    let word = read_npy_f32(wf)?;
+    let sentence = read_npy_f32(sf)?;
     let word = match word.shape.as_slice() {
         &[w, c] => word.reshape(&[w, c])?,
         &[1, w, c] => word.reshape(&[w, c])?,
-        s => bail!("{}: word features must have shape (77, 512) or (1, 77, 512), got {s:?}", args.word_features.display()),
+        s => bail!("{}: word features must have shape (77, 512) or (1, 77, 512), got {s:?}", wf.display()),
     };
     let sentence = match sentence.shape.as_slice() {
         &[c] | &[1, c] => sentence.reshape(&[c])?,
-        s => bail!("{}: sentence feature must have shape (512,) or (1, 512), got {s:?}", args.sentence_feature.display()),
+        s => bail!("{}: sentence feature must have shape (512,) or (1, 512), got {s:?}", sf.display()),
     };
-    for (path, t) in [(&args.word_features, &word), (&args.sentence_feature, &sentence)] {
+    for (path, t) in [(wf, &word), (sf, &sentence)] {
         if let Some(i) = t.data.iter().position(|v| !v.is_finite()) {
             bail!("{}: non-finite value {} at element {i}", path.display(), t.data[i]);
         }
@@ -111,8 +141,11 @@ fn sample_on<B: Backend>(b: &mut B, store: &WeightStore, args: &SampleArgs, word
     if args.top_k > t.config.classes() {
         bail!("--top-k {} exceeds the {} classes", args.top_k, t.config.classes());
     }
-    let (wf, sf) = (&args.word_features, &args.sentence_feature);
-    t.check_features(&word, &sentence).with_context(|| format!("features {} / {}", wf.display(), sf.display()))?;
+    let source = match (&args.word_features, &args.sentence_feature) {
+        (Some(wf), Some(sf)) => format!("features {} / {}", wf.display(), sf.display()),
+        _ => "CLIP features of --text".to_string(),
+    };
+    t.check_features(&word, &sentence).with_context(|| source.clone())?;
     let opts = SampleOptions {
         greedy: args.greedy,
         seed: args.seed.unwrap_or(0),
