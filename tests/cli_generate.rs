@@ -153,3 +153,36 @@ fn library_api_gives_the_same_greedy_codes_on_gpu_and_reference() {
         }
     }
 }
+
+#[test]
+fn full_size_synthetic_bundle_generates_every_format_reproducibly() {
+    // The released shapes (CLIP 63 M, transformer 254 M, VQ 20 M parameters), f16: what a user's
+    // converted bundle looks like. Few codes keep it to seconds on lavapipe.
+    let d = tmp("full");
+    let big = d.join("full.safetensors");
+    let o = bin().args(["synth", "--dataset", "t2m", "--seed", "2", "--dtype", "f16", "--out"]).arg(&big).output().unwrap();
+    assert!(o.status.success(), "synth failed: {}", String::from_utf8_lossy(&o.stderr));
+    let run = |sub: &str| {
+        let dir = d.join(sub);
+        std::fs::create_dir_all(&dir).unwrap();
+        let o = bin()
+            .args(["generate", "--quiet", "--f16", "--weights"])
+            .arg(&big)
+            .args(["--text", "a person walks in a circle clockwise", "--seed", "4", "--min-tokens", "2", "--max-tokens", "2"])
+            .args(["--out", "m.bvh", "--out", "m.npy", "--out", "m.json", "--out", "m.gif", "--features-out", "f.npy"])
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "generate failed: {}", String::from_utf8_lossy(&o.stderr));
+        dir
+    };
+    let (a, b) = (run("a"), run("b"));
+    for f in ["m.bvh", "m.npy", "m.json", "m.gif", "f.npy"] {
+        let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+        assert!(!x.is_empty());
+        assert_eq!(x, y, "{f} differs between two runs with the same seed");
+    }
+    let joints = attt2m::io::npy::read_npy_f32(a.join("m.npy")).unwrap();
+    assert_eq!(joints.shape, vec![8, 22, 3]);
+    let _ = std::fs::remove_dir_all(&d);
+}
