@@ -683,10 +683,9 @@ fn synth_small_file_round_trips() {
     assert!(text.contains("component clip_text") && text.contains("F16"), "{text}");
 }
 
-/// Generates the full released-size bundle (~1.3 GB in memory) and validates it. Slow and
-/// large, so opt-in: `cargo test --test weights -- --ignored`.
+/// Generates the full released-size bundle (~1.3 GB in memory, a few seconds in release) and
+/// validates it against the schema.
 #[test]
-#[ignore]
 fn synth_full_size_bundle_in_memory() {
     let t0 = std::time::Instant::now();
     let (t, m) = synth_bundle(Dataset::T2m, 1, false);
