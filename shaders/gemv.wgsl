@@ -64,7 +64,16 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         var a0 = 0.0; var a1 = 0.0; var a2 = 0.0; var a3 = 0.0;
         let r1 = min(r0 + 1u, p.m - 1u); let r2 = min(r0 + 2u, p.m - 1u); let r3 = min(r0 + 3u, p.m - 1u);
         if (p.m - r0 == 1u) {
-            for (var kb = 0u; kb < kb_n; kb++) { a0 += dot(xv(r0, kb * 4u), w4(base + kb)); }
+            // One row (batch-1 decode): four independent accumulator chains hide FMA latency.
+            var kb = 0u;
+            for (; kb + 4u <= kb_n; kb += 4u) {
+                a0 += dot(xv(r0, kb * 4u), w4(base + kb));
+                a1 += dot(xv(r0, kb * 4u + 4u), w4(base + kb + 1u));
+                a2 += dot(xv(r0, kb * 4u + 8u), w4(base + kb + 2u));
+                a3 += dot(xv(r0, kb * 4u + 12u), w4(base + kb + 3u));
+            }
+            for (; kb < kb_n; kb++) { a0 += dot(xv(r0, kb * 4u), w4(base + kb)); }
+            a0 = (a0 + a1) + (a2 + a3);
         } else {
             for (var kb = 0u; kb < kb_n; kb++) {
                 let wv = w4(base + kb);
