@@ -1,63 +1,13 @@
 // Linear layer y = act(x W^T + b) (+ residual), W in PyTorch's [out, in] layout, rows padded to 4.
 // Register-blocked: each invocation computes an MM_TM x MM_TN output tile with vec4 loads and no
 // workgroup memory (llvmpipe runs a workgroup on one thread; barriers and shared memory are slow there).
-// Variants: W_F16 (weights packed as f16 pairs), RESIDUAL (adds a tensor of the output's shape).
+// Variants: W_F16 (weights packed as f16 pairs), RESIDUAL (adds a tensor of the output's shape),
+// X4 (4-aligned input rows).
 
 const MM_TM: u32 = 4u;
 const MM_TN: u32 = 4u;
 
-struct Params {
-    m: u32, n: u32, k: u32, w_stride4: u32,
-    act: u32, has_bias: u32, x_relu: u32,
-    x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
-}
-@group(0) @binding(0) var<uniform> p: Params;
-#ifdef X4
-// Rows are 4-aligned (k, offset and stride multiples of 4): one vec4 load per 4 inputs.
-@group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
-#else
-@group(0) @binding(1) var<storage, read> x: array<f32>;
-#endif
-#include weight_io
-
-#ifdef X4
-fn x4(row: u32, k0: u32) -> vec4<f32> {
-    var v = x[(p.x_offset + row * p.x_stride + k0) / 4u];
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
-    return v;
-}
-fn x4_tail(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
-#else
-fn x4(row: u32, k0: u32) -> vec4<f32> {
-    let b = p.x_offset + row * p.x_stride + k0;
-    var v = vec4<f32>(x[b], x[b + 1u], x[b + 2u], x[b + 3u]);
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
-    return v;
-}
-
-// The last, partial k block: lanes past k read as zero (weights are zero-padded there).
-fn x4_tail(row: u32, k0: u32) -> vec4<f32> {
-    let b = p.x_offset + row * p.x_stride;
-    var v = vec4<f32>(0.0);
-    for (var i = 0u; i < 4u; i++) {
-        if (k0 + i < p.k) { v[i] = x[b + k0 + i]; }
-    }
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
-    return v;
-}
-#endif
-
-fn store(row: u32, col: u32, acc: f32) {
-    if (row >= p.m || col >= p.n) { return; }
-    var v = acc;
-    if (p.has_bias != 0u) { v += bias[col]; }
-    v = activate(v, p.act);
-    let o = p.out_offset + row * p.out_stride + col;
-#ifdef RESIDUAL
-    v += res[o];
-#endif
-    out[o] = v;
-}
+#include linear_io
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

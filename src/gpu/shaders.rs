@@ -16,6 +16,7 @@ pub struct Kernel {
 pub const SOURCES: &[(&str, &str)] = &[
     ("common", include_str!("../../shaders/common.wgsl")),
     ("weight_io", include_str!("../../shaders/weight_io.wgsl")),
+    ("linear_io", include_str!("../../shaders/linear_io.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
@@ -42,7 +43,7 @@ pub fn source(stem: &str) -> &'static str {
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
-pub const SNIPPETS: &[&str] = &["common", "weight_io"];
+pub const SNIPPETS: &[&str] = &["common", "weight_io", "linear_io"];
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
 /// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`.

@@ -1,0 +1,63 @@
+// Included by the linear-layer kernels (matmul, gemv): their params, the input rows x (X4: rows
+// are 4-aligned, one vec4 load per 4 inputs), the weight/bias/output bindings, the input loaders
+// and the epilogue (bias, activation, residual, store).
+
+struct Params {
+    m: u32, n: u32, k: u32, w_stride4: u32,
+    act: u32, has_bias: u32, x_relu: u32,
+    x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
+}
+@group(0) @binding(0) var<uniform> p: Params;
+#ifdef X4
+@group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
+#else
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+#endif
+#include weight_io
+
+// Inputs k0..k0+4 of row `row` (a full block: k0 + 4 <= k).
+#ifdef X4
+fn x4(row: u32, k0: u32) -> vec4<f32> {
+    var v = x[(p.x_offset + row * p.x_stride + k0) / 4u];
+    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    return v;
+}
+fn x4_tail(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
+fn x4_any(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
+#else
+fn x4(row: u32, k0: u32) -> vec4<f32> {
+    let b = p.x_offset + row * p.x_stride + k0;
+    var v = vec4<f32>(x[b], x[b + 1u], x[b + 2u], x[b + 3u]);
+    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    return v;
+}
+
+// The last, partial k block: lanes past k read as zero (weights are zero-padded there).
+fn x4_tail(row: u32, k0: u32) -> vec4<f32> {
+    let b = p.x_offset + row * p.x_stride;
+    var v = vec4<f32>(0.0);
+    for (var i = 0u; i < 4u; i++) {
+        if (k0 + i < p.k) { v[i] = x[b + k0 + i]; }
+    }
+    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    return v;
+}
+
+// Either loader, by position.
+fn x4_any(row: u32, k0: u32) -> vec4<f32> {
+    if (k0 + 4u <= p.k) { return x4(row, k0); }
+    return x4_tail(row, k0);
+}
+#endif
+
+fn store(row: u32, col: u32, acc: f32) {
+    if (row >= p.m || col >= p.n) { return; }
+    var v = acc;
+    if (p.has_bias != 0u) { v += bias[col]; }
+    v = activate(v, p.act);
+    let o = p.out_offset + row * p.out_stride + col;
+#ifdef RESIDUAL
+    v += res[o];
+#endif
+    out[o] = v;
+}
