@@ -27,7 +27,7 @@ pub struct Cli {
 pub enum Command {
     /// Run every operator on this adapter against the scalar reference at the model's sizes.
     Selftest(selftest::SelftestArgs),
-    /// Kernel throughput (and, with weights, end-to-end phases) on this adapter.
+    /// Kernel throughput on this adapter; with --e2e, text to motion on synthetic released-shape weights.
     Bench(selftest::BenchArgs),
     /// Text to motion files (.bvh, .npy, .json, .gif), batched over prompts and samples.
     Generate(generate::GenerateArgs),
