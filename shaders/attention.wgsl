@@ -13,6 +13,12 @@ struct Params {
 }
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> q: array<f32>;
+
+// Keys query row i may see: all, or under the causal rule 0..=q_pos0 + i.
+fn visible_keys(i: u32) -> u32 {
+    if (p.mask_mode == 1u) { return min(p.kv_len, p.q_pos0 + i + 1u); }
+    return p.kv_len;
+}
 @group(0) @binding(2) var<storage, read> k: array<f32>;
 #ifndef ATT_WEIGHTS
 @group(0) @binding(3) var<storage, read> v: array<f32>;
@@ -36,8 +42,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         qv[d] = vec4<f32>(q[o], q[o + 1u], q[o + 2u], q[o + 3u]) * p.scale;
         acc[d] = vec4<f32>(0.0);
     }
-    var n_keys = p.kv_len;
-    if (p.mask_mode == 1u) { n_keys = min(p.kv_len, p.q_pos0 + i + 1u); }
+    let n_keys = visible_keys(i);
     var m = -3.4e38;
     var l = 0.0;
     for (var j = 0u; j < n_keys; j++) {
@@ -82,8 +87,7 @@ fn weights(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     let h = (id / p.q_len) % p.heads;
     let b = id / (p.q_len * p.heads);
     let qb = p.q_off + b * p.q_bs + i * p.q_rs + h * p.hd;
-    var n_keys = p.kv_len;
-    if (p.mask_mode == 1u) { n_keys = min(p.kv_len, p.q_pos0 + i + 1u); }
+    let n_keys = visible_keys(i);
     let pb = id * p.kv_len;
     var m = -3.4e38;
     for (var j = 0u; j < p.kv_len; j++) {

@@ -234,7 +234,7 @@ impl Graph {
             let pipeline = gpu.pipeline(&d.kernel)?;
             let layout = pipeline.get_bind_group_layout(0);
             let resolved: Vec<(Arc<wgpu::Buffer>, u64)> = d.bindings.iter().map(|(b, _)| resolve(b)).collect();
-            for ((buf, size), (b, _)) in resolved.iter().zip(&d.bindings) {
+            for ((_, size), (b, _)) in resolved.iter().zip(&d.bindings) {
                 if *size > gpu.max_binding() {
                     let what = match b {
                         BufRef::Temp(i) => self.temps[*i].name.clone(),
@@ -246,7 +246,6 @@ impl Graph {
                         gpu.max_binding()
                     )));
                 }
-                let _ = buf;
             }
             let mut entries = vec![wgpu::BindGroupEntry {
                 binding: 0,
