@@ -33,13 +33,31 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("copy", include_str!("../../shaders/copy.wgsl")),
 ];
 
-/// The raw source of a shader file.
+/// The raw source of a shader file. With `ATTT2M_SHADER_DIR` set (kernel development), files there
+/// replace the embedded copies, so a kernel can be edited and re-benchmarked without a rebuild.
 pub fn source(stem: &str) -> &'static str {
-    SOURCES
+    let embedded = SOURCES
         .iter()
         .find(|(s, _)| *s == stem)
         .map(|(_, src)| *src)
-        .unwrap_or_else(|| panic!("unknown shader `{stem}`"))
+        .unwrap_or_else(|| panic!("unknown shader `{stem}`"));
+    shader_dir_override(stem).unwrap_or(embedded)
+}
+
+fn shader_dir_override(stem: &str) -> Option<&'static str> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<String, &'static str>>> = OnceLock::new();
+    let dir = std::env::var_os("ATTT2M_SHADER_DIR")?;
+    let mut cache = CACHE.get_or_init(Default::default).lock().unwrap();
+    if let Some(src) = cache.get(stem) {
+        return Some(src);
+    }
+    let path = std::path::Path::new(&dir).join(format!("{stem}.wgsl"));
+    let text = std::fs::read_to_string(&path).ok()?;
+    let leaked: &'static str = Box::leak(text.into_boxed_str());
+    cache.insert(stem.to_string(), leaked);
+    Some(leaked)
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.

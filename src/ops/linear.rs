@@ -75,7 +75,7 @@ pub fn linear_into(
     }
     binds.push((&out.buf, Access::Write));
     let (shader, invocations) = match kernel {
-        LinearKernel::Gemv => ("gemv", n),
+        LinearKernel::Gemv => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
         _ => {
             let (tm, tn) = (const_u32("matmul", "MM_TM") as usize, const_u32("matmul", "MM_TN") as usize);
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
