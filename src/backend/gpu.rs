@@ -33,7 +33,14 @@ pub struct GpuTensor {
 impl GpuBackend {
     /// A backend on `gpu`.
     pub fn new(gpu: Arc<Gpu>, dtype: WeightDType) -> Self {
-        GpuBackend { gpu, dtype, graph: Graph::new(), generation: 0, persistent_bytes: 0, peak_intermediate_bytes: 0, last_dispatches: 0 }
+        let graph = Graph::for_gpu(&gpu);
+        GpuBackend { gpu, dtype, graph, generation: 0, persistent_bytes: 0, peak_intermediate_bytes: 0, last_dispatches: 0 }
+    }
+
+    /// Turns the 8-lane subgroup kernel variants on or off for later passes (to compare or test
+    /// both; they are on by default where the adapter's subgroups are 8 lanes wide).
+    pub fn use_subgroup_kernels(&mut self, on: bool) {
+        self.graph.subgroup8 = on && self.gpu.subgroup8;
     }
 
     fn wrap(&self, t: GTensor) -> GpuTensor {
@@ -206,7 +213,9 @@ impl Backend for GpuBackend {
     fn fetch(&mut self, f32s: &[&GpuTensor], ids: &[&GpuTensor]) -> Result<(Vec<Tensor>, Vec<Vec<u32>>)> {
         let outs: Vec<GTensor> = f32s.iter().chain(ids.iter()).map(|t| self.get(t).clone()).collect();
         let refs: Vec<&GTensor> = outs.iter().collect();
-        let graph = std::mem::take(&mut self.graph);
+        let mut next = Graph::new();
+        next.subgroup8 = self.graph.subgroup8;
+        let graph = std::mem::replace(&mut self.graph, next);
         self.generation += 1;
         self.last_dispatches = graph.len();
         self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes());

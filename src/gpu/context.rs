@@ -22,6 +22,9 @@ pub struct Gpu {
     /// Whether wgpu injects bounds checks into the kernels (`ATTT2M_CHECKED=1`). Off by default:
     /// every launcher checks shapes before recording, and the checks cost throughput on CPUs.
     pub checked: bool,
+    /// Whether subgroups are exactly 8 lanes wide (llvmpipe): the subgroup-broadcast kernel
+    /// variants are chosen then. `ATTT2M_SUBGROUPS=0` turns them off.
+    pub subgroup8: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
 }
@@ -85,7 +88,7 @@ impl Gpu {
         let limits = adapter.limits();
         let features = adapter.features();
         let has_f16 = features.contains(wgpu::Features::SHADER_F16);
-        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY;
+        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP;
         let desc = wgpu::DeviceDescriptor {
             label: Some("attt2m"),
             required_features: features & wanted,
@@ -97,7 +100,11 @@ impl Gpu {
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
         let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
-        Ok(Gpu { device, queue, info, limits, has_f16, checked, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
+        let subgroup8 = features.contains(wgpu::Features::SUBGROUP)
+            && info.subgroup_min_size == 8
+            && info.subgroup_max_size == 8
+            && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
+        Ok(Gpu { device, queue, info, limits, has_f16, checked, subgroup8, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
     }
 
     /// One line naming the adapter, backend and driver.

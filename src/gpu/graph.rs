@@ -62,6 +62,8 @@ struct Dispatch {
 pub struct Graph {
     temps: Vec<TempBuf>,
     dispatches: Vec<Dispatch>,
+    /// Launchers may pick 8-lane subgroup kernel variants (see [`crate::gpu::Gpu::subgroup8`]).
+    pub subgroup8: bool,
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
@@ -71,6 +73,11 @@ impl Graph {
     /// An empty graph.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
+    pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
+        Graph { subgroup8: gpu.subgroup8, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

@@ -18,6 +18,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("weight_io", include_str!("../../shaders/weight_io.wgsl")),
     ("linear_io", include_str!("../../shaders/linear_io.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
+    ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
     ("layernorm", include_str!("../../shaders/layernorm.wgsl")),

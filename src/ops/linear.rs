@@ -11,8 +11,13 @@ use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
 pub enum LinearKernel {
     /// Pick by row count.
     Auto,
-    /// 4x4 register-blocked tiles.
+    /// The device's best tiled matmul: [`LinearKernel::MatmulSubgroup`] where subgroups are 8
+    /// lanes wide, else [`LinearKernel::Matmul4x4`].
     Matmul,
+    /// 4x4 register-blocked tiles, one per invocation.
+    Matmul4x4,
+    /// 8x16 tiles, one per 8-lane subgroup, input rows shared by subgroup broadcast.
+    MatmulSubgroup,
     /// One invocation per output column, weights streamed once.
     Gemv,
 }
@@ -49,7 +54,8 @@ pub fn linear_into(
     let kernel = match kernel {
         // The 4x4-tiled matmul beats the GEMV from two rows up (measured on llvmpipe).
         LinearKernel::Auto if m == 1 => LinearKernel::Gemv,
-        LinearKernel::Auto => LinearKernel::Matmul,
+        LinearKernel::Auto | LinearKernel::Matmul if g.subgroup8 => LinearKernel::MatmulSubgroup,
+        LinearKernel::Auto | LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
     assert!(kernel != LinearKernel::Gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
@@ -76,6 +82,11 @@ pub fn linear_into(
     binds.push((&out.buf, Access::Write));
     let (shader, invocations) = match kernel {
         LinearKernel::Gemv => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
+        LinearKernel::MatmulSubgroup => {
+            let (tm, tn) = (const_u32("matmul_sg", "MMS_TM") as usize, const_u32("matmul_sg", "MMS_TN") as usize);
+            // One 8-lane subgroup per tile.
+            ("matmul_sg", m.div_ceil(tm) * n.div_ceil(tn) * 8)
+        }
         _ => {
             let (tm, tn) = (const_u32("matmul", "MM_TM") as usize, const_u32("matmul", "MM_TN") as usize);
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))

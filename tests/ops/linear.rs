@@ -1,4 +1,4 @@
-//! Linear: matmul (4x4 register tiles) and GEMV paths, f32 and f16 weights, bias, fused
+//! Linear: matmul (4x4 register tiles, and 8x16 subgroup tiles where subgroups are 8 lanes) and GEMV paths, f32 and f16 weights, bias, fused
 //! activations, input ReLU and residual. Tolerance f32: atol 1e-5 + rtol 1e-4 (scaled by sqrt k);
 //! f16 storage: the reference uses the same f16-rounded weights, so f32 tolerances still hold.
 
@@ -32,13 +32,24 @@ fn check(m: usize, k: usize, n: usize, dtype: WeightDType, opts: LinearOpts, wit
     let res = with_res.then(|| rng.tensor(&[m, n], 1.0));
     let want = run(&mut cpu(), &x, &w, bias.as_ref(), opts, res.as_ref());
     let _g = lock();
-    let got = run(&mut gpu_backend(dtype), &x, &w, bias.as_ref(), opts, res.as_ref());
-    assert_close(&format!("linear {m}x{k}->{n} {dtype:?} {opts:?} bias={with_bias} res={with_res}"), &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
+    // Both matmul variants where the adapter has 8-lane subgroups (lavapipe): 4x4 tiles and
+    // subgroup-broadcast 8x16 tiles.
+    let mut variants = vec![false];
+    if gpu_backend(dtype).gpu.subgroup8 {
+        variants.push(true);
+    }
+    for sg in variants {
+        let mut b = gpu_backend(dtype);
+        b.use_subgroup_kernels(sg);
+        let got = run(&mut b, &x, &w, bias.as_ref(), opts, res.as_ref());
+        let what = format!("linear {m}x{k}->{n} {dtype:?} {opts:?} bias={with_bias} res={with_res} subgroup={sg}");
+        assert_close(&what, &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
+    }
 }
 
 #[test]
 fn odd_shapes_all_variants() {
-    let shapes = [(1, 1, 1), (1, 7, 32), (3, 5, 2), (5, 13, 7), (7, 12, 31), (9, 17, 5), (13, 64, 33), (2, 3, 130), (31, 131, 67)];
+    let shapes = [(1, 1, 1), (1, 7, 32), (3, 5, 2), (5, 13, 7), (7, 12, 31), (9, 17, 5), (13, 64, 33), (2, 3, 130), (31, 131, 67), (8, 16, 16), (17, 29, 47)];
     let acts = [Act::None, Act::Relu, Act::Gelu, Act::QuickGelu];
     for (i, &(m, k, n)) in shapes.iter().enumerate() {
         for dtype in [WeightDType::F32, WeightDType::F16] {
@@ -55,4 +66,13 @@ fn model_sizes() {
     check(1, 1024, 4096, WeightDType::F16, LinearOpts { act: Act::Gelu, x_relu: false }, true, false, 12);
     check(51, 1024, 1024, WeightDType::F32, LinearOpts::default(), true, true, 13);
     check(8, 4096, 1024, WeightDType::F16, LinearOpts::default(), true, true, 14);
+}
+
+#[test]
+fn lavapipe_takes_the_subgroup_path() {
+    // The subgroup variant is what CI's device runs; make sure it is not silently skipped there.
+    let b = gpu_backend(WeightDType::F32);
+    if b.gpu.info.name.contains("llvmpipe") {
+        assert!(b.gpu.subgroup8, "llvmpipe should report 8-lane subgroups (subgroup feature missing?)");
+    }
 }
