@@ -20,6 +20,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
+    ("gemv_sg", include_str!("../../shaders/gemv_sg.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
     ("layernorm", include_str!("../../shaders/layernorm.wgsl")),
     ("activation", include_str!("../../shaders/activation.wgsl")),

@@ -18,8 +18,13 @@ pub enum LinearKernel {
     Matmul4x4,
     /// 8x16 tiles, one per 8-lane subgroup, input rows shared by subgroup broadcast.
     MatmulSubgroup,
-    /// One invocation per output column, weights streamed once.
+    /// The device's best GEMV: [`LinearKernel::GemvSubgroup`] where subgroups are 8 lanes
+    /// wide, else [`LinearKernel::GemvColumns`].
     Gemv,
+    /// Each invocation streams a few weight rows (output columns) once per input row.
+    GemvColumns,
+    /// As `GemvColumns`, with the input shared by subgroup broadcast.
+    GemvSubgroup,
 }
 
 /// Row and column views of the input and output (elements); defaults are contiguous.
@@ -52,13 +57,17 @@ pub fn linear_into(
     let (n, k) = (w.rows, w.cols);
     let gemv_max = const_u32("gemv", "GEMV_MAX_M") as usize;
     let kernel = match kernel {
-        // The 4x4-tiled matmul beats the GEMV from two rows up (measured on llvmpipe).
-        LinearKernel::Auto if m == 1 => LinearKernel::Gemv,
+        // The tiled matmuls beat the GEMVs from two rows up (measured on llvmpipe).
+        LinearKernel::Auto | LinearKernel::Gemv if m == 1 && g.subgroup8 => LinearKernel::GemvSubgroup,
+        LinearKernel::Gemv if g.subgroup8 => LinearKernel::GemvSubgroup,
+        LinearKernel::Auto | LinearKernel::Gemv if m == 1 => LinearKernel::GemvColumns,
+        LinearKernel::Gemv => LinearKernel::GemvColumns,
         LinearKernel::Auto | LinearKernel::Matmul if g.subgroup8 => LinearKernel::MatmulSubgroup,
         LinearKernel::Auto | LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
-    assert!(kernel != LinearKernel::Gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
+    let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup);
+    assert!(!is_gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
     let params = [
         m as u32,
         n as u32,
@@ -81,7 +90,8 @@ pub fn linear_into(
     }
     binds.push((&out.buf, Access::Write));
     let (shader, invocations) = match kernel {
-        LinearKernel::Gemv => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
+        LinearKernel::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
+        LinearKernel::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
         LinearKernel::MatmulSubgroup => {
             let (tm, tn) = (const_u32("matmul_sg", "MMS_TM") as usize, const_u32("matmul_sg", "MMS_TN") as usize);
             // One 8-lane subgroup per tile.
