@@ -49,7 +49,7 @@ fn check(m: usize, k: usize, n: usize, dtype: WeightDType, opts: LinearOpts, wit
 
 #[test]
 fn odd_shapes_all_variants() {
-    let shapes = [(1, 1, 1), (1, 7, 32), (3, 5, 2), (5, 13, 7), (7, 12, 31), (9, 17, 5), (13, 64, 33), (2, 3, 130), (31, 131, 67), (8, 16, 16), (17, 29, 47)];
+    let shapes = [(1, 1, 1), (1, 7, 32), (3, 5, 2), (5, 13, 7), (7, 12, 31), (9, 17, 5), (13, 64, 33), (2, 3, 130), (31, 131, 67), (8, 16, 16), (17, 29, 47), (1, 131, 67), (1, 64, 200)];
     let acts = [Act::None, Act::Relu, Act::Gelu, Act::QuickGelu];
     for (i, &(m, k, n)) in shapes.iter().enumerate() {
         for dtype in [WeightDType::F32, WeightDType::F16] {
