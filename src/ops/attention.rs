@@ -30,13 +30,20 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let out = g.temp("attention", &[spec.batch, spec.q_len, spec.heads * spec.head_dim]);
     let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| q.buf.clone());
     assert!(spec.mask != MaskKind::Additive || mask.is_some(), "additive mask missing");
-    let kern = Kernel { shader: "attention", entry: "main", defines: &[] };
+    let vec4_views = [qs, ks, vs].iter().all(|s| s.offset % 4 == 0 && s.row_stride % 4 == 0 && s.batch_stride % 4 == 0);
+    let (kern, invocations) = if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
+        // One 8-lane subgroup per 8 query rows.
+        let defines: &'static [&'static str] = if spec.head_dim == 64 { &["ATT_HD64"] } else { &[] };
+        (Kernel { shader: "attention_sg", entry: "main", defines }, spec.batch * spec.heads * spec.q_len.div_ceil(8) * 8)
+    } else {
+        (Kernel { shader: "attention", entry: "main", defines: &[] }, spec.batch * spec.heads * spec.q_len)
+    };
     g.dispatch(
-        format!("attention b{} q{} kv{} h{}", spec.batch, spec.q_len, spec.kv_len, spec.heads),
+        format!("{} b{} q{} kv{} h{}", kern.shader, spec.batch, spec.q_len, spec.kv_len, spec.heads),
         kern,
         &params(spec, qs, ks, vs),
         &[(&q.buf, Access::Read), (&k.buf, Access::Read), (&v.buf, Access::Read), (&mask_buf, Access::Read), (&out.buf, Access::Write)],
-        groups_for(spec.batch * spec.heads * spec.q_len),
+        groups_for(invocations),
     );
     out
 }

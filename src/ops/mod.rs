@@ -54,6 +54,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("softmax", "main", &[]),
         ("attention", "main", &[]),
         ("attention", "weights", &["ATT_WEIGHTS"]),
+        ("attention_sg", "main", &[]),
+        ("attention_sg", "main", &["ATT_HD64"]),
         ("elementwise", "main", &[]),
         ("gather", "main", &[]),
         ("embedding", "main", &[]),

@@ -1,4 +1,4 @@
-//! Attention: body-part (additive mask, packed QKV view), motion-word cross-attention and causal
+//! Attention (per-query kernel and, on 8-lane subgroups, the subgroup kernel): body-part (additive mask, packed QKV view), motion-word cross-attention and causal
 //! self-attention over a KV cache at an offset. Tolerance: atol 1e-5 + rtol 1e-4.
 
 use crate::harness::*;
@@ -22,9 +22,19 @@ fn run<B: Backend>(b: &mut B, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides,
 fn compare(label: &str, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: Strides, spec: &AttnSpec, mask: Option<&Tensor>) {
     let (want, want_w) = run(&mut cpu(), q, qs, kv, ks, vs, spec, mask);
     let _g = lock();
-    let (got, got_w) = run(&mut gpu_backend(WeightDType::F32), q, qs, kv, ks, vs, spec, mask);
-    assert_close(label, &got, &want, 1e-5, 1e-4);
-    assert_close(&format!("{label} weights"), &got_w, &want_w, 1e-6, 1e-4);
+    // Both kernels where the adapter has 8-lane subgroups (lavapipe): per-query invocations and
+    // the subgroup variant (head dims 32 and 64).
+    let mut variants = vec![false];
+    if gpu_backend(WeightDType::F32).gpu.subgroup8 {
+        variants.push(true);
+    }
+    for sg in variants {
+        let mut b = gpu_backend(WeightDType::F32);
+        b.use_subgroup_kernels(sg);
+        let (got, got_w) = run(&mut b, q, qs, kv, ks, vs, spec, mask);
+        assert_close(&format!("{label} subgroup={sg}"), &got, &want, 1e-5, 1e-4);
+        assert_close(&format!("{label} weights"), &got_w, &want_w, 1e-6, 1e-4);
+    }
 }
 
 #[test]
@@ -62,7 +72,7 @@ fn cross_attention_tril_word_mask() {
 #[test]
 fn causal_self_attention_over_cache_offset() {
     // A decode step: 1 (or 3) new queries at position `pos` against a [batch, 51, c] cache.
-    for (batch, q_len, pos, heads, hd) in [(1, 1, 0, 16, 64), (4, 1, 17, 16, 64), (2, 3, 7, 5, 8), (1, 51, 0, 2, 16)] {
+    for (batch, q_len, pos, heads, hd) in [(1, 1, 0, 16, 64), (4, 1, 17, 16, 64), (2, 3, 7, 5, 8), (1, 51, 0, 2, 16), (2, 11, 5, 3, 64), (1, 9, 0, 2, 32)] {
         let (c, tmax) = (heads * hd, 51);
         let mut rng = Rng::new((pos * 31 + batch) as u64);
         let q = rng.tensor(&[batch, q_len, c], 1.0);

@@ -1,0 +1,100 @@
+// Attention, subgroup variant for 8-lane subgroups (llvmpipe) and head dim 32 or 64 (ATT_HD64).
+// A subgroup takes 8 query rows of one (batch, head); lane l owns query l and keeps its q row and
+// output accumulator in registers. Each key and value row is loaded once per subgroup, one quad per
+// lane per 32 dims, and broadcast to all lanes: an eighth of the per-lane loads of attention.wgsl,
+// which reloads every key for every query. Same params, masks and online softmax as attention.wgsl;
+// all offsets and strides are multiples of 4 (vec4 views).
+
+struct Params {
+    batch: u32, q_len: u32, kv_len: u32, heads: u32, hd: u32, scale: f32, mask_mode: u32, q_pos0: u32,
+    q_off: u32, q_rs: u32, q_bs: u32, k_off: u32, k_rs: u32, k_bs: u32, v_off: u32, v_rs: u32, v_bs: u32,
+}
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> mask: array<f32>;
+@group(0) @binding(5) var<storage, read_write> out: array<vec4<f32>>;
+
+fn visible_keys(i: u32) -> u32 {
+    if (p.mask_mode == 1u) { return min(p.kv_len, p.q_pos0 + i + 1u); }
+    return p.kv_len;
+}
+
+// The 8 quads one lane each holds, on every lane.
+fn bc8(x: vec4<f32>) -> array<vec4<f32>, 8> {
+    return array<vec4<f32>, 8>(subgroupBroadcast(x, 0u), subgroupBroadcast(x, 1u), subgroupBroadcast(x, 2u),
+        subgroupBroadcast(x, 3u), subgroupBroadcast(x, 4u), subgroupBroadcast(x, 5u), subgroupBroadcast(x, 6u),
+        subgroupBroadcast(x, 7u));
+}
+
+fn dot8(a: array<vec4<f32>, 8>, b: array<vec4<f32>, 8>) -> f32 {
+    return ((dot(a[0], b[0]) + dot(a[1], b[1])) + (dot(a[2], b[2]) + dot(a[3], b[3])))
+        + ((dot(a[4], b[4]) + dot(a[5], b[5])) + (dot(a[6], b[6]) + dot(a[7], b[7])));
+}
+
+fn update8(a: array<vec4<f32>, 8>, corr: f32, e: f32, b: array<vec4<f32>, 8>) -> array<vec4<f32>, 8> {
+    return array<vec4<f32>, 8>(a[0] * corr + e * b[0], a[1] * corr + e * b[1], a[2] * corr + e * b[2],
+        a[3] * corr + e * b[3], a[4] * corr + e * b[4], a[5] * corr + e * b[5], a[6] * corr + e * b[6],
+        a[7] * corr + e * b[7]);
+}
+
+fn row8(base4: u32) -> array<vec4<f32>, 8> {
+    return array<vec4<f32>, 8>(q[base4], q[base4 + 1u], q[base4 + 2u], q[base4 + 3u], q[base4 + 4u],
+        q[base4 + 5u], q[base4 + 6u], q[base4 + 7u]);
+}
+
+fn scaled(a: array<vec4<f32>, 8>, s: f32) -> array<vec4<f32>, 8> {
+    return array<vec4<f32>, 8>(a[0] * s, a[1] * s, a[2] * s, a[3] * s, a[4] * s, a[5] * s, a[6] * s, a[7] * s);
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {
+    let sg = linear_id(wid, nwg, lid) / 8u;
+    let qblocks = (p.q_len + 7u) / 8u;
+    // Whole subgroups leave together: every lane takes part in the broadcasts.
+    if (sg >= p.batch * p.heads * qblocks) { return; }
+    let i0 = (sg % qblocks) * 8u;
+    let h = (sg / qblocks) % p.heads;
+    let b = sg / (qblocks * p.heads);
+    let i = min(i0 + lane, p.q_len - 1u);
+    let qb = (p.q_off + b * p.q_bs + i * p.q_rs + h * p.hd) / 4u;
+    let qa = scaled(row8(qb), p.scale);
+    var aa = array<vec4<f32>, 8>();
+#ifdef ATT_HD64
+    let qc = scaled(row8(qb + 8u), p.scale);
+    var ac = array<vec4<f32>, 8>();
+#endif
+    let my_keys = visible_keys(i);
+    // Causal visibility grows with the query index: the block's last row sees the most keys.
+    let n_keys = visible_keys(min(i0 + 7u, p.q_len - 1u));
+    var m = -3.4e38;
+    var l = 0.0;
+    for (var j = 0u; j < n_keys; j++) {
+        let kb = (p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 4u + lane;
+        var s = dot8(qa, bc8(k[kb]));
+#ifdef ATT_HD64
+        s += dot8(qc, bc8(k[kb + 8u]));
+#endif
+        if (p.mask_mode == 2u) { s += mask[i * p.kv_len + j]; }
+        let seen = j < my_keys;
+        let m_new = select(m, max(m, s), seen);
+        let corr = exp(m - m_new);
+        let e = select(0.0, exp(s - m_new), seen);
+        l = l * corr + e;
+        let vb = (p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 4u + lane;
+        aa = update8(aa, corr, e, bc8(v[vb]));
+#ifdef ATT_HD64
+        ac = update8(ac, corr, e, bc8(v[vb + 8u]));
+#endif
+        m = m_new;
+    }
+    if (i0 + lane >= p.q_len) { return; }
+    let inv = 1.0 / l;
+    let ob = ((b * p.q_len + i) * p.heads * p.hd + h * p.hd) / 4u;
+    for (var d = 0u; d < 8u; d++) { out[ob + d] = aa[d] * inv; }
+#ifdef ATT_HD64
+    for (var d = 0u; d < 8u; d++) { out[ob + 8u + d] = ac[d] * inv; }
+#endif
+}
