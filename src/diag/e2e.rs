@@ -51,10 +51,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
     let t = Instant::now();
     let (tensors, meta) = crate::io::synth::synth_bundle(Dataset::T2m, 1, false);
     let store = WeightStore::from_parts("synthetic (released shapes)", tensors, meta);
-    if print {
-        println!("\nend to end, synthetic weights of the released HumanML3D shapes ({:.1} s to synthesise)", t.elapsed().as_secs_f64());
-        println!("{:>5} {:>4} {:>8} {:>9} {:>9} {:>6} {:>10} {:>9} {:>10} {:>9} {:>9} {:>12} {:>11} {:>12}", "batch", "w", "load s", "token ms", "CLIP ms", "steps", "ms/step", "codes/s", "decode ms", "joints ms", "total s", "weights MiB", "states MiB", "interm. MiB");
-    }
+    let synth_s = t.elapsed().as_secs_f64();
     let dtype = if f16 { WeightDType::F16 } else { WeightDType::F32 };
     let t = Instant::now();
     let mut engine = Engine::load(GpuBackend::new(gpu.clone(), dtype), &store, ClipTokenizer::embedded()?)?;
@@ -62,6 +59,15 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
     let load_s = t.elapsed().as_secs_f64();
     let weight_bytes = engine.backend.persistent_bytes;
     drop(store);
+    // Warm-up, as the PyTorch comparison does: pipelines are compiled (and the driver's shader
+    // cache filled) on first use, which a served model pays once.
+    let t = Instant::now();
+    let warm = SampleOptions { seed: 1, min_tokens: 2, max_tokens: Some(2), ..Default::default() };
+    engine.generate(&["warm up"], &GenerateOptions { sampling: warm, samples: 1 })?;
+    if print {
+        println!("\nend to end, synthetic weights of the released HumanML3D shapes ({synth_s:.1} s to synthesise; a 2-code warm-up request took {:.2} s, the figures below are warm)", t.elapsed().as_secs_f64());
+        println!("{:>5} {:>4} {:>8} {:>9} {:>9} {:>6} {:>10} {:>9} {:>10} {:>9} {:>9} {:>12} {:>11} {:>12}", "batch", "w", "load s", "token ms", "CLIP ms", "steps", "ms/step", "codes/s", "decode ms", "joints ms", "total s", "weights MiB", "states MiB", "interm. MiB");
+    }
     let mut out = Vec::new();
     let prompts = ["a person walks in a circle clockwise", "a man jumps forward twice", "someone waves with the right hand", "a person sits down slowly"];
     for &batch in batches {

@@ -22,6 +22,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("gemv_sg", include_str!("../../shaders/gemv_sg.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
+    ("conv1d_sg", include_str!("../../shaders/conv1d_sg.wgsl")),
     ("layernorm", include_str!("../../shaders/layernorm.wgsl")),
     ("activation", include_str!("../../shaders/activation.wgsl")),
     ("softmax", include_str!("../../shaders/softmax.wgsl")),

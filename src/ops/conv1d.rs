@@ -44,9 +44,15 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         binds.push((&r.buf, Access::Read));
     }
     binds.push((&out.buf, Access::Write));
-    let (tt, tn) = (const_u32("conv1d", "CV_TT") as usize, const_u32("conv1d", "CV_TN") as usize);
-    let inv = batch * t_out.div_ceil(tt) * cout.div_ceil(tn);
-    let kern = Kernel { shader: "conv1d", entry: "main", defines: weight_variant(w, residual.is_some(), false) };
-    g.dispatch(format!("conv1d {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
+    let (shader, inv) = if g.subgroup8 {
+        // One 8-lane subgroup per tile.
+        let (tt, tn) = (const_u32("conv1d_sg", "CVS_TT") as usize, const_u32("conv1d_sg", "CVS_TN") as usize);
+        ("conv1d_sg", batch * t_out.div_ceil(tt) * cout.div_ceil(tn) * 8)
+    } else {
+        let (tt, tn) = (const_u32("conv1d", "CV_TT") as usize, const_u32("conv1d", "CV_TN") as usize);
+        ("conv1d", batch * t_out.div_ceil(tt) * cout.div_ceil(tn))
+    };
+    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some(), false) };
+    g.dispatch(format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
     out
 }

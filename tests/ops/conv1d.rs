@@ -1,4 +1,4 @@
-//! Conv1d: kernel 1/3/4, stride 1/2, dilation 1/3/9, padding, fused upsampling, input ReLU,
+//! Conv1d (portable and, on 8-lane subgroups, subgroup kernels): kernel 1/3/4, stride 1/2, dilation 1/3/9, padding, fused upsampling, input ReLU,
 //! output ReLU, residual; odd channel counts. Tolerance: atol 1e-5 * sqrt(cin k) + rtol 1e-4.
 
 use crate::harness::*;
@@ -26,8 +26,10 @@ fn check(batch: usize, t: usize, cin: usize, cout: usize, spec: ConvSpec, opts: 
     let res = with_res.then(|| rng.tensor(&[batch, t_out, cout], 1.0));
     let want = run(&mut cpu(), &x, &w, &bias, spec, opts, res.as_ref());
     let _g = lock();
-    let got = run(&mut gpu_backend(WeightDType::F32), &x, &w, &bias, spec, opts, res.as_ref());
-    assert_close(&format!("conv {batch}x{t}x{cin}->{cout} {spec:?} {opts:?}"), &got, &want, 1e-5 * ((cin * spec.ksize) as f32).sqrt(), 1e-4);
+    for (variant, mut b) in gpu_variants(WeightDType::F32) {
+        let got = run(&mut b, &x, &w, &bias, spec, opts, res.as_ref());
+        assert_close(&format!("conv {batch}x{t}x{cin}->{cout} {spec:?} {opts:?} {variant}"), &got, &want, 1e-5 * ((cin * spec.ksize) as f32).sqrt(), 1e-4);
+    }
 }
 
 fn spec(ksize: usize, stride: usize, pad: usize, dil: usize, up: usize) -> ConvSpec {
@@ -67,6 +69,8 @@ fn f16_weights() {
     let bias = rng.tensor(&[cout], 0.3);
     let want = run(&mut cpu(), &x, &w16, &bias, sp, ConvOpts::default(), None);
     let _g = lock();
-    let got = run(&mut gpu_backend(WeightDType::F16), &x, &w, &bias, sp, ConvOpts::default(), None);
-    assert_close("conv f16", &got, &want, 1e-5, 1e-4);
+    for (variant, mut b) in gpu_variants(WeightDType::F16) {
+        let got = run(&mut b, &x, &w, &bias, sp, ConvOpts::default(), None);
+        assert_close(&format!("conv f16 {variant}"), &got, &want, 1e-5, 1e-4);
+    }
 }

@@ -22,6 +22,21 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
     GpuBackend::new(gpu(), dtype)
 }
 
+/// One backend per kernel family the adapter can run: the portable kernels, and where subgroups
+/// are 8 lanes wide (lavapipe) the subgroup variants, each tagged `subgroup=<bool>`.
+pub fn gpu_variants(dtype: WeightDType) -> Vec<(String, GpuBackend)> {
+    let mut v = Vec::new();
+    for sg in [false, true] {
+        let mut b = gpu_backend(dtype);
+        if sg && !b.gpu.subgroup8 {
+            continue;
+        }
+        b.use_subgroup_kernels(sg);
+        v.push((format!("subgroup={sg}"), b));
+    }
+    v
+}
+
 pub fn cpu() -> CpuBackend {
     CpuBackend::new()
 }
