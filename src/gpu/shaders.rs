@@ -19,6 +19,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("linear_io", include_str!("../../shaders/linear_io.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
+    ("matmul_sg16", include_str!("../../shaders/matmul_sg16.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("gemv_sg", include_str!("../../shaders/gemv_sg.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),

@@ -16,7 +16,8 @@ pub enum LinearKernel {
     Matmul,
     /// 4x4 register-blocked tiles, one per invocation.
     Matmul4x4,
-    /// 8x16 tiles, one per 8-lane subgroup, input rows shared by subgroup broadcast.
+    /// 8x16 tiles (up to 8 rows) or 16x16 tiles, one per 8-lane subgroup, input rows shared by
+    /// subgroup broadcast.
     MatmulSubgroup,
     /// The device's best GEMV: [`LinearKernel::GemvSubgroup`] where subgroups are 8 lanes
     /// wide, else [`LinearKernel::GemvColumns`].
@@ -92,10 +93,14 @@ pub fn linear_into(
     let (shader, invocations) = match kernel {
         LinearKernel::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
         LinearKernel::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
-        LinearKernel::MatmulSubgroup => {
-            let (tm, tn) = (const_u32("matmul_sg", "MMS_TM") as usize, const_u32("matmul_sg", "MMS_TN") as usize);
+        LinearKernel::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => {
+            let tn = const_u32("matmul_sg", "MMS_TN") as usize;
             // One 8-lane subgroup per tile.
-            ("matmul_sg", m.div_ceil(tm) * n.div_ceil(tn) * 8)
+            ("matmul_sg", n.div_ceil(tn) * 8)
+        }
+        LinearKernel::MatmulSubgroup => {
+            let (tm, tn) = (const_u32("matmul_sg16", "MMS16_TM") as usize, const_u32("matmul_sg16", "MMS16_TN") as usize);
+            ("matmul_sg16", m.div_ceil(tm) * n.div_ceil(tn) * 8)
         }
         _ => {
             let (tm, tn) = (const_u32("matmul", "MM_TM") as usize, const_u32("matmul", "MM_TN") as usize);

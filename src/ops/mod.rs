@@ -42,7 +42,7 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool) -> &'stati
 pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
     let mut v = Vec::new();
-    for shader in ["matmul", "matmul_sg", "gemv", "gemv_sg", "conv1d", "conv1d_sg"] {
+    for shader in ["matmul", "matmul_sg", "matmul_sg16", "gemv", "gemv_sg", "conv1d", "conv1d_sg"] {
         let n = if shader.starts_with("conv1d") { 4 } else { 8 };
         for d in &WEIGHT_VARIANTS[..n] {
             v.push(Kernel { shader, entry: "main", defines: d });
