@@ -87,6 +87,8 @@ pub struct Outcome {
     pub shape: String,
     /// Weight dtype on the device.
     pub dtype: String,
+    /// Kernel family: `portable`, or `subgroup` (the 8-lane subgroup variants).
+    pub kernels: String,
     /// Largest |gpu - ref| (None when not checked).
     pub max_abs_err: Option<f32>,
     /// Tolerance description.
@@ -105,8 +107,10 @@ pub struct Outcome {
 
 /// Device time per repetition: the difference of a 1-rep and an `reps`-rep pass, so submit and
 /// readback overhead cancel.
-fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize) -> Result<(Tensor, f64)> {
-    let mut r = OnGpu(GpuBackend::new(gpu.clone(), case.dtype));
+fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, subgroups: bool) -> Result<(Tensor, f64)> {
+    let mut backend = GpuBackend::new(gpu.clone(), case.dtype);
+    backend.use_subgroup_kernels(subgroups);
+    let mut r = OnGpu(backend);
     let (out, _) = (case.run)(&mut r, 1)?; // warm-up: pipelines compiled, buffers pooled
     let (_, one) = (case.run)(&mut r, 1)?;
     let (_, many) = (case.run)(&mut r, reps)?;
@@ -114,9 +118,23 @@ fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize) -> Result<(Tensor, f64)> {
     Ok((out, per * 1e3))
 }
 
-/// Runs a case: device result and time, optionally the reference and the check.
-pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool) -> Result<Outcome> {
-    let (got, gpu_ms) = time_gpu(case, gpu, reps)?;
+/// Ops with an 8-lane subgroup kernel variant beside the portable one.
+pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook"];
+
+/// The kernel families to run `case` with on `gpu`: portable, plus subgroup where it applies.
+pub fn variants(case: &Case, gpu: &Gpu) -> Vec<bool> {
+    let mut v = vec![false];
+    if gpu.subgroup8 && SUBGROUP_OPS.contains(&case.op) {
+        v.push(true);
+    }
+    v
+}
+
+/// Runs a case (with the subgroup kernel variants when `subgroups` and the device has them):
+/// device result and time, optionally the reference and the check.
+pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, subgroups: bool) -> Result<Outcome> {
+    let subgroups = subgroups && gpu.subgroup8;
+    let (got, gpu_ms) = time_gpu(case, gpu, reps, subgroups)?;
     let (mut max_abs_err, mut pass, mut cpu_ms) = (None, true, None);
     if check {
         let (want, secs) = (case.run)(&mut OnCpu(CpuBackend::new()), 1)?;
@@ -141,6 +159,7 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool) -> Result
         op: case.op.into(),
         shape: case.shape.clone(),
         dtype: format!("{:?}", case.dtype).to_lowercase(),
+        kernels: if subgroups { "subgroup" } else { "portable" }.into(),
         max_abs_err,
         tolerance: format!("{:.0e}+{:.0e}|ref|", case.atol, case.rtol),
         pass,
@@ -155,7 +174,7 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool) -> Result
 pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let _ = writeln!(s, "{:<12} {:<34} {:<4} {:>10} {:>14} {:>5} {:>9} {:>9} {:>14} {:>7}", "op", "shape", "w", "max|err|", "tolerance", "ok", "gpu ms", "ref ms", "throughput", "%copy");
+    let _ = writeln!(s, "{:<12} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9} {:>9} {:>14} {:>7}", "op", "shape", "w", "kernels", "max|err|", "tolerance", "ok", "gpu ms", "ref ms", "throughput", "%copy");
     for o in outcomes {
         let tp = match (o.gflops, o.gbps) {
             (Some(g), _) => format!("{g:.2} GFLOP/s"),
@@ -168,10 +187,11 @@ pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
         };
         let _ = writeln!(
             s,
-            "{:<12} {:<34} {:<4} {:>10} {:>14} {:>5} {:>9.3} {:>9} {:>14} {:>7}",
+            "{:<12} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9.3} {:>9} {:>14} {:>7}",
             o.op,
             o.shape,
             o.dtype,
+            o.kernels,
             o.max_abs_err.map_or("-".into(), |e| format!("{e:.2e}")),
             o.tolerance,
             if o.pass { "pass" } else { "FAIL" },
