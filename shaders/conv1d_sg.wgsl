@@ -6,49 +6,7 @@
 const CVS_TT: u32 = 8u;
 const CVS_TN: u32 = 16u;
 
-struct Params {
-    batch: u32, t_in: u32, t_out: u32, cin: u32, cout: u32, ksize: u32,
-    stride: u32, pad: u32, dil: u32, up: u32, cin4: u32, w_stride4: u32,
-    act: u32, x_relu: u32,
-}
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> x: array<f32>;
-#include weight_io
-
-// Input row feeding output step `t` through tap `j`, or -1 when it falls in the zero padding.
-fn src_row(t: u32, j: u32) -> i32 {
-    let r = i32(t * p.stride + j * p.dil) - i32(p.pad);
-    if (t >= p.t_out || r < 0 || r >= i32(p.t_in * p.up)) { return -1; }
-    return r / i32(p.up);
-}
-
-fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
-    if (row < 0) { return vec4<f32>(0.0); }
-    let base = (b * p.t_in + u32(row)) * p.cin;
-    var v: vec4<f32>;
-    if (c0 + 4u <= p.cin) {
-        v = vec4<f32>(x[base + c0], x[base + c0 + 1u], x[base + c0 + 2u], x[base + c0 + 3u]);
-    } else {
-        v = vec4<f32>(0.0);
-        for (var i = 0u; i < 4u; i++) { if (c0 + i < p.cin) { v[i] = x[base + c0 + i]; } }
-    }
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
-    return v;
-}
-
-fn store(b: u32, t: u32, co: u32, acc: f32) {
-    if (t >= p.t_out || co >= p.cout) { return; }
-    var v = activate(acc + bias[co], p.act);
-    let o = (b * p.t_out + t) * p.cout + co;
-#ifdef RESIDUAL
-    v += res[o];
-#endif
-    out[o] = v;
-}
-
-fn acc2(a: vec2<f32>, x: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>) -> vec2<f32> {
-    return a + vec2<f32>(dot(x, w0), dot(x, w1));
-}
+#include conv_io
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

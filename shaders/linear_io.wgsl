@@ -50,6 +50,25 @@ fn x4_any(row: u32, k0: u32) -> vec4<f32> {
 }
 #endif
 
+// Weight-row bases of the 8 output columns from `col` (GEMVs), clamped to the last column:
+// columns past the edge are loaded but never stored.
+struct Cols8 { lo: vec4<u32>, hi: vec4<u32> }
+fn cols8(col: u32) -> Cols8 {
+    let c = vec4<u32>(0u, 1u, 2u, 3u);
+    let last = vec4<u32>(p.n - 1u);
+    return Cols8(min(vec4<u32>(col) + c, last) * p.w_stride4, min(vec4<u32>(col + 4u) + c, last) * p.w_stride4);
+}
+
+// xv against k-block kb of the four weight rows starting at `rows`.
+fn dots4(xv: vec4<f32>, rows: vec4<u32>, kb: u32) -> vec4<f32> {
+    return vec4<f32>(dot(xv, w4(rows.x + kb)), dot(xv, w4(rows.y + kb)), dot(xv, w4(rows.z + kb)), dot(xv, w4(rows.w + kb)));
+}
+
+fn store8(row: u32, col: u32, lo: vec4<f32>, hi: vec4<f32>) {
+    store(row, col, lo.x); store(row, col + 1u, lo.y); store(row, col + 2u, lo.z); store(row, col + 3u, lo.w);
+    store(row, col + 4u, hi.x); store(row, col + 5u, hi.y); store(row, col + 6u, hi.z); store(row, col + 7u, hi.w);
+}
+
 fn store(row: u32, col: u32, acc: f32) {
     if (row >= p.m || col >= p.n) { return; }
     var v = acc;

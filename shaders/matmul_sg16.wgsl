@@ -8,10 +8,6 @@ const MMS16_TN: u32 = 16u;
 
 #include linear_io
 
-fn acc2(a: vec2<f32>, x: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>) -> vec2<f32> {
-    return a + vec2<f32>(dot(x, w0), dot(x, w1));
-}
-
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {

@@ -17,6 +17,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("common", include_str!("../../shaders/common.wgsl")),
     ("weight_io", include_str!("../../shaders/weight_io.wgsl")),
     ("linear_io", include_str!("../../shaders/linear_io.wgsl")),
+    ("conv_io", include_str!("../../shaders/conv_io.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
     ("matmul_sg16", include_str!("../../shaders/matmul_sg16.wgsl")),
@@ -66,7 +67,7 @@ fn shader_dir_override(stem: &str) -> Option<&'static str> {
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
-pub const SNIPPETS: &[&str] = &["common", "weight_io", "linear_io"];
+pub const SNIPPETS: &[&str] = &["common", "weight_io", "linear_io", "conv_io"];
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
 /// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`.
