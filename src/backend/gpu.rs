@@ -213,8 +213,7 @@ impl Backend for GpuBackend {
     fn fetch(&mut self, f32s: &[&GpuTensor], ids: &[&GpuTensor]) -> Result<(Vec<Tensor>, Vec<Vec<u32>>)> {
         let outs: Vec<GTensor> = f32s.iter().chain(ids.iter()).map(|t| self.get(t).clone()).collect();
         let refs: Vec<&GTensor> = outs.iter().collect();
-        let mut next = Graph::new();
-        next.subgroup8 = self.graph.subgroup8;
+        let next = self.graph.empty_like();
         let graph = std::mem::replace(&mut self.graph, next);
         self.generation += 1;
         self.last_dispatches = graph.len();

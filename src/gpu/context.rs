@@ -88,7 +88,7 @@ impl Gpu {
         let limits = adapter.limits();
         let features = adapter.features();
         let has_f16 = features.contains(wgpu::Features::SHADER_F16);
-        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
+        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP;
         let desc = wgpu::DeviceDescriptor {
             label: Some("attt2m"),
             required_features: features & wanted,

@@ -75,6 +75,11 @@ impl Graph {
         Self::default()
     }
 
+    /// An empty graph with this one's kernel-variant choices.
+    pub fn empty_like(&self) -> Self {
+        Graph { subgroup8: self.subgroup8, ..Self::default() }
+    }
+
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
         Graph { subgroup8: gpu.subgroup8, ..Self::default() }

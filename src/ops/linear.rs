@@ -59,12 +59,15 @@ pub fn linear_into(
     let gemv_max = const_u32("gemv", "GEMV_MAX_M") as usize;
     let kernel = match kernel {
         // The tiled matmuls beat the GEMVs from two rows up (measured on llvmpipe).
-        LinearKernel::Auto | LinearKernel::Gemv if m == 1 && g.subgroup8 => LinearKernel::GemvSubgroup,
+        LinearKernel::Auto if m == 1 => LinearKernel::Gemv,
+        LinearKernel::Auto => LinearKernel::Matmul,
+        k => k,
+    };
+    let kernel = match kernel {
         LinearKernel::Gemv if g.subgroup8 => LinearKernel::GemvSubgroup,
-        LinearKernel::Auto | LinearKernel::Gemv if m == 1 => LinearKernel::GemvColumns,
         LinearKernel::Gemv => LinearKernel::GemvColumns,
-        LinearKernel::Auto | LinearKernel::Matmul if g.subgroup8 => LinearKernel::MatmulSubgroup,
-        LinearKernel::Auto | LinearKernel::Matmul => LinearKernel::Matmul4x4,
+        LinearKernel::Matmul if g.subgroup8 => LinearKernel::MatmulSubgroup,
+        LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
     let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup);
