@@ -43,6 +43,12 @@ impl GpuBackend {
         self.graph.subgroup8 = on && self.gpu.subgroup8;
     }
 
+    /// Turns 64-bit f16 weight loads on or off for later passes (on by default where shaders
+    /// have 64-bit integers).
+    pub fn use_int64_loads(&mut self, on: bool) {
+        self.graph.int64 = on && self.gpu.int64;
+    }
+
     fn wrap(&self, t: GTensor) -> GpuTensor {
         GpuTensor { generation: Some(self.generation), t }
     }

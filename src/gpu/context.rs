@@ -25,6 +25,9 @@ pub struct Gpu {
     /// Whether subgroups are exactly 8 lanes wide (llvmpipe): the subgroup-broadcast kernel
     /// variants are chosen then. `ATTT2M_SUBGROUPS=0` turns them off.
     pub subgroup8: bool,
+    /// Whether shaders have 64-bit integers: f16 weights are then read four halves per 64-bit
+    /// load. `ATTT2M_INT64=0` turns this off.
+    pub int64: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
 }
@@ -88,7 +91,7 @@ impl Gpu {
         let limits = adapter.limits();
         let features = adapter.features();
         let has_f16 = features.contains(wgpu::Features::SHADER_F16);
-        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP;
+        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
         let desc = wgpu::DeviceDescriptor {
             label: Some("attt2m"),
             required_features: features & wanted,
@@ -104,7 +107,8 @@ impl Gpu {
             && info.subgroup_min_size == 8
             && info.subgroup_max_size == 8
             && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
-        Ok(Gpu { device, queue, info, limits, has_f16, checked, subgroup8, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
+        let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
+        Ok(Gpu { device, queue, info, limits, has_f16, checked, subgroup8, int64, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
     }
 
     /// One line naming the adapter, backend and driver.

@@ -64,6 +64,8 @@ pub struct Graph {
     dispatches: Vec<Dispatch>,
     /// Launchers may pick 8-lane subgroup kernel variants (see [`crate::gpu::Gpu::subgroup8`]).
     pub subgroup8: bool,
+    /// Launchers may read f16 weights as 64-bit words (see [`crate::gpu::Gpu::int64`]).
+    pub int64: bool,
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
@@ -77,12 +79,12 @@ impl Graph {
 
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { subgroup8: self.subgroup8, ..Self::default() }
+        Graph { subgroup8: self.subgroup8, int64: self.int64, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { subgroup8: gpu.subgroup8, ..Self::default() }
+        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

@@ -52,7 +52,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         let (tt, tn) = (const_u32("conv1d", "CV_TT") as usize, const_u32("conv1d", "CV_TN") as usize);
         ("conv1d", batch * t_out.div_ceil(tt) * cout.div_ceil(tn))
     };
-    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some(), false) };
+    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some(), false, g.int64) };
     g.dispatch(format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
     out
 }

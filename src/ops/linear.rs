@@ -112,7 +112,7 @@ pub fn linear_into(
     };
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
-    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some(), x4) };
+    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some(), x4, g.int64) };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
 }
 

@@ -21,8 +21,8 @@ pub use spec::*;
 use crate::gpu::{GpuWeight, WeightDType};
 
 /// Every combination of the weight-reading kernels' defines (f16 weights, fused residual,
-/// 4-aligned input rows), indexed by [`weight_variant`].
-const WEIGHT_VARIANTS: [&[&str]; 8] = [
+/// 4-aligned input rows, f16 weights read as 64-bit words), indexed by [`weight_variant`].
+const WEIGHT_VARIANTS: [&[&str]; 16] = [
     &[],
     &["RESIDUAL"],
     &["W_F16"],
@@ -31,11 +31,21 @@ const WEIGHT_VARIANTS: [&[&str]; 8] = [
     &["RESIDUAL", "X4"],
     &["W_F16", "X4"],
     &["W_F16", "RESIDUAL", "X4"],
+    &[],
+    &["RESIDUAL"],
+    &["W_F16", "W_U64"],
+    &["W_F16", "W_U64", "RESIDUAL"],
+    &["X4"],
+    &["RESIDUAL", "X4"],
+    &["W_F16", "W_U64", "X4"],
+    &["W_F16", "W_U64", "RESIDUAL", "X4"],
 ];
 
-/// Defines for a kernel variant: f16 weights, a fused residual, vec4 input rows.
-pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool) -> &'static [&'static str] {
-    WEIGHT_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1 | (x4 as usize) << 2]
+/// Defines for a kernel variant: f16 weights, a fused residual, vec4 input rows, and (`u64`, f16
+/// only) weights loaded four halves per 64-bit word.
+pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool) -> &'static [&'static str] {
+    let f16 = w.dtype == WeightDType::F16;
+    WEIGHT_VARIANTS[(residual as usize) | (f16 as usize) << 1 | (x4 as usize) << 2 | ((u64 && f16) as usize) << 3]
 }
 
 /// Every kernel variant the engine can dispatch (validated by naga in `tests/shaders.rs`).
@@ -43,9 +53,11 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
     let mut v = Vec::new();
     for shader in ["matmul", "matmul_sg", "matmul_sg16", "gemv", "gemv_sg", "conv1d", "conv1d_sg"] {
-        let n = if shader.starts_with("conv1d") { 4 } else { 8 };
-        for d in &WEIGHT_VARIANTS[..n] {
-            v.push(Kernel { shader, entry: "main", defines: d });
+        // conv1d reads its input per element: no X4 variants.
+        for (i, d) in WEIGHT_VARIANTS.iter().enumerate() {
+            if !(shader.starts_with("conv1d") && i & 4 != 0) {
+                v.push(Kernel { shader, entry: "main", defines: d });
+            }
         }
     }
     for (shader, entry, defines) in [

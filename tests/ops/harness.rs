@@ -23,16 +23,20 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
 }
 
 /// One backend per kernel family the adapter can run: the portable kernels, and where subgroups
-/// are 8 lanes wide (lavapipe) the subgroup variants, each tagged `subgroup=<bool>`.
+/// are 8 lanes wide (lavapipe) the subgroup variants; f16 weights both as 32-bit pairs and, where
+/// shaders have 64-bit integers, as 64-bit words. Each is tagged `subgroup=<bool> int64=<bool>`.
 pub fn gpu_variants(dtype: WeightDType) -> Vec<(String, GpuBackend)> {
     let mut v = Vec::new();
     for sg in [false, true] {
-        let mut b = gpu_backend(dtype);
-        if sg && !b.gpu.subgroup8 {
-            continue;
+        for i64 in [false, true] {
+            let mut b = gpu_backend(dtype);
+            if (sg && !b.gpu.subgroup8) || (i64 && (!b.gpu.int64 || dtype != WeightDType::F16)) {
+                continue;
+            }
+            b.use_subgroup_kernels(sg);
+            b.use_int64_loads(i64);
+            v.push((format!("subgroup={sg} int64={i64}"), b));
         }
-        b.use_subgroup_kernels(sg);
-        v.push((format!("subgroup={sg}"), b));
     }
     v
 }

@@ -32,17 +32,10 @@ fn check(m: usize, k: usize, n: usize, dtype: WeightDType, opts: LinearOpts, wit
     let res = with_res.then(|| rng.tensor(&[m, n], 1.0));
     let want = run(&mut cpu(), &x, &w, bias.as_ref(), opts, res.as_ref());
     let _g = lock();
-    // Both matmul variants where the adapter has 8-lane subgroups (lavapipe): 4x4 tiles and
-    // subgroup-broadcast 8x16 tiles.
-    let mut variants = vec![false];
-    if gpu_backend(dtype).gpu.subgroup8 {
-        variants.push(true);
-    }
-    for sg in variants {
-        let mut b = gpu_backend(dtype);
-        b.use_subgroup_kernels(sg);
+    // Every kernel family the adapter runs (portable and subgroup tiles, 32- and 64-bit f16 loads).
+    for (variant, mut b) in gpu_variants(dtype) {
         let got = run(&mut b, &x, &w, bias.as_ref(), opts, res.as_ref());
-        let what = format!("linear {m}x{k}->{n} {dtype:?} {opts:?} bias={with_bias} res={with_res} subgroup={sg}");
+        let what = format!("linear {m}x{k}->{n} {dtype:?} {opts:?} bias={with_bias} res={with_res} {variant}");
         assert_close(&what, &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
     }
 }
@@ -74,5 +67,6 @@ fn lavapipe_takes_the_subgroup_path() {
     let b = gpu_backend(WeightDType::F32);
     if b.gpu.info.name.contains("llvmpipe") {
         assert!(b.gpu.subgroup8, "llvmpipe should report 8-lane subgroups (subgroup feature missing?)");
+        assert!(b.gpu.int64, "llvmpipe should have 64-bit shader integers");
     }
 }
