@@ -33,11 +33,6 @@ fn activate(v: f32, act: u32) -> f32 {
     }
 }
 
-// a + (x.w0, x.w1): one input quad against two weight quads (the subgroup tile kernels).
-fn acc2(a: vec2<f32>, x: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>) -> vec2<f32> {
-    return a + vec2<f32>(dot(x, w0), dot(x, w1));
-}
-
 // Two f16 values packed in a u32 (low half first) to f32, with integer ops: llvmpipe lowers
 // unpack2x16float to slow scalar code. Normals and zero/subnormals are exact; weights hold no
 // inf or NaN.

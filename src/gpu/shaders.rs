@@ -18,6 +18,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("weight_io", include_str!("../../shaders/weight_io.wgsl")),
     ("linear_io", include_str!("../../shaders/linear_io.wgsl")),
     ("conv_io", include_str!("../../shaders/conv_io.wgsl")),
+    ("subgroup_tile", include_str!("../../shaders/subgroup_tile.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
     ("matmul_sg16", include_str!("../../shaders/matmul_sg16.wgsl")),
@@ -67,7 +68,7 @@ fn shader_dir_override(stem: &str) -> Option<&'static str> {
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
-pub const SNIPPETS: &[&str] = &["common", "weight_io", "linear_io", "conv_io"];
+pub const SNIPPETS: &[&str] = &["common", "weight_io", "linear_io", "conv_io", "subgroup_tile"];
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
 /// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`.
