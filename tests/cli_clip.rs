@@ -24,9 +24,11 @@ fn fixture(rel: &str) -> PathBuf {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("attt2m-cli-clip-{}", std::process::id()));
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("cli-clip");
     std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+    let p = d.join(name);
+    let _ = std::fs::remove_file(&p);
+    p
 }
 
 #[test]

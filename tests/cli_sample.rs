@@ -18,7 +18,8 @@ struct Cli {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("attt2m-cli-sample-{}-{name}", std::process::id()));
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-sample-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
 }
@@ -107,7 +108,8 @@ fn bad_inputs_leave_no_output() {
 
 #[test]
 fn clip_and_text_compute_the_features_themselves() {
-    let dir = std::env::temp_dir().join(format!("attt2m-sample-clip-{}", std::process::id()));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("sample-clip");
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let exe = env!("CARGO_BIN_EXE_attt2m");
     let bundle = dir.join("small.safetensors");

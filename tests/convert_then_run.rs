@@ -24,7 +24,8 @@ fn squeeze(t: Tensor) -> Tensor {
 
 #[test]
 fn converted_checkpoints_reproduce_the_goldens() {
-    let dir = std::env::temp_dir().join(format!("attt2m-convert-run-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("convert-run");
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
 
     // Stage 1: vqvae_t2m.pth -> safetensors -> encode.

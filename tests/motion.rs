@@ -40,7 +40,7 @@ fn max_abs(a: &[f32], b: &[f32]) -> f32 {
 
 /// A fresh empty directory under the system temp dir.
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("attt2m-motion-{}-{name}", std::process::id()));
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("motion-{name}"));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -285,7 +285,7 @@ fn bvh_round_trip_within_1cm() {
         "012314 bone length spread (max - min over frames): worst {:.4} mm",
         spread * 1000.0
     );
-    std::fs::write(std::env::temp_dir().join("attt2m_motion_012314.bvh"), &text).unwrap();
+    std::fs::write(Path::new(env!("CARGO_TARGET_TMPDIR")).join("motion_012314.bvh"), &text).unwrap();
 }
 
 /// Largest (max − min) over frames of any bone's length.
@@ -508,7 +508,7 @@ fn gif_renders_fast_and_decodes() {
     println!("decoded frame 60 vs rendered RGB: mean abs diff {mean:.3}");
     assert!(mean < 2.0, "{mean}");
     for (t, rgb) in [(60, rgb), (150, r.frame_rgb(150))] {
-        let out = std::env::temp_dir().join(format!("attt2m_motion_frame{t}.png"));
+        let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("motion_frame{t}.png"));
         write_png(&out, fw, fh, &rgb);
         println!("frame {t} written to {}", out.display());
     }
@@ -522,7 +522,7 @@ fn gif_renders_fast_and_decodes() {
     .unwrap();
     let rgb = r.frame_rgb(0);
     write_png(
-        &std::env::temp_dir().join("attt2m_motion_font.png"),
+        &Path::new(env!("CARGO_TARGET_TMPDIR")).join("motion_font.png"),
         fw,
         fh,
         &rgb,

@@ -43,6 +43,12 @@ impl GpuBackend {
         self.graph.subgroup8 = on && self.gpu.subgroup8;
     }
 
+    /// Turns the coalesced kernel variants on or off for later passes (on by default on GPUs; they
+    /// apply where the 8-lane subgroup variants are not chosen).
+    pub fn use_coalesced_kernels(&mut self, on: bool) {
+        self.graph.coalesced = on;
+    }
+
     /// Turns 64-bit f16 weight loads on or off for later passes (on by default where shaders
     /// have 64-bit integers).
     pub fn use_int64_loads(&mut self, on: bool) {

@@ -87,7 +87,7 @@ pub struct Outcome {
     pub shape: String,
     /// Weight dtype on the device.
     pub dtype: String,
-    /// Kernel family: `portable`, or `subgroup` (the 8-lane subgroup variants).
+    /// Kernel family: `portable`, `coalesced` (GPU-shaped) or `subgroup` (8-lane subgroups).
     pub kernels: String,
     /// Largest |gpu - ref| (None when not checked).
     pub max_abs_err: Option<f32>,
@@ -107,9 +107,10 @@ pub struct Outcome {
 
 /// Device time per repetition: the difference of a 1-rep and an `reps`-rep pass, so submit and
 /// readback overhead cancel.
-fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, subgroups: bool) -> Result<(Tensor, f64)> {
+fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, family: Family) -> Result<(Tensor, f64)> {
     let mut backend = GpuBackend::new(gpu.clone(), case.dtype);
-    backend.use_subgroup_kernels(subgroups);
+    backend.use_subgroup_kernels(family == Family::Subgroup);
+    backend.use_coalesced_kernels(family == Family::Coalesced);
     let mut r = OnGpu(backend);
     let (out, _) = (case.run)(&mut r, 1)?; // warm-up: pipelines compiled, buffers pooled
     let (_, one) = (case.run)(&mut r, 1)?;
@@ -118,23 +119,51 @@ fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, subgroups: bool) -> Result
     Ok((out, per * 1e3))
 }
 
+/// A family of kernel variants (see [`crate::gpu::Gpu`]'s `subgroup8` and `coalesced`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Family {
+    /// Plain kernels; each invocation streams its own rows (what CPU devices run best).
+    Portable,
+    /// Neighbouring invocations read neighbouring addresses (what GPUs run best).
+    Coalesced,
+    /// 8-lane subgroup broadcasts (llvmpipe).
+    Subgroup,
+}
+
+impl Family {
+    /// Its name in tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            Family::Portable => "portable",
+            Family::Coalesced => "coalesced",
+            Family::Subgroup => "subgroup",
+        }
+    }
+}
+
 /// Ops with an 8-lane subgroup kernel variant beside the portable one.
 pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook"];
+/// Ops with a coalesced kernel variant beside the portable one.
+pub const COALESCED_OPS: &[&str] = &["gemv"];
 
-/// The kernel families to run `case` with on `gpu`: portable, plus subgroup where it applies.
-pub fn variants(case: &Case, gpu: &Gpu) -> Vec<bool> {
-    let mut v = vec![false];
+/// The kernel families to run `case` with on `gpu`: portable, plus coalesced and subgroup where
+/// they apply (coalesced runs on any device, so CPU devices check it too).
+pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Family> {
+    let mut v = vec![Family::Portable];
+    if COALESCED_OPS.contains(&case.op) {
+        v.push(Family::Coalesced);
+    }
     if gpu.subgroup8 && SUBGROUP_OPS.contains(&case.op) {
-        v.push(true);
+        v.push(Family::Subgroup);
     }
     v
 }
 
-/// Runs a case (with the subgroup kernel variants when `subgroups` and the device has them):
-/// device result and time, optionally the reference and the check.
-pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, subgroups: bool) -> Result<Outcome> {
-    let subgroups = subgroups && gpu.subgroup8;
-    let (got, gpu_ms) = time_gpu(case, gpu, reps, subgroups)?;
+/// Runs a case with one kernel family (subgroup falls back to portable where the device has no
+/// 8-lane subgroups): device result and time, optionally the reference and the check.
+pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, family: Family) -> Result<Outcome> {
+    let family = if family == Family::Subgroup && !gpu.subgroup8 { Family::Portable } else { family };
+    let (got, gpu_ms) = time_gpu(case, gpu, reps, family)?;
     let (mut max_abs_err, mut pass, mut cpu_ms) = (None, true, None);
     if check {
         let (want, secs) = (case.run)(&mut OnCpu(CpuBackend::new()), 1)?;
@@ -159,7 +188,7 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, subgroups
         op: case.op.into(),
         shape: case.shape.clone(),
         dtype: format!("{:?}", case.dtype).to_lowercase(),
-        kernels: if subgroups { "subgroup" } else { "portable" }.into(),
+        kernels: family.label().into(),
         max_abs_err,
         tolerance: format!("{:.0e}+{:.0e}|ref|", case.atol, case.rtol),
         pass,

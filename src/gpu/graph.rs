@@ -66,6 +66,8 @@ pub struct Graph {
     pub subgroup8: bool,
     /// Launchers may read f16 weights as 64-bit words (see [`crate::gpu::Gpu::int64`]).
     pub int64: bool,
+    /// Launchers may pick the coalesced kernel variants (see [`crate::gpu::Gpu::coalesced`]).
+    pub coalesced: bool,
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
@@ -79,12 +81,12 @@ impl Graph {
 
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { subgroup8: self.subgroup8, int64: self.int64, ..Self::default() }
+        Graph { subgroup8: self.subgroup8, int64: self.int64, coalesced: self.coalesced, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, ..Self::default() }
+        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, coalesced: gpu.coalesced, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

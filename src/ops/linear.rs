@@ -1,5 +1,6 @@
 //! Linear layers: register-blocked matmul (`shaders/matmul.wgsl`) for many rows, a streaming GEMV
-//! (`shaders/gemv.wgsl`) for the few rows of a decode step.
+//! (`shaders/gemv.wgsl`, or `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a
+//! decode step.
 
 use super::{weight_variant, LinearOpts};
 use crate::gpu::graph::Access;
@@ -20,12 +21,16 @@ pub enum LinearKernel {
     /// subgroup broadcast.
     MatmulSubgroup,
     /// The device's best GEMV: [`LinearKernel::GemvSubgroup`] where subgroups are 8 lanes
-    /// wide, else [`LinearKernel::GemvColumns`].
+    /// wide, else [`LinearKernel::GemvCooperative`] in the coalesced family (GPUs), else
+    /// [`LinearKernel::GemvColumns`].
     Gemv,
     /// Each invocation streams a few weight rows (output columns) once per input row.
     GemvColumns,
     /// As `GemvColumns`, with the input shared by subgroup broadcast.
     GemvSubgroup,
+    /// A workgroup per few output columns, its invocations striding along k (coalesced reads),
+    /// partial sums reduced in workgroup memory.
+    GemvCooperative,
 }
 
 /// Row and column views of the input and output (elements); defaults are contiguous.
@@ -65,12 +70,13 @@ pub fn linear_into(
     };
     let kernel = match kernel {
         LinearKernel::Gemv if g.subgroup8 => LinearKernel::GemvSubgroup,
+        LinearKernel::Gemv if g.coalesced => LinearKernel::GemvCooperative,
         LinearKernel::Gemv => LinearKernel::GemvColumns,
         LinearKernel::Matmul if g.subgroup8 => LinearKernel::MatmulSubgroup,
         LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
-    let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup);
+    let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup | LinearKernel::GemvCooperative);
     assert!(!is_gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
     let params = [
         m as u32,
@@ -96,6 +102,8 @@ pub fn linear_into(
     let (shader, invocations) = match kernel {
         LinearKernel::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
         LinearKernel::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
+        // One workgroup per column block.
+        LinearKernel::GemvCooperative => ("gemv_coop", n.div_ceil(const_u32("gemv_coop", "GEMV_COOP_COLS") as usize) * crate::gpu::WG as usize),
         LinearKernel::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => {
             let tn = const_u32("matmul_sg", "MMS_TN") as usize;
             // One 8-lane subgroup per tile.

@@ -52,7 +52,7 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
 pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
     let mut v = Vec::new();
-    for shader in ["matmul", "matmul_sg", "matmul_sg16", "gemv", "gemv_sg", "conv1d", "conv1d_sg"] {
+    for shader in ["matmul", "matmul_sg", "matmul_sg16", "gemv", "gemv_sg", "gemv_coop", "conv1d", "conv1d_sg"] {
         // conv1d reads its input per element: no X4 variants.
         for (i, d) in WEIGHT_VARIANTS.iter().enumerate() {
             if !(shader.starts_with("conv1d") && i & 4 != 0) {

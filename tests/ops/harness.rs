@@ -22,20 +22,25 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
     GpuBackend::new(gpu(), dtype)
 }
 
-/// One backend per kernel family the adapter can run: the portable kernels, and where subgroups
-/// are 8 lanes wide (lavapipe) the subgroup variants; f16 weights both as 32-bit pairs and, where
-/// shaders have 64-bit integers, as 64-bit words. Each is tagged `subgroup=<bool> int64=<bool>`.
-pub fn gpu_variants(dtype: WeightDType) -> Vec<(String, GpuBackend)> {
+/// One backend per kernel family the adapter can run: the portable kernels, the coalesced ones
+/// (GPU-shaped, run here too), and where subgroups are 8 lanes wide (lavapipe) the subgroup
+/// variants; f16 weights both as 32-bit pairs and, where shaders have 64-bit integers, as 64-bit
+/// words. Each is tagged `family=<name> int64=<bool>`. `coalesced`: whether the op has a coalesced
+/// variant (else that family would only repeat the portable run).
+#[allow(dead_code)] // not every test crate that includes the harness compares variants
+pub fn gpu_variants(dtype: WeightDType, coalesced: bool) -> Vec<(String, GpuBackend)> {
     let mut v = Vec::new();
-    for sg in [false, true] {
+    let families = [("portable", false, false), ("coalesced", false, true), ("subgroup", true, false)];
+    for (family, sg, co) in families.into_iter().filter(|f| coalesced || !f.2) {
         for i64 in [false, true] {
             let mut b = gpu_backend(dtype);
             if (sg && !b.gpu.subgroup8) || (i64 && (!b.gpu.int64 || dtype != WeightDType::F16)) {
                 continue;
             }
             b.use_subgroup_kernels(sg);
+            b.use_coalesced_kernels(co);
             b.use_int64_loads(i64);
-            v.push((format!("subgroup={sg} int64={i64}"), b));
+            v.push((format!("family={family} int64={i64}"), b));
         }
     }
     v

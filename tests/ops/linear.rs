@@ -1,4 +1,5 @@
-//! Linear: matmul (4x4 register tiles, and 8x16 subgroup tiles where subgroups are 8 lanes) and GEMV paths, f32 and f16 weights, bias, fused
+//! Linear: matmul (4x4 register tiles, and 8x16 subgroup tiles where subgroups are 8 lanes) and GEMV paths
+//! (row-streaming, cooperative with coalesced reads, subgroup), f32 and f16 weights, bias, fused
 //! activations, input ReLU and residual. Tolerance f32: atol 1e-5 + rtol 1e-4 (scaled by sqrt k);
 //! f16 storage: the reference uses the same f16-rounded weights, so f32 tolerances still hold.
 
@@ -33,7 +34,7 @@ fn check(m: usize, k: usize, n: usize, dtype: WeightDType, opts: LinearOpts, wit
     let want = run(&mut cpu(), &x, &w, bias.as_ref(), opts, res.as_ref());
     let _g = lock();
     // Every kernel family the adapter runs (portable and subgroup tiles, 32- and 64-bit f16 loads).
-    for (variant, mut b) in gpu_variants(dtype) {
+    for (variant, mut b) in gpu_variants(dtype, true) {
         let got = run(&mut b, &x, &w, bias.as_ref(), opts, res.as_ref());
         let what = format!("linear {m}x{k}->{n} {dtype:?} {opts:?} bias={with_bias} res={with_res} {variant}");
         assert_close(&what, &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
@@ -68,5 +69,7 @@ fn lavapipe_takes_the_subgroup_path() {
     if b.gpu.info.name.contains("llvmpipe") {
         assert!(b.gpu.subgroup8, "llvmpipe should report 8-lane subgroups (subgroup feature missing?)");
         assert!(b.gpu.int64, "llvmpipe should have 64-bit shader integers");
+        // A CPU device: the row-streaming kernels, not the coalesced ones, are its default.
+        assert!(!b.gpu.coalesced || std::env::var_os("ATTT2M_COALESCED").is_some(), "llvmpipe should not default to the coalesced family");
     }
 }
