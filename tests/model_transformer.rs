@@ -145,6 +145,18 @@ fn greedy_ids_gpu() {
     assert_eq!(greedy(&mut gpu_backend(WeightDType::F32), &f), f.greedy);
 }
 
+#[test]
+fn greedy_ids_gpu_coalesced_kernels() {
+    // The kernel family GPUs default to (coalesced GEMV and layernorm), run here on lavapipe.
+    let f = fixture();
+    let _g = lock();
+    let mut b = gpu_backend(WeightDType::F32);
+    b.use_subgroup_kernels(false);
+    b.use_coalesced_kernels(true);
+    check_logits(&mut b, &f, "gpu f32 coalesced");
+    assert_eq!(greedy(&mut b, &f), f.greedy);
+}
+
 /// Two texts plus a repeat of the first in one batch: each row decodes as it would alone.
 fn batch_matches_single<B: Backend>(b: &mut B, f: &Fixture) {
     let t = Transformer::load(b, &f.weights).unwrap();

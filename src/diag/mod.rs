@@ -144,7 +144,7 @@ impl Family {
 /// Ops with an 8-lane subgroup kernel variant beside the portable one.
 pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook"];
 /// Ops with a coalesced kernel variant beside the portable one.
-pub const COALESCED_OPS: &[&str] = &["gemv"];
+pub const COALESCED_OPS: &[&str] = &["gemv", "layernorm"];
 
 /// The kernel families to run `case` with on `gpu`: portable, plus coalesced and subgroup where
 /// they apply (coalesced runs on any device, so CPU devices check it too).

@@ -28,6 +28,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
     ("conv1d_sg", include_str!("../../shaders/conv1d_sg.wgsl")),
     ("layernorm", include_str!("../../shaders/layernorm.wgsl")),
+    ("layernorm_coop", include_str!("../../shaders/layernorm_coop.wgsl")),
     ("activation", include_str!("../../shaders/activation.wgsl")),
     ("softmax", include_str!("../../shaders/softmax.wgsl")),
     ("attention", include_str!("../../shaders/attention.wgsl")),

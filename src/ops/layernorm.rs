@@ -1,4 +1,5 @@
-//! LayerNorm over the last dimension (`shaders/layernorm.wgsl`).
+//! LayerNorm over the last dimension: one invocation per row (`shaders/layernorm.wgsl`), or in the
+//! coalesced family one workgroup per row (`shaders/layernorm_coop.wgsl`).
 
 use crate::gpu::graph::Access;
 use crate::gpu::{groups_for, GTensor, Graph, Kernel};
@@ -9,13 +10,14 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let rows = x.numel() / c;
     let out = g.temp("layernorm", &x.shape);
     let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
-    let k = Kernel { shader: "layernorm", entry: "main", defines: &[] };
+    let (shader, invocations) = if g.coalesced { ("layernorm_coop", rows * crate::gpu::WG as usize) } else { ("layernorm", rows) };
+    let k = Kernel { shader, entry: "main", defines: &[] };
     g.dispatch(
-        format!("layernorm {rows}x{c}"),
+        format!("{shader} {rows}x{c}"),
         k,
         &params,
         &[(&x.buf, Access::Read), (&gamma.buf, Access::Read), (&beta.buf, Access::Read), (&out.buf, Access::Write)],
-        groups_for(rows),
+        groups_for(invocations),
     );
     out
 }

@@ -1,4 +1,5 @@
-//! LayerNorm. Tolerance: atol 1e-5 + rtol 1e-5.
+//! LayerNorm, one invocation per row and (coalesced family) one workgroup per row. Tolerance:
+//! atol 1e-5 + rtol 1e-5.
 
 use crate::harness::*;
 use attt2m::backend::Backend;
@@ -14,7 +15,7 @@ fn run<B: Backend>(b: &mut B, x: &Tensor, g: &Tensor, bt: &Tensor) -> Tensor {
 
 #[test]
 fn shapes() {
-    for (i, &(rows, c)) in [(1, 1), (1, 7), (3, 128), (28, 128), (77, 512), (5, 1024), (13, 1023)].iter().enumerate() {
+    for (i, &(rows, c)) in [(1, 1), (1, 7), (3, 128), (28, 128), (77, 512), (5, 1024), (13, 1023), (2, 67)].iter().enumerate() {
         let mut rng = Rng::new(i as u64);
         let mut x = rng.tensor(&[rows, c], 2.0);
         for v in &mut x.data {
@@ -24,7 +25,11 @@ fn shapes() {
         let bt = rng.tensor(&[c], 1.0);
         let want = run(&mut cpu(), &x, &g, &bt);
         let _l = lock();
-        let got = run(&mut gpu_backend(WeightDType::F32), &x, &g, &bt);
-        assert_close(&format!("layernorm {rows}x{c}"), &got, &want, 1e-5, 1e-5);
+        for coalesced in [false, true] {
+            let mut b = gpu_backend(WeightDType::F32);
+            b.use_coalesced_kernels(coalesced);
+            let got = run(&mut b, &x, &g, &bt);
+            assert_close(&format!("layernorm {rows}x{c} coalesced={coalesced}"), &got, &want, 1e-5, 1e-5);
+        }
     }
 }
