@@ -142,7 +142,7 @@ impl Family {
 }
 
 /// Ops with an 8-lane subgroup kernel variant beside the portable one.
-pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook"];
+pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook", "layernorm"];
 /// Ops with a coalesced kernel variant beside the portable one.
 pub const COALESCED_OPS: &[&str] = &["gemv", "layernorm"];
 

@@ -29,6 +29,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("conv1d_sg", include_str!("../../shaders/conv1d_sg.wgsl")),
     ("layernorm", include_str!("../../shaders/layernorm.wgsl")),
     ("layernorm_coop", include_str!("../../shaders/layernorm_coop.wgsl")),
+    ("layernorm_sg", include_str!("../../shaders/layernorm_sg.wgsl")),
     ("activation", include_str!("../../shaders/activation.wgsl")),
     ("softmax", include_str!("../../shaders/softmax.wgsl")),
     ("attention", include_str!("../../shaders/attention.wgsl")),

@@ -1,5 +1,6 @@
-//! LayerNorm over the last dimension: one invocation per row (`shaders/layernorm.wgsl`), or in the
-//! coalesced family one workgroup per row (`shaders/layernorm_coop.wgsl`).
+//! LayerNorm over the last dimension: one invocation per row (`shaders/layernorm.wgsl`), one 8-lane
+//! subgroup per row (`layernorm_sg.wgsl`, llvmpipe), or in the coalesced family one workgroup per
+//! row (`layernorm_coop.wgsl`).
 
 use crate::gpu::graph::Access;
 use crate::gpu::{groups_for, GTensor, Graph, Kernel};
@@ -10,7 +11,14 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let rows = x.numel() / c;
     let out = g.temp("layernorm", &x.shape);
     let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
-    let (shader, invocations) = if g.coalesced { ("layernorm_coop", rows * crate::gpu::WG as usize) } else { ("layernorm", rows) };
+    // The subgroup variant reads vec4s: channels (and so the contiguous rows) must be 4-aligned.
+    let (shader, invocations) = if g.subgroup8 && c % 4 == 0 {
+        ("layernorm_sg", rows * 8)
+    } else if g.coalesced {
+        ("layernorm_coop", rows * crate::gpu::WG as usize)
+    } else {
+        ("layernorm", rows)
+    };
     let k = Kernel { shader, entry: "main", defines: &[] };
     g.dispatch(
         format!("{shader} {rows}x{c}"),

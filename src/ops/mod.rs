@@ -63,6 +63,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     for (shader, entry, defines) in [
         ("layernorm", "main", &[][..]),
         ("layernorm_coop", "main", &[]),
+        ("layernorm_sg", "main", &[]),
         ("activation", "main", &[]),
         ("softmax", "main", &[]),
         ("attention", "main", &[]),

@@ -1,5 +1,5 @@
-//! LayerNorm, one invocation per row and (coalesced family) one workgroup per row. Tolerance:
-//! atol 1e-5 + rtol 1e-5.
+//! LayerNorm: one invocation per row, one subgroup per row (8-lane subgroups) and one workgroup per
+//! row (coalesced family). Tolerance: atol 1e-5 + rtol 1e-5.
 
 use crate::harness::*;
 use attt2m::backend::Backend;
@@ -25,11 +25,9 @@ fn shapes() {
         let bt = rng.tensor(&[c], 1.0);
         let want = run(&mut cpu(), &x, &g, &bt);
         let _l = lock();
-        for coalesced in [false, true] {
-            let mut b = gpu_backend(WeightDType::F32);
-            b.use_coalesced_kernels(coalesced);
+        for (variant, mut b) in gpu_variants(WeightDType::F32, true) {
             let got = run(&mut b, &x, &g, &bt);
-            assert_close(&format!("layernorm {rows}x{c} coalesced={coalesced}"), &got, &want, 1e-5, 1e-5);
+            assert_close(&format!("layernorm {rows}x{c} {variant}"), &got, &want, 1e-5, 1e-5);
         }
     }
 }
