@@ -15,7 +15,7 @@ fn run<B: Backend>(b: &mut B, x: &Tensor, g: &Tensor, bt: &Tensor) -> Tensor {
 
 #[test]
 fn shapes() {
-    for (i, &(rows, c)) in [(1, 1), (1, 7), (3, 128), (28, 128), (77, 512), (5, 1024), (13, 1023), (2, 67)].iter().enumerate() {
+    for (i, &(rows, c)) in [(1, 1), (1, 7), (3, 128), (28, 128), (77, 512), (5, 1024), (13, 1023), (2, 67), (3, 100), (9, 36), (1, 4)].iter().enumerate() {
         let mut rng = Rng::new(i as u64);
         let mut x = rng.tensor(&[rows, c], 2.0);
         for v in &mut x.data {
