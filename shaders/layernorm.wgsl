@@ -1,12 +1,7 @@
 // LayerNorm over the last dimension, one invocation per row (two passes: mean, then variance,
 // as torch does, biased variance, eps inside the sqrt).
 
-struct Params { rows: u32, c: u32, eps: f32, x_offset: u32, x_stride: u32 }
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> x: array<f32>;
-@group(0) @binding(2) var<storage, read> gamma: array<f32>;
-@group(0) @binding(3) var<storage, read> beta: array<f32>;
-@group(0) @binding(4) var<storage, read_write> out: array<f32>;
+#include layernorm_io
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

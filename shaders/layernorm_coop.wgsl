@@ -2,12 +2,7 @@
 // invocations striding over the channels (coalesced reads), sums reduced in workgroup memory.
 // Same two passes as layernorm.wgsl (mean, then biased variance, eps inside the sqrt); same params.
 
-struct Params { rows: u32, c: u32, eps: f32, x_offset: u32, x_stride: u32 }
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> x: array<f32>;
-@group(0) @binding(2) var<storage, read> gamma: array<f32>;
-@group(0) @binding(3) var<storage, read> beta: array<f32>;
-@group(0) @binding(4) var<storage, read_write> out: array<f32>;
+#include layernorm_io
 
 var<workgroup> part: array<f32, WG>;
 

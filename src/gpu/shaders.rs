@@ -27,6 +27,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("gemv_coop", include_str!("../../shaders/gemv_coop.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
     ("conv1d_sg", include_str!("../../shaders/conv1d_sg.wgsl")),
+    ("layernorm_io", include_str!("../../shaders/layernorm_io.wgsl")),
     ("layernorm", include_str!("../../shaders/layernorm.wgsl")),
     ("layernorm_coop", include_str!("../../shaders/layernorm_coop.wgsl")),
     ("layernorm_sg", include_str!("../../shaders/layernorm_sg.wgsl")),
@@ -71,7 +72,7 @@ fn shader_dir_override(stem: &str) -> Option<&'static str> {
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
-pub const SNIPPETS: &[&str] = &["common", "weight_io", "linear_io", "conv_io", "subgroup_tile"];
+pub const SNIPPETS: &[&str] = &["common", "weight_io", "linear_io", "conv_io", "subgroup_tile", "layernorm_io"];
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
 /// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`.
