@@ -6,7 +6,7 @@
 mod harness;
 
 use attt2m::backend::Backend;
-use attt2m::gpu::WeightDType;
+use attt2m::gpu::{KernelFamily, WeightDType};
 use attt2m::io::weights::WeightStore;
 use attt2m::model::sampler::{generate, SampleOptions};
 use attt2m::model::transformer::synthetic::{synthetic_transformer, transformer_shapes};
@@ -151,8 +151,7 @@ fn greedy_ids_gpu_coalesced_kernels() {
     let f = fixture();
     let _g = lock();
     let mut b = gpu_backend(WeightDType::F32);
-    b.use_subgroup_kernels(false);
-    b.use_coalesced_kernels(true);
+    b.use_kernel_family(KernelFamily::Coalesced);
     check_logits(&mut b, &f, "gpu f32 coalesced");
     assert_eq!(greedy(&mut b, &f), f.greedy);
 }

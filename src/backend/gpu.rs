@@ -2,7 +2,7 @@
 //! reads back once.
 
 use super::{Backend, View};
-use crate::gpu::{BufRef, GTensor, Gpu, GpuWeight, Graph, WeightDType};
+use crate::gpu::{BufRef, GTensor, Gpu, GpuWeight, Graph, KernelFamily, WeightDType};
 use crate::ops::{self, Act, AttnSpec, ConvOpts, ConvSpec, LinearOpts, SampleSpec, Strides};
 use crate::{Error, Result, Tensor};
 use std::sync::Arc;
@@ -37,16 +37,12 @@ impl GpuBackend {
         GpuBackend { gpu, dtype, graph, generation: 0, persistent_bytes: 0, peak_intermediate_bytes: 0, last_dispatches: 0 }
     }
 
-    /// Turns the 8-lane subgroup kernel variants on or off for later passes (to compare or test
-    /// both; they are on by default where the adapter's subgroups are 8 lanes wide).
-    pub fn use_subgroup_kernels(&mut self, on: bool) {
-        self.graph.subgroup8 = on && self.gpu.subgroup8;
-    }
-
-    /// Turns the coalesced kernel variants on or off for later passes (on by default on GPUs; they
-    /// apply where the 8-lane subgroup variants are not chosen).
-    pub fn use_coalesced_kernels(&mut self, on: bool) {
-        self.graph.coalesced = on;
+    /// Picks the kernel family of later passes (to compare or test them; by default the device's
+    /// own, see [`Gpu`]). `Subgroup` falls back to the portable kernels where the adapter's
+    /// subgroups are not 8 lanes wide.
+    pub fn use_kernel_family(&mut self, family: KernelFamily) {
+        self.graph.subgroup8 = family == KernelFamily::Subgroup && self.gpu.subgroup8;
+        self.graph.coalesced = family == KernelFamily::Coalesced;
     }
 
     /// Turns 64-bit f16 weight loads on or off for later passes (on by default where shaders

@@ -109,8 +109,7 @@ pub struct Outcome {
 /// readback overhead cancel.
 fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, family: Family) -> Result<(Tensor, f64)> {
     let mut backend = GpuBackend::new(gpu.clone(), case.dtype);
-    backend.use_subgroup_kernels(family == Family::Subgroup);
-    backend.use_coalesced_kernels(family == Family::Coalesced);
+    backend.use_kernel_family(family);
     let mut r = OnGpu(backend);
     let (out, _) = (case.run)(&mut r, 1)?; // warm-up: pipelines compiled, buffers pooled
     let (_, one) = (case.run)(&mut r, 1)?;
@@ -119,27 +118,7 @@ fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, family: Family) -> Result<
     Ok((out, per * 1e3))
 }
 
-/// A family of kernel variants (see [`crate::gpu::Gpu`]'s `subgroup8` and `coalesced`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Family {
-    /// Plain kernels; each invocation streams its own rows (what CPU devices run best).
-    Portable,
-    /// Neighbouring invocations read neighbouring addresses (what GPUs run best).
-    Coalesced,
-    /// 8-lane subgroup broadcasts (llvmpipe).
-    Subgroup,
-}
-
-impl Family {
-    /// Its name in tables.
-    pub fn label(self) -> &'static str {
-        match self {
-            Family::Portable => "portable",
-            Family::Coalesced => "coalesced",
-            Family::Subgroup => "subgroup",
-        }
-    }
-}
+pub use crate::gpu::KernelFamily as Family;
 
 /// Ops with an 8-lane subgroup kernel variant beside the portable one.
 pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook", "layernorm"];

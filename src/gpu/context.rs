@@ -36,6 +36,32 @@ pub struct Gpu {
     pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
 }
 
+/// A family of kernel variants (see [`Gpu::subgroup8`] and [`Gpu::coalesced`] for which one a
+/// device gets by default).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KernelFamily {
+    /// Plain kernels; each invocation streams its own rows (what CPU devices run best).
+    Portable,
+    /// Neighbouring invocations read neighbouring addresses (what GPUs run best).
+    Coalesced,
+    /// 8-lane subgroup broadcasts (llvmpipe).
+    Subgroup,
+}
+
+impl KernelFamily {
+    /// Every family, in table order.
+    pub const ALL: [KernelFamily; 3] = [KernelFamily::Portable, KernelFamily::Coalesced, KernelFamily::Subgroup];
+
+    /// Its name in tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            KernelFamily::Portable => "portable",
+            KernelFamily::Coalesced => "coalesced",
+            KernelFamily::Subgroup => "subgroup",
+        }
+    }
+}
+
 /// Every adapter wgpu can see, as `(name, backend, device type)`.
 pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
     let instance = instance();

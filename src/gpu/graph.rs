@@ -74,11 +74,6 @@ pub struct Graph {
 const PARAM_SLOT: u64 = 256;
 
 impl Graph {
-    /// An empty graph.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
         Graph { subgroup8: self.subgroup8, int64: self.int64, coalesced: self.coalesced, ..Self::default() }

@@ -7,7 +7,7 @@ pub mod plan;
 pub mod shaders;
 pub mod weights;
 
-pub use context::Gpu;
+pub use context::{Gpu, KernelFamily};
 pub use graph::{BufRef, GTensor, Graph};
 pub use shaders::Kernel;
 pub use weights::{GpuWeight, WeightDType};

@@ -3,7 +3,7 @@
 
 use crate::harness::*;
 use attt2m::backend::{strides, Backend};
-use attt2m::gpu::WeightDType;
+use attt2m::gpu::{KernelFamily, WeightDType};
 use attt2m::ops::{AttnSpec, MaskKind, Strides};
 use attt2m::{Rng, Tensor};
 
@@ -24,15 +24,15 @@ fn compare(label: &str, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: S
     let _g = lock();
     // Both kernels where the adapter has 8-lane subgroups (lavapipe): per-query invocations and
     // the subgroup variant (head dims 32 and 64).
-    let mut variants = vec![false];
+    let mut variants = vec![KernelFamily::Portable];
     if gpu_backend(WeightDType::F32).gpu.subgroup8 {
-        variants.push(true);
+        variants.push(KernelFamily::Subgroup);
     }
-    for sg in variants {
+    for family in variants {
         let mut b = gpu_backend(WeightDType::F32);
-        b.use_subgroup_kernels(sg);
+        b.use_kernel_family(family);
         let (got, got_w) = run(&mut b, q, qs, kv, ks, vs, spec, mask);
-        assert_close(&format!("{label} subgroup={sg}"), &got, &want, 1e-5, 1e-4);
+        assert_close(&format!("{label} {}", family.label()), &got, &want, 1e-5, 1e-4);
         assert_close(&format!("{label} weights"), &got_w, &want_w, 1e-6, 1e-4);
     }
 }

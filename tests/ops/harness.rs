@@ -1,7 +1,7 @@
 //! Shared test harness: one device per test binary, GPU tests serialised, closeness checks.
 
 use attt2m::backend::{CpuBackend, GpuBackend};
-use attt2m::gpu::{Gpu, WeightDType};
+use attt2m::gpu::{Gpu, KernelFamily, WeightDType};
 use attt2m::Tensor;
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 
@@ -30,17 +30,15 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
 #[allow(dead_code)] // not every test crate that includes the harness compares variants
 pub fn gpu_variants(dtype: WeightDType, coalesced: bool) -> Vec<(String, GpuBackend)> {
     let mut v = Vec::new();
-    let families = [("portable", false, false), ("coalesced", false, true), ("subgroup", true, false)];
-    for (family, sg, co) in families.into_iter().filter(|f| coalesced || !f.2) {
+    for family in KernelFamily::ALL.into_iter().filter(|&f| coalesced || f != KernelFamily::Coalesced) {
         for i64 in [false, true] {
             let mut b = gpu_backend(dtype);
-            if (sg && !b.gpu.subgroup8) || (i64 && (!b.gpu.int64 || dtype != WeightDType::F16)) {
+            if (family == KernelFamily::Subgroup && !b.gpu.subgroup8) || (i64 && (!b.gpu.int64 || dtype != WeightDType::F16)) {
                 continue;
             }
-            b.use_subgroup_kernels(sg);
-            b.use_coalesced_kernels(co);
+            b.use_kernel_family(family);
             b.use_int64_loads(i64);
-            v.push((format!("family={family} int64={i64}"), b));
+            v.push((format!("family={} int64={i64}", family.label()), b));
         }
     }
     v
