@@ -142,7 +142,16 @@ fn greedy_ids_cpu() {
 fn greedy_ids_gpu() {
     let f = fixture();
     let _g = lock();
-    assert_eq!(greedy(&mut gpu_backend(WeightDType::F32), &f), f.greedy);
+    let mut b = gpu_backend(WeightDType::F32);
+    let before = b.gpu.pass_cache_stats();
+    assert_eq!(greedy(&mut b, &f), f.greedy);
+    // Decode steps share one structure: only the prefill and the first step prepare device
+    // objects, every later step reuses the first step's.
+    let after = b.gpu.pass_cache_stats();
+    let codes = f.greedy.len() as u64;
+    assert!(codes >= 3, "fixture too short to show reuse");
+    assert_eq!(after.prepared - before.prepared, 2, "passes prepared over {codes} codes ({before:?} -> {after:?})");
+    assert!(after.reused - before.reused >= codes - 2, "passes reused over {codes} codes ({before:?} -> {after:?})");
 }
 
 #[test]

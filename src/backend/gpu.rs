@@ -80,6 +80,13 @@ impl GpuBackend {
     }
 }
 
+impl Drop for GpuBackend {
+    /// The device's cached last pass binds this backend's weights and states: let them go.
+    fn drop(&mut self) {
+        self.gpu.forget_cached_pass();
+    }
+}
+
 fn dims2(label: &str, t: &Tensor) -> Result<(usize, usize)> {
     if t.shape.len() != 2 {
         return Err(Error::Shape { name: label.into(), expected: "a 2-D matrix".into(), got: format!("{:?}", t.shape) });

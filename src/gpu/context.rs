@@ -1,6 +1,7 @@
 //! Adapter selection, the device with the adapter's own limits, the pipeline cache and a pool
 //! of reusable intermediate buffers.
 
+use super::pass::{PassCacheStats, Prepared};
 use super::shaders::{expand, Kernel};
 use super::weights::{pack_rows, GpuWeight, WeightDType};
 use crate::error::{Error, Result};
@@ -34,6 +35,9 @@ pub struct Gpu {
     pub coalesced: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
+    /// The last pass's device objects, for the next pass of the same structure.
+    prepared: Mutex<Option<Prepared>>,
+    pass_stats: Mutex<PassCacheStats>,
 }
 
 /// A family of kernel variants (see [`Gpu::subgroup8`] and [`Gpu::coalesced`] for which one a
@@ -142,7 +146,11 @@ impl Gpu {
             Ok(v) => v != "0",
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
-        Ok(Gpu { device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced, pipelines: Mutex::new(HashMap::new()), pool: Mutex::new(Vec::new()) })
+        Ok(Gpu { device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced, pipelines: Mutex::new(HashMap::new()),
+            pool: Mutex::new(Vec::new()),
+            prepared: Mutex::new(None),
+            pass_stats: Mutex::new(PassCacheStats::default()),
+        })
     }
 
     /// One line naming the adapter, backend and driver.
@@ -278,9 +286,52 @@ impl Gpu {
         }
     }
 
-    /// Drops every pooled intermediate buffer.
+    /// Drops every pooled intermediate buffer and the cached device objects of the last pass
+    /// (which also hold on to the persistent buffers that pass bound).
     pub fn trim(&self) {
+        self.prepared.lock().unwrap().take();
         self.pool.lock().unwrap().clear();
+    }
+
+    /// Takes the last pass's device objects out of the cache (another thread's pass meanwhile
+    /// prepares its own).
+    pub(crate) fn take_prepared(&self) -> Option<Prepared> {
+        self.prepared.lock().unwrap().take()
+    }
+
+    /// Caches a pass's device objects for the next pass; a pass cached meanwhile by another
+    /// thread gives its intermediates back to the pool.
+    pub(crate) fn keep_prepared(&self, p: Prepared) {
+        let old = self.prepared.lock().unwrap().replace(p);
+        if let Some(old) = old {
+            self.recycle(old.slots);
+        }
+    }
+
+    /// Drops the cached device objects of the last pass (its intermediates go back to the pool).
+    pub fn forget_cached_pass(&self) {
+        if let Some(old) = self.take_prepared() {
+            self.recycle(old.slots);
+        }
+    }
+
+    /// Whether the last pass's device objects are cached (and with them the buffers it bound).
+    pub fn has_cached_pass(&self) -> bool {
+        self.prepared.lock().unwrap().is_some()
+    }
+
+    pub(crate) fn count_pass(&self, reused: bool) {
+        let mut s = self.pass_stats.lock().unwrap();
+        if reused {
+            s.reused += 1;
+        } else {
+            s.prepared += 1;
+        }
+    }
+
+    /// How many passes reused the previous pass's device objects, and how many prepared their own.
+    pub fn pass_cache_stats(&self) -> PassCacheStats {
+        *self.pass_stats.lock().unwrap()
     }
 
     /// Waits until the queue is idle, pending buffer writes (weight uploads) included.

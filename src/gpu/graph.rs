@@ -1,11 +1,11 @@
 //! A forward pass as a plan: dispatches over named buffers, recorded first, then planned
-//! (intermediates assigned to reusable allocations by lifetime), then run with one command
-//! encoder, one compute pass and one readback.
+//! (intermediates assigned to reusable allocations by lifetime), then run ([`super::pass`]) with
+//! one command encoder, one compute pass and one readback.
 
 use super::plan::{assign, Assignment, Lifetime};
 use super::shaders::Kernel;
 use super::Gpu;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use std::fmt::Write as _;
 use std::sync::Arc;
 
@@ -43,25 +43,25 @@ pub enum Access {
     Write,
 }
 
-struct TempBuf {
-    name: String,
-    bytes: u64,
-    init: Option<Vec<u8>>,
+pub(super) struct TempBuf {
+    pub(super) name: String,
+    pub(super) bytes: u64,
+    pub(super) init: Option<Vec<u8>>,
 }
 
-struct Dispatch {
-    kernel: Kernel,
-    params: Vec<u32>,
-    bindings: Vec<(BufRef, Access)>,
-    groups: [u32; 3],
-    label: String,
+pub(super) struct Dispatch {
+    pub(super) kernel: Kernel,
+    pub(super) params: Vec<u32>,
+    pub(super) bindings: Vec<(BufRef, Access)>,
+    pub(super) groups: [u32; 3],
+    pub(super) label: String,
 }
 
 /// A recorded forward pass. Build it with the op launchers in [`crate::ops`], then [`Graph::run`].
 #[derive(Default)]
 pub struct Graph {
-    temps: Vec<TempBuf>,
-    dispatches: Vec<Dispatch>,
+    pub(super) temps: Vec<TempBuf>,
+    pub(super) dispatches: Vec<Dispatch>,
     /// Launchers may pick 8-lane subgroup kernel variants (see [`crate::gpu::Gpu::subgroup8`]).
     pub subgroup8: bool,
     /// Launchers may read f16 weights as 64-bit words (see [`crate::gpu::Gpu::int64`]).
@@ -71,7 +71,7 @@ pub struct Graph {
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
-const PARAM_SLOT: u64 = 256;
+pub(super) const PARAM_SLOT: u64 = 256;
 
 impl Graph {
     /// An empty graph with this one's kernel-variant choices.
@@ -201,163 +201,6 @@ impl Graph {
             a.peak_bytes()
         );
         s
-    }
-
-    /// Runs the pass: plan, allocate, upload inputs, one encoder, one compute pass, copy the
-    /// outputs into one staging buffer, submit, wait, read back once. Returns each output's raw
-    /// little-endian bytes.
-    pub fn run(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Vec<Vec<u8>>> {
-        let t0 = std::time::Instant::now();
-        let plan = self.plan(outputs);
-        let slots: Vec<Arc<wgpu::Buffer>> =
-            plan.slot_bytes.iter().map(|&b| gpu.take_buffer(b)).collect::<Result<_>>()?;
-        let resolve = |b: &BufRef| -> (Arc<wgpu::Buffer>, u64) {
-            match b {
-                BufRef::Temp(i) => (slots[plan.slot_of[*i]].clone(), self.temps[*i].bytes),
-                BufRef::Fixed(buf) => (buf.clone(), buf.size()),
-            }
-        };
-        for (i, t) in self.temps.iter().enumerate() {
-            if let Some(init) = &t.init {
-                if !init.is_empty() {
-                    gpu.queue.write_buffer(&slots[plan.slot_of[i]], 0, init);
-                }
-            }
-        }
-        let params_size = (self.dispatches.len() as u64).max(1) * PARAM_SLOT;
-        let params_buf = gpu.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("params"),
-            size: params_size,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut params = vec![0u8; params_size as usize];
-        for (i, d) in self.dispatches.iter().enumerate() {
-            let off = i * PARAM_SLOT as usize;
-            params[off..off + d.params.len() * 4].copy_from_slice(bytemuck::cast_slice(&d.params));
-        }
-        gpu.queue.write_buffer(&params_buf, 0, &params);
-
-        let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let mut bind_groups = Vec::with_capacity(self.dispatches.len());
-        let mut pipelines = Vec::with_capacity(self.dispatches.len());
-        for (i, d) in self.dispatches.iter().enumerate() {
-            let pipeline = gpu.pipeline(&d.kernel)?;
-            let layout = pipeline.get_bind_group_layout(0);
-            let resolved: Vec<(Arc<wgpu::Buffer>, u64)> = d.bindings.iter().map(|(b, _)| resolve(b)).collect();
-            for ((_, size), (b, _)) in resolved.iter().zip(&d.bindings) {
-                if *size > gpu.max_binding() {
-                    let what = match b {
-                        BufRef::Temp(i) => self.temps[*i].name.clone(),
-                        BufRef::Fixed(_) => "a weight".into(),
-                    };
-                    return Err(Error::Gpu(format!(
-                        "{}: binding `{what}` is {size} bytes, over the adapter's max storage binding of {} bytes",
-                        d.label,
-                        gpu.max_binding()
-                    )));
-                }
-            }
-            let mut entries = vec![wgpu::BindGroupEntry {
-                binding: 0,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: &params_buf,
-                    offset: i as u64 * PARAM_SLOT,
-                    size: wgpu::BufferSize::new(PARAM_SLOT),
-                }),
-            }];
-            for (j, (buf, size)) in resolved.iter().enumerate() {
-                entries.push(wgpu::BindGroupEntry {
-                    binding: j as u32 + 1,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: buf,
-                        offset: 0,
-                        size: wgpu::BufferSize::new((*size).next_multiple_of(4)),
-                    }),
-                });
-            }
-            bind_groups.push(gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(&d.label),
-                layout: &layout,
-                entries: &entries,
-            }));
-            pipelines.push(pipeline);
-        }
-
-        let out_sizes: Vec<u64> = outputs.iter().map(|o| (o.numel() * 4) as u64).collect();
-        let staging_size: u64 = out_sizes.iter().sum::<u64>().max(4);
-        let staging = gpu.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: staging_size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        if std::env::var("ATTT2M_PROFILE").as_deref() == Ok("2") {
-            // Profiling only: each dispatch in its own submission, timed.
-            for (i, d) in self.dispatches.iter().enumerate() {
-                let t = std::time::Instant::now();
-                let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-                {
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-                    pass.set_pipeline(&pipelines[i]);
-                    pass.set_bind_group(0, &bind_groups[i], &[]);
-                    pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
-                }
-                gpu.queue.submit([enc.finish()]);
-                gpu.wait()?;
-                eprintln!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
-            }
-        }
-        let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("forward") });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("forward"), timestamp_writes: None });
-            for (i, d) in self.dispatches.iter().enumerate() {
-                pass.set_pipeline(&pipelines[i]);
-                pass.set_bind_group(0, &bind_groups[i], &[]);
-                pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
-            }
-        }
-        let mut off = 0;
-        for (o, &sz) in outputs.iter().zip(&out_sizes) {
-            let (buf, _) = resolve(&o.buf);
-            if sz > 0 {
-                encoder.copy_buffer_to_buffer(&buf, 0, &staging, off, sz);
-            }
-            off += sz;
-        }
-        let t_encoded = t0.elapsed();
-        gpu.queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu(format!("forward pass rejected: {e}")));
-        }
-        let result = if outputs.is_empty() {
-            gpu.wait()?;
-            Vec::new()
-        } else {
-            let (tx, rx) = std::sync::mpsc::channel();
-            staging.map_async(wgpu::MapMode::Read, .., move |r| {
-                let _ = tx.send(r);
-            });
-            gpu.wait()?;
-            rx.recv()
-                .map_err(|_| Error::Gpu("readback callback dropped".into()))?
-                .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
-            let view = staging.get_mapped_range(..).map_err(|e| Error::Gpu(format!("readback: {e:?}")))?;
-            let mut res = Vec::with_capacity(outputs.len());
-            let mut off = 0usize;
-            for &sz in &out_sizes {
-                res.push(view[off..off + sz as usize].to_vec());
-                off += sz as usize;
-            }
-            drop(view);
-            staging.unmap();
-            res
-        };
-        gpu.recycle(slots);
-        if std::env::var_os("ATTT2M_PROFILE").is_some() {
-            eprintln!("graph: {} dispatches, encoded in {:?}, total {:?}", self.dispatches.len(), t_encoded, t0.elapsed());
-        }
-        Ok(result)
     }
 
     /// [`Graph::run`] with every output decoded as f32.

@@ -1,14 +1,16 @@
 //! The GPU runtime: adapter and device ([`context`]), shader sources and pipeline cache
-//! ([`shaders`]), and planned forward passes ([`graph`], [`plan`]).
+//! ([`shaders`]), and planned forward passes ([`graph`], [`plan`], [`pass`]).
 
 pub mod context;
 pub mod graph;
+pub mod pass;
 pub mod plan;
 pub mod shaders;
 pub mod weights;
 
 pub use context::{Gpu, KernelFamily};
 pub use graph::{BufRef, GTensor, Graph};
+pub use pass::PassCacheStats;
 pub use shaders::Kernel;
 pub use weights::{GpuWeight, WeightDType};
 

@@ -115,7 +115,21 @@ fn preprocess(src: &str, defines: &[&str], out: &mut String) {
 }
 
 /// Reads `const NAME: u32 = 4u;` from a shader's source (tile sizes live once, in the WGSL).
-pub fn const_u32(stem: &str, name: &str) -> u32 {
+/// Memoised: launchers ask on every dispatch they record.
+pub fn const_u32(stem: &'static str, name: &'static str) -> u32 {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<(&'static str, &'static str), u32>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(Default::default);
+    if let Some(&v) = cache.lock().unwrap().get(&(stem, name)) {
+        return v;
+    }
+    let v = parse_const_u32(stem, name);
+    cache.lock().unwrap().insert((stem, name), v);
+    v
+}
+
+fn parse_const_u32(stem: &str, name: &str) -> u32 {
     let src = source(stem);
     let pat = format!("const {name}: u32 =");
     let line = src

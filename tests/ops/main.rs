@@ -11,4 +11,5 @@ mod elementwise;
 mod layernorm;
 mod linear;
 mod misc;
+mod pass_cache;
 mod sample;

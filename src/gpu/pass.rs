@@ -1,0 +1,264 @@
+//! Running a recorded [`Graph`]. Its device objects (intermediate buffers, the params buffer,
+//! one bind group per dispatch, the readback staging buffer) are prepared once and kept by the
+//! [`Gpu`]; the next pass with the same structure (the same kernels over the same buffers, as
+//! every decode step of a generation is) reuses them and only rewrites params and inputs, so a
+//! step records and submits without creating a single device object.
+
+use super::graph::{Access, BufRef, GTensor, Graph, PARAM_SLOT};
+use super::shaders::Kernel;
+use super::Gpu;
+use crate::error::{Error, Result};
+use std::sync::Arc;
+
+/// What makes two passes interchangeable: kernels, and every binding by identity (an
+/// intermediate by index and size, a persistent buffer by address) and access. Params, dispatch
+/// sizes and input data may differ.
+#[derive(PartialEq, Eq)]
+struct Structure {
+    kernels: Vec<Kernel>,
+    words: Vec<u64>,
+}
+
+/// A graph's device objects, ready to be reused by a pass of the same [`Structure`].
+pub(crate) struct Prepared {
+    structure: Structure,
+    /// The persistent buffers the structure names by address, kept alive so that no other
+    /// buffer can take their address while this is cached.
+    _fixed: Vec<Arc<wgpu::Buffer>>,
+    /// Intermediate allocations (the buffer plan's slots) and each temp's slot.
+    pub(crate) slots: Vec<Arc<wgpu::Buffer>>,
+    slot_of: Vec<usize>,
+    params: wgpu::Buffer,
+    pipelines: Vec<Arc<wgpu::ComputePipeline>>,
+    bind_groups: Vec<wgpu::BindGroup>,
+    staging: wgpu::Buffer,
+    out_sizes: Vec<u64>,
+}
+
+/// Counters of [`Gpu`]'s pass cache (`ATTT2M_PROFILE` prints them per pass).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PassCacheStats {
+    /// Passes that reused the previous pass's device objects.
+    pub reused: u64,
+    /// Passes that prepared their own.
+    pub prepared: u64,
+}
+
+fn bind_word(b: &BufRef, acc: Access, temps: &[super::graph::TempBuf]) -> u64 {
+    let w = (acc == Access::Write) as u64;
+    match b {
+        // Buffers are at least 8-aligned, so the low bits are free for the tag and the access.
+        BufRef::Fixed(buf) => Arc::as_ptr(buf) as usize as u64 | 1 | (w << 1),
+        BufRef::Temp(i) => ((*i as u64) << 34) | (temps[*i].bytes << 2) | (w << 1),
+    }
+}
+
+impl Graph {
+    fn structure(&self, outputs: &[&GTensor]) -> (Structure, Vec<Arc<wgpu::Buffer>>) {
+        let mut words = Vec::with_capacity(self.temps.len() + self.dispatches.len() * 6 + outputs.len() + 2);
+        let mut fixed = Vec::new();
+        words.push(self.temps.len() as u64);
+        words.extend(self.temps.iter().map(|t| (t.bytes << 1) | t.init.is_some() as u64));
+        let mut note = |b: &BufRef| {
+            if let BufRef::Fixed(buf) = b {
+                fixed.push(buf.clone());
+            }
+        };
+        for d in &self.dispatches {
+            words.push(d.bindings.len() as u64);
+            for (b, acc) in &d.bindings {
+                words.push(bind_word(b, *acc, &self.temps));
+                note(b);
+            }
+        }
+        words.push(outputs.len() as u64);
+        for o in outputs {
+            words.push(bind_word(&o.buf, Access::Read, &self.temps) | ((o.numel() as u64) << 40));
+            note(&o.buf);
+        }
+        (Structure { kernels: self.dispatches.iter().map(|d| d.kernel).collect(), words }, fixed)
+    }
+
+    /// Allocates and binds everything the pass needs.
+    fn prepare(&self, gpu: &Gpu, outputs: &[&GTensor], structure: Structure, fixed: Vec<Arc<wgpu::Buffer>>) -> Result<Prepared> {
+        let plan = self.plan(outputs);
+        let slots: Vec<Arc<wgpu::Buffer>> = plan.slot_bytes.iter().map(|&b| gpu.take_buffer(b)).collect::<Result<_>>()?;
+        let resolve = |b: &BufRef| -> (Arc<wgpu::Buffer>, u64) {
+            match b {
+                BufRef::Temp(i) => (slots[plan.slot_of[*i]].clone(), self.temps[*i].bytes),
+                BufRef::Fixed(buf) => (buf.clone(), buf.size()),
+            }
+        };
+        let params = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("params"),
+            size: (self.dispatches.len() as u64).max(1) * PARAM_SLOT,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut bind_groups = Vec::with_capacity(self.dispatches.len());
+        let mut pipelines = Vec::with_capacity(self.dispatches.len());
+        for (i, d) in self.dispatches.iter().enumerate() {
+            let pipeline = gpu.pipeline(&d.kernel)?;
+            let resolved: Vec<(Arc<wgpu::Buffer>, u64)> = d.bindings.iter().map(|(b, _)| resolve(b)).collect();
+            for ((_, size), (b, _)) in resolved.iter().zip(&d.bindings) {
+                if *size > gpu.max_binding() {
+                    let what = match b {
+                        BufRef::Temp(i) => self.temps[*i].name.clone(),
+                        BufRef::Fixed(_) => "a weight".into(),
+                    };
+                    return Err(Error::Gpu(format!(
+                        "{}: binding `{what}` is {size} bytes, over the adapter's max storage binding of {} bytes",
+                        d.label,
+                        gpu.max_binding()
+                    )));
+                }
+            }
+            let mut entries = vec![wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &params,
+                    offset: i as u64 * PARAM_SLOT,
+                    size: wgpu::BufferSize::new(PARAM_SLOT),
+                }),
+            }];
+            for (j, (buf, size)) in resolved.iter().enumerate() {
+                entries.push(wgpu::BindGroupEntry {
+                    binding: j as u32 + 1,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: buf,
+                        offset: 0,
+                        size: wgpu::BufferSize::new((*size).next_multiple_of(4)),
+                    }),
+                });
+            }
+            bind_groups.push(gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(&d.label),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries: &entries,
+            }));
+            pipelines.push(pipeline);
+        }
+        let out_sizes: Vec<u64> = outputs.iter().map(|o| (o.numel() * 4) as u64).collect();
+        let staging = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: out_sizes.iter().sum::<u64>().max(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Ok(Prepared { structure, _fixed: fixed, slots, slot_of: plan.slot_of, params, pipelines, bind_groups, staging, out_sizes })
+    }
+
+    /// Runs the pass: one encoder, one compute pass, the outputs copied into one staging buffer,
+    /// one submit, one wait, one readback. Device objects come from the previous pass when it
+    /// had the same structure, else they are prepared (intermediates from the buffer plan).
+    /// Returns each output's raw little-endian bytes.
+    pub fn run(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Vec<Vec<u8>>> {
+        let t0 = std::time::Instant::now();
+        let (structure, fixed) = self.structure(outputs);
+        let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let cached = gpu.take_prepared();
+        let reused = cached.as_ref().is_some_and(|p| p.structure == structure);
+        gpu.count_pass(reused);
+        let p = match cached {
+            Some(p) if reused => p,
+            other => {
+                if let Some(old) = other {
+                    gpu.recycle(old.slots);
+                }
+                self.prepare(gpu, outputs, structure, fixed)?
+            }
+        };
+        let t_prepared = t0.elapsed();
+        for (i, t) in self.temps.iter().enumerate() {
+            if let Some(init) = t.init.as_deref().filter(|b| !b.is_empty()) {
+                gpu.queue.write_buffer(&p.slots[p.slot_of[i]], 0, init);
+            }
+        }
+        let mut params = vec![0u8; self.dispatches.len().max(1) * PARAM_SLOT as usize];
+        for (i, d) in self.dispatches.iter().enumerate() {
+            let off = i * PARAM_SLOT as usize;
+            params[off..off + d.params.len() * 4].copy_from_slice(bytemuck::cast_slice(&d.params));
+        }
+        gpu.queue.write_buffer(&p.params, 0, &params);
+
+        if std::env::var("ATTT2M_PROFILE").as_deref() == Ok("2") {
+            // Profiling only: each dispatch in its own submission, timed.
+            for (i, d) in self.dispatches.iter().enumerate() {
+                let t = std::time::Instant::now();
+                let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                    pass.set_pipeline(&p.pipelines[i]);
+                    pass.set_bind_group(0, &p.bind_groups[i], &[]);
+                    pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+                }
+                gpu.queue.submit([enc.finish()]);
+                gpu.wait()?;
+                eprintln!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
+            }
+        }
+        let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("forward") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("forward"), timestamp_writes: None });
+            for (i, d) in self.dispatches.iter().enumerate() {
+                pass.set_pipeline(&p.pipelines[i]);
+                pass.set_bind_group(0, &p.bind_groups[i], &[]);
+                pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+            }
+        }
+        let mut off = 0;
+        for (o, &sz) in outputs.iter().zip(&p.out_sizes) {
+            let buf = match &o.buf {
+                BufRef::Temp(i) => &p.slots[p.slot_of[*i]],
+                BufRef::Fixed(buf) => buf,
+            };
+            if sz > 0 {
+                encoder.copy_buffer_to_buffer(buf, 0, &p.staging, off, sz);
+            }
+            off += sz;
+        }
+        let t_encoded = t0.elapsed();
+        gpu.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("forward pass rejected: {e}")));
+        }
+        let result = if outputs.is_empty() {
+            gpu.wait()?;
+            Vec::new()
+        } else {
+            let (tx, rx) = std::sync::mpsc::channel();
+            p.staging.map_async(wgpu::MapMode::Read, .., move |r| {
+                let _ = tx.send(r);
+            });
+            gpu.wait()?;
+            rx.recv()
+                .map_err(|_| Error::Gpu("readback callback dropped".into()))?
+                .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
+            let view = p.staging.get_mapped_range(..).map_err(|e| Error::Gpu(format!("readback: {e:?}")))?;
+            let mut res = Vec::with_capacity(outputs.len());
+            let mut off = 0usize;
+            for &sz in &p.out_sizes {
+                res.push(view[off..off + sz as usize].to_vec());
+                off += sz as usize;
+            }
+            drop(view);
+            p.staging.unmap();
+            res
+        };
+        gpu.keep_prepared(p);
+        if std::env::var_os("ATTT2M_PROFILE").is_some() {
+            let s = gpu.pass_cache_stats();
+            eprintln!(
+                "graph: {} dispatches, device objects {} in {:?}, encoded at {:?}, total {:?} (passes reused {}, prepared {})",
+                self.dispatches.len(),
+                if reused { "reused" } else { "prepared" },
+                t_prepared,
+                t_encoded,
+                t0.elapsed(),
+                s.reused,
+                s.prepared
+            );
+        }
+        Ok(result)
+    }
+}
