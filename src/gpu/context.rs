@@ -146,7 +146,9 @@ impl Gpu {
             Ok(v) => v != "0",
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
-        Ok(Gpu { device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced, pipelines: Mutex::new(HashMap::new()),
+        Ok(Gpu {
+            device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced,
+            pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
             pass_stats: Mutex::new(PassCacheStats::default()),
@@ -289,7 +291,7 @@ impl Gpu {
     /// Drops every pooled intermediate buffer and the cached device objects of the last pass
     /// (which also hold on to the persistent buffers that pass bound).
     pub fn trim(&self) {
-        self.prepared.lock().unwrap().take();
+        self.forget_cached_pass();
         self.pool.lock().unwrap().clear();
     }
 
@@ -303,6 +305,11 @@ impl Gpu {
     /// thread gives its intermediates back to the pool.
     pub(crate) fn keep_prepared(&self, p: Prepared) {
         let old = self.prepared.lock().unwrap().replace(p);
+        self.retire(old);
+    }
+
+    /// Gives a no longer cached pass's intermediates back to the pool; the rest is dropped.
+    pub(crate) fn retire(&self, old: Option<Prepared>) {
         if let Some(old) = old {
             self.recycle(old.slots);
         }
@@ -310,9 +317,7 @@ impl Gpu {
 
     /// Drops the cached device objects of the last pass (its intermediates go back to the pool).
     pub fn forget_cached_pass(&self) {
-        if let Some(old) = self.take_prepared() {
-            self.recycle(old.slots);
-        }
+        self.retire(self.take_prepared());
     }
 
     /// Whether the last pass's device objects are cached (and with them the buffers it bound).

@@ -26,7 +26,7 @@ pub(crate) struct Prepared {
     /// buffer can take their address while this is cached.
     _fixed: Vec<Arc<wgpu::Buffer>>,
     /// Intermediate allocations (the buffer plan's slots) and each temp's slot.
-    pub(crate) slots: Vec<Arc<wgpu::Buffer>>,
+    pub(super) slots: Vec<Arc<wgpu::Buffer>>,
     slot_of: Vec<usize>,
     params: wgpu::Buffer,
     pipelines: Vec<Arc<wgpu::ComputePipeline>>,
@@ -162,9 +162,7 @@ impl Graph {
         let p = match cached {
             Some(p) if reused => p,
             other => {
-                if let Some(old) = other {
-                    gpu.recycle(old.slots);
-                }
+                gpu.retire(other);
                 self.prepare(gpu, outputs, structure, fixed)?
             }
         };
