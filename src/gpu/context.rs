@@ -3,7 +3,7 @@
 
 use super::pass::{PassCacheStats, Prepared};
 use super::shaders::{expand, Kernel};
-use super::weights::{pack_rows, GpuWeight, WeightDType};
+use super::weights::{write_rows, GpuWeight, WeightDType};
 use crate::error::{Error, Result};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -33,6 +33,10 @@ pub struct Gpu {
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU
     /// devices, whose invocations stream best one row each. `ATTT2M_COALESCED=0/1` overrides.
     pub coalesced: bool,
+    /// Whether persistent buffers are written in place through a mapping at creation (CPU
+    /// devices, whose buffers are host memory: one write of each weight, no staging copy).
+    /// `ATTT2M_DIRECT_UPLOAD=0` turns this off.
+    pub direct_upload: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
     /// The last pass's device objects, for the next pass of the same structure.
@@ -125,7 +129,15 @@ impl Gpu {
         let limits = adapter.limits();
         let features = adapter.features();
         let has_f16 = features.contains(wgpu::Features::SHADER_F16);
-        let wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
+        // Storage buffers that are also mappable live in host-visible memory: only CPU devices,
+        // where all memory is, get them.
+        let direct_upload = info.device_type == wgpu::DeviceType::Cpu
+            && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS)
+            && std::env::var("ATTT2M_DIRECT_UPLOAD").map(|v| v != "0").unwrap_or(true);
+        let mut wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
+        if direct_upload {
+            wanted |= wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
+        }
         let desc = wgpu::DeviceDescriptor {
             label: Some("attt2m"),
             required_features: features & wanted,
@@ -147,7 +159,7 @@ impl Gpu {
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced,
+            device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
@@ -207,46 +219,68 @@ impl Gpu {
 
     /// A storage buffer initialised with `bytes` (size rounded up to 4).
     pub fn upload_bytes(&self, label: &str, bytes: &[u8]) -> Result<Arc<wgpu::Buffer>> {
-        let size = (bytes.len() as u64).max(4).next_multiple_of(4);
+        self.filled_buffer(label, bytes.len() as u64, |mut out| out.slice(..bytes.len()).copy_from_slice(bytes))
+    }
+
+    /// A persistent storage buffer of `len` bytes (rounded up to 4, the tail zeroed) whose
+    /// contents `fill` writes: straight into the buffer's memory with [`Gpu::direct_upload`],
+    /// else into the queue's staging memory. Either way the data is written once, with no
+    /// intermediate copy (model load is bound by first touches of fresh memory).
+    pub fn filled_buffer(&self, label: &str, len: u64, fill: impl FnOnce(wgpu::WriteOnly<'_, [u8]>)) -> Result<Arc<wgpu::Buffer>> {
+        let size = len.max(4).next_multiple_of(4);
         if size > self.max_binding() {
             return Err(Error::Gpu(format!(
                 "`{label}` needs {size} bytes in one binding; this adapter allows {} (max_storage_buffer_binding_size)",
                 self.max_binding()
             )));
         }
-        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        if !bytes.is_empty() {
-            let n = bytes.len() / 4 * 4;
-            self.queue.write_buffer(&buf, 0, &bytes[..n]);
-            if n < bytes.len() {
-                let mut tail = [0u8; 4];
-                tail[..bytes.len() - n].copy_from_slice(&bytes[n..]);
-                self.queue.write_buffer(&buf, n as u64, &tail);
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
+        if self.direct_upload {
+            let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: usage | wgpu::BufferUsages::MAP_WRITE,
+                mapped_at_creation: true,
+            });
+            {
+                // Mapped at creation, the buffer reads as zeros until written.
+                let mut view =
+                    buf.slice(..).get_mapped_range_mut().map_err(|e| Error::Gpu(format!("`{label}`: mapping at creation: {e:?}")))?;
+                fill(view.slice(..len as usize));
             }
+            buf.unmap();
+            return Ok(Arc::new(buf));
+        }
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false });
+        {
+            let mut view = self
+                .queue
+                .write_buffer_with(&buf, 0, wgpu::BufferSize::new(size).expect("size >= 4"))
+                .ok_or_else(|| Error::Gpu(format!("`{label}`: no staging memory for {size} bytes")))?;
+            let mut out = view.slice(..);
+            if size > len {
+                out.slice(len as usize..).fill(0);
+            }
+            fill(out.into_slice(..len as usize));
+        }
+        // Large uploads are staged by the queue; flush so staging memory does not pile up.
+        if size > 32 << 20 {
+            self.queue.submit([]);
+            let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
         }
         Ok(Arc::new(buf))
     }
 
     /// A zero-filled persistent storage buffer of `floats` f32s (KV caches and other state).
     pub fn zeros(&self, label: &str, floats: usize) -> Result<Arc<wgpu::Buffer>> {
-        self.upload_bytes(label, &vec![0u8; floats * 4])
+        self.filled_buffer(label, floats as u64 * 4, |mut out| out.fill(0))
     }
 
     /// Uploads a `[rows, cols]` weight matrix, padding rows to a multiple of 4.
     pub fn weight(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
         let stride = cols.next_multiple_of(4);
-        let bytes = pack_rows(data, rows, cols, stride, dtype);
-        let buf = self.upload_bytes(label, &bytes)?;
-        // Large uploads are staged by the queue; flush so staging memory does not pile up.
-        if bytes.len() > 32 << 20 {
-            self.queue.submit([]);
-            let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
-        }
+        let len = (rows * stride * dtype.bytes()) as u64;
+        let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, stride, dtype, out))?;
         Ok(GpuWeight { buf, rows, cols, stride, dtype })
     }
 
@@ -346,5 +380,62 @@ impl Gpu {
             .poll(wgpu::PollType::wait_indefinitely())
             .map(|_| ())
             .map_err(|e| Error::Gpu(format!("poll: {e}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read_back(gpu: &Gpu, buf: &wgpu::Buffer) -> Vec<u8> {
+        let staging = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: buf.size(),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(buf, 0, &staging, 0, buf.size());
+        gpu.queue.submit([enc.finish()]);
+        staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.expect("map"));
+        gpu.wait().unwrap();
+        let v = staging.slice(..).get_mapped_range().unwrap().to_vec();
+        v
+    }
+
+    /// Both upload paths (in place through a mapping, and through the queue's staging memory)
+    /// give the packed rows: f32 or f16, each row padded with zeros to a multiple of 4, and a
+    /// byte length rounded up to 4 with a zero tail.
+    #[test]
+    fn direct_and_staged_uploads_write_the_same_bytes() {
+        let mut gpu = Gpu::new(None).unwrap();
+        if gpu.info.device_type == wgpu::DeviceType::Cpu {
+            assert!(gpu.direct_upload, "a CPU adapter with MAPPABLE_PRIMARY_BUFFERS uploads in place");
+        }
+        let paths: Vec<bool> = if gpu.direct_upload { vec![true, false] } else { vec![false] };
+        let (rows, cols) = (5, 7);
+        let data: Vec<f32> = (0..rows * cols).map(|i| (i as f32 - 11.0) * 0.37).collect();
+        for direct in paths {
+            gpu.direct_upload = direct;
+            for dtype in [WeightDType::F32, WeightDType::F16] {
+                let w = gpu.weight("w", &data, rows, cols, dtype).unwrap();
+                let got = read_back(&gpu, &w.buf);
+                let mut want = Vec::new();
+                for r in 0..rows {
+                    for c in 0..8 {
+                        let v = if c < cols { data[r * cols + c] } else { 0.0 };
+                        match dtype {
+                            WeightDType::F32 => want.extend_from_slice(&v.to_le_bytes()),
+                            WeightDType::F16 => want.extend_from_slice(&half::f16::from_f32(v).to_bits().to_le_bytes()),
+                        }
+                    }
+                }
+                assert_eq!(got, want, "{dtype:?} weight, direct={direct}");
+            }
+            let odd = gpu.upload_bytes("odd", &[1, 2, 3, 4, 5, 6, 7]).unwrap();
+            assert_eq!(read_back(&gpu, &odd), vec![1, 2, 3, 4, 5, 6, 7, 0], "direct={direct}");
+            let z = gpu.zeros("z", 3).unwrap();
+            assert_eq!(read_back(&gpu, &z), vec![0u8; 12], "direct={direct}");
+        }
     }
 }

@@ -12,6 +12,16 @@ pub enum WeightDType {
     F16,
 }
 
+impl WeightDType {
+    /// Bytes per stored value.
+    pub fn bytes(self) -> usize {
+        match self {
+            WeightDType::F32 => 4,
+            WeightDType::F16 => 2,
+        }
+    }
+}
+
 /// A `[rows, cols]` weight matrix on the device, each row padded to `stride` (a multiple of 4).
 #[derive(Clone, Debug)]
 pub struct GpuWeight {
@@ -34,26 +44,29 @@ impl GpuWeight {
     }
 }
 
-/// Pads each of `rows` rows of `cols` values to `stride` and encodes them for the device.
-pub fn pack_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType) -> Vec<u8> {
+/// Pads each of `rows` rows of `cols` values to `stride` and encodes them for the device into
+/// `out` (`rows * stride` values), one row at a time through a small scratch row.
+pub fn write_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, mut out: wgpu::WriteOnly<'_, [u8]>) {
     assert!(stride >= cols && stride % 4 == 0);
     assert_eq!(data.len(), rows * cols);
-    match dtype {
-        WeightDType::F32 => {
-            let mut out = vec![0f32; rows * stride];
-            for r in 0..rows {
-                out[r * stride..r * stride + cols].copy_from_slice(&data[r * cols..(r + 1) * cols]);
+    let row_bytes = stride * dtype.bytes();
+    assert_eq!(out.len(), rows * row_bytes);
+    // Row scratch, padding included (zero); `half`'s slice conversion uses F16C where present.
+    let mut f32_row = vec![0f32; stride];
+    let mut f16_row = vec![half::f16::ZERO; stride];
+    for r in 0..rows {
+        let src = &data[r * cols..(r + 1) * cols];
+        let bytes: &[u8] = match dtype {
+            WeightDType::F32 => {
+                f32_row[..cols].copy_from_slice(src);
+                bytemuck::cast_slice(&f32_row)
             }
-            bytemuck::cast_slice(&out).to_vec()
-        }
-        WeightDType::F16 => {
-            let mut out = vec![half::f16::ZERO; rows * stride];
-            for r in 0..rows {
-                for c in 0..cols {
-                    out[r * stride + c] = half::f16::from_f32(data[r * cols + c]);
-                }
+            WeightDType::F16 => {
+                use half::slice::HalfFloatSliceExt;
+                f16_row[..cols].convert_from_f32_slice(src);
+                bytemuck::cast_slice(&f16_row)
             }
-            bytemuck::cast_slice(&out).to_vec()
-        }
+        };
+        out.slice(r * row_bytes..(r + 1) * row_bytes).copy_from_slice(bytes);
     }
 }

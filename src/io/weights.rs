@@ -82,12 +82,23 @@ impl StoredTensor {
         let b = &self.bytes;
         match self.dtype {
             DType::F32 => {
+                #[cfg(target_endian = "little")]
+                if let Ok(v) = bytemuck::try_cast_slice::<u8, f32>(b) {
+                    return v.to_vec();
+                }
                 b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
             }
-            DType::F16 => b
-                .chunks_exact(2)
-                .map(|c| half::f16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32())
-                .collect(),
+            DType::F16 => {
+                #[cfg(target_endian = "little")]
+                if let Ok(v) = bytemuck::try_cast_slice::<u8, half::f16>(b) {
+                    // Vectorised (F16C) where the CPU has it: weights are most of a model load.
+                    use half::slice::HalfFloatSliceExt;
+                    let mut out = vec![0f32; v.len()];
+                    v.convert_to_f32_slice(&mut out);
+                    return out;
+                }
+                b.chunks_exact(2).map(|c| half::f16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32()).collect()
+            }
             DType::BF16 => b
                 .chunks_exact(2)
                 .map(|c| half::bf16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32())
@@ -110,6 +121,9 @@ impl StoredTensor {
             values.len(),
             "values do not fit shape {shape:?}"
         );
+        #[cfg(target_endian = "little")]
+        let bytes = bytemuck::cast_slice(values).to_vec();
+        #[cfg(not(target_endian = "little"))]
         let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         StoredTensor { dtype: DType::F32, shape: shape.to_vec(), bytes }
     }
@@ -121,8 +135,15 @@ impl StoredTensor {
             values.len(),
             "values do not fit shape {shape:?}"
         );
-        let bytes =
-            values.iter().flat_map(|v| half::f16::from_f32(*v).to_bits().to_le_bytes()).collect();
+        #[cfg(target_endian = "little")]
+        let bytes = {
+            use half::slice::HalfFloatSliceExt;
+            let mut h = vec![half::f16::ZERO; values.len()];
+            h.convert_from_f32_slice(values);
+            bytemuck::cast_slice(&h).to_vec()
+        };
+        #[cfg(not(target_endian = "little"))]
+        let bytes = values.iter().flat_map(|v| half::f16::from_f32(*v).to_bits().to_le_bytes()).collect();
         StoredTensor { dtype: DType::F16, shape: shape.to_vec(), bytes }
     }
 
@@ -185,8 +206,18 @@ impl WeightStore {
     /// Reads a safetensors file. A bad header or offsets that do not match the data give
     /// [`Error::Format`] naming the file.
     pub fn open(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        Self::from_bytes(path, &bytes)
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        if len == 0 {
+            return Self::from_bytes(path, &[]);
+        }
+        // Mapped rather than read: each tensor is then copied once, from the page cache into
+        // its own buffer, instead of the whole file first landing in fresh memory.
+        // SAFETY: the mapping is read-only and dropped before this returns; the tensors own
+        // copies. A file truncated meanwhile by another process would fault, as with any reader
+        // of a mapped file.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
+        Self::from_bytes(path, &map)
     }
 
     /// Parses safetensors bytes; `path_for_errors` is only used in messages.
@@ -415,6 +446,19 @@ fn checked_f32(name: &str, shape: &[usize], data: &[f32]) -> Result<StoredTensor
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn f16_and_f32_conversions_match_the_scalar_ones() {
+        let values: Vec<f32> = vec![0.0, -0.0, 1.0, -2.5, 65504.0, 1e-7, 3.0e-5, -1e9, 0.1, 1.0 / 3.0];
+        let h = StoredTensor::from_f16(&[values.len()], &values);
+        let scalar: Vec<u8> = values.iter().flat_map(|v| half::f16::from_f32(*v).to_bits().to_le_bytes()).collect();
+        assert_eq!(h.bytes, scalar);
+        let back: Vec<f32> = values.iter().map(|v| half::f16::from_f32(*v).to_f32()).collect();
+        assert_eq!(h.to_f32(), back);
+        let f = StoredTensor::from_f32(&[values.len()], &values);
+        assert_eq!(f.bytes, values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>());
+        assert_eq!(f.to_f32(), values);
+    }
 
     #[test]
     fn round_trip_in_memory() {
