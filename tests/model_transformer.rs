@@ -202,6 +202,37 @@ fn batched_generation_gpu() {
     batch_matches_single(&mut gpu_backend(WeightDType::F32), &f);
 }
 
+/// Pipelined decoding (the next step in flight while the host reads the last step's ids; the
+/// default on GPUs) gives exactly the codes of the step-by-step loop: greedy (the official
+/// sequence), batched with rows ending at different steps, capped, and sampled.
+#[test]
+fn pipelined_decode_gives_the_same_codes_gpu() {
+    let f = fixture();
+    let _g = lock();
+    let mut b = gpu_backend(WeightDType::F32);
+    b.pipelined = true;
+    assert!(b.pipelines_decode());
+    let before = b.gpu.pass_cache_stats();
+    assert_eq!(greedy(&mut b, &f), f.greedy);
+    let after = b.gpu.pass_cache_stats();
+    assert_eq!(after.prepared - before.prepared, 2, "prefill and the first step prepare, later steps reuse ({before:?} -> {after:?})");
+    // END at step 3 of 50: the step already in flight is drained, and the backend stays usable.
+    let te = Transformer::load(&mut b, &end_always_weights(&f)).unwrap();
+    let end_opts = SampleOptions { greedy: true, min_tokens: 3, ..Default::default() };
+    for _ in 0..2 {
+        let ids = generate(&mut b, &te, &[(f.word.clone(), f.sentence.clone())], &end_opts).unwrap().remove(0);
+        assert_eq!(ids.len(), 3, "{ids:?}");
+    }
+    batch_matches_single(&mut b, &f);
+    let t = Transformer::load(&mut b, &f.weights).unwrap();
+    let conds = vec![(f.word.clone(), f.sentence.clone()); 3];
+    let opts = SampleOptions { seed: 7, top_k: 5, ..Default::default() };
+    let piped = generate(&mut b, &t, &conds, &opts).unwrap();
+    b.pipelined = false;
+    let stepped = generate(&mut b, &t, &conds, &opts).unwrap();
+    assert_eq!(piped, stepped);
+}
+
 #[test]
 fn multinomial_is_seeded_per_row() {
     let f = fixture();
@@ -291,9 +322,9 @@ fn full_size_cached_matches_full_gpu() {
 }
 
 /// A head that always prefers END: END is masked until `min_tokens` codes exist, then stops.
-#[test]
-fn min_tokens_masks_end() {
-    let f = fixture();
+/// The fixture's weights with a head that makes END the certain choice at every step (a
+/// constant final layernorm output aligned with END's head row).
+fn end_always_weights(f: &Fixture) -> WeightStore {
     let mut w = f.weights.clone();
     let c = 128;
     let v: Vec<f32> = (0..c).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
@@ -304,6 +335,13 @@ fn min_tokens_masks_end() {
         *x = 10.0 * v[i];
     }
     w.tensors.insert("trans_head.head.weight".into(), attt2m::io::weights::StoredTensor::from_f32(&[65, c], &head.data));
+    w
+}
+
+#[test]
+fn min_tokens_masks_end() {
+    let f = fixture();
+    let w = end_always_weights(&f);
     let b = &mut cpu();
     let t = Transformer::load(b, &w).unwrap();
     let conds = [(f.word.clone(), f.sentence.clone())];

@@ -21,6 +21,13 @@ pub struct GpuBackend {
     pub peak_intermediate_bytes: u64,
     /// Dispatches in the last pass.
     pub last_dispatches: usize,
+    /// Whether generation keeps one decode step in flight ([`Backend::pipelines_decode`]): on by
+    /// default where [`Gpu::coalesced`] (GPUs, whose steps are short enough for the host's
+    /// round trip to matter), off on CPU devices. `ATTT2M_PIPELINE=0/1` overrides.
+    pub pipelined: bool,
+    /// Passes begun by `begin_read_ids`, oldest first, and the number of the next.
+    in_flight: std::collections::VecDeque<(u64, crate::gpu::pass::Submitted)>,
+    next_read: u64,
 }
 
 /// A device tensor tagged with the pass it belongs to (persistent tensors have no pass).
@@ -34,7 +41,22 @@ impl GpuBackend {
     /// A backend on `gpu`.
     pub fn new(gpu: Arc<Gpu>, dtype: WeightDType) -> Self {
         let graph = Graph::for_gpu(&gpu);
-        GpuBackend { gpu, dtype, graph, generation: 0, persistent_bytes: 0, peak_intermediate_bytes: 0, last_dispatches: 0 }
+        let pipelined = match std::env::var("ATTT2M_PIPELINE") {
+            Ok(v) => v != "0",
+            Err(_) => gpu.coalesced,
+        };
+        GpuBackend {
+            gpu,
+            dtype,
+            graph,
+            generation: 0,
+            persistent_bytes: 0,
+            peak_intermediate_bytes: 0,
+            last_dispatches: 0,
+            pipelined,
+            in_flight: Default::default(),
+            next_read: 0,
+        }
     }
 
     /// Picks the kernel family of later passes (to compare or test them; by default the device's
@@ -60,6 +82,17 @@ impl GpuBackend {
             assert_eq!(g, self.generation, "a per-pass tensor was used after its pass ran");
         }
         &t.t
+    }
+
+    /// Submits everything recorded with `outs` as outputs; the recorded tensors become invalid.
+    fn start_pass(&mut self, outs: &[GTensor]) -> Result<crate::gpu::pass::Submitted> {
+        let refs: Vec<&GTensor> = outs.iter().collect();
+        let next = self.graph.empty_like();
+        let graph = std::mem::replace(&mut self.graph, next);
+        self.generation += 1;
+        self.last_dispatches = graph.len();
+        self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes());
+        graph.submit(&self.gpu, &refs)
     }
 
     /// The recorded, not yet run, pass as a readable plan (`attt2m plan`).
@@ -227,13 +260,7 @@ impl Backend for GpuBackend {
     }
     fn fetch(&mut self, f32s: &[&GpuTensor], ids: &[&GpuTensor]) -> Result<(Vec<Tensor>, Vec<Vec<u32>>)> {
         let outs: Vec<GTensor> = f32s.iter().chain(ids.iter()).map(|t| self.get(t).clone()).collect();
-        let refs: Vec<&GTensor> = outs.iter().collect();
-        let next = self.graph.empty_like();
-        let graph = std::mem::replace(&mut self.graph, next);
-        self.generation += 1;
-        self.last_dispatches = graph.len();
-        self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes());
-        let bytes = graph.run(&self.gpu, &refs)?;
+        let bytes = self.start_pass(&outs)?.wait(&self.gpu)?;
         let mut f = Vec::new();
         let mut u = Vec::new();
         for (i, b) in bytes.into_iter().enumerate() {
@@ -244,5 +271,33 @@ impl Backend for GpuBackend {
             }
         }
         Ok((f, u))
+    }
+    fn sample_into(&mut self, logits: &GpuTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, dst: &GpuTensor) {
+        let (l, d) = (self.get(logits).clone(), self.get(dst).clone());
+        ops::sample::sample_into(&mut self.graph, &l, rows, vocab, offset, stride, spec, &d);
+    }
+    fn begin_read_ids(&mut self, t: &GpuTensor) -> Result<super::IdsRead> {
+        let out = self.get(t).clone();
+        let submitted = self.start_pass(&[out])?;
+        let n = self.next_read;
+        self.next_read += 1;
+        self.in_flight.push_back((n, submitted));
+        Ok(super::IdsRead::Pending(n))
+    }
+    fn finish_read_ids(&mut self, read: super::IdsRead) -> Result<Vec<u32>> {
+        let n = match read {
+            super::IdsRead::Ready(ids) => return Ok(ids),
+            super::IdsRead::Pending(n) => n,
+        };
+        match self.in_flight.front() {
+            Some((m, _)) if *m == n => {}
+            _ => return Err(Error::invalid(format!("id read {n} is not the oldest in flight (reads finish in the order they began)"))),
+        }
+        let (_, submitted) = self.in_flight.pop_front().expect("checked above");
+        let bytes = submitted.wait(&self.gpu)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes[0]))
+    }
+    fn pipelines_decode(&self) -> bool {
+        self.pipelined
     }
 }

@@ -20,6 +20,15 @@ pub fn strides(offset: usize, row_stride: usize, batch_stride: usize) -> Strides
     Strides { offset, row_stride, batch_stride }
 }
 
+/// A read of sampled ids that may still be running on the device ([`Backend::begin_read_ids`]).
+#[derive(Debug)]
+pub enum IdsRead {
+    /// Already read (backends that run eagerly).
+    Ready(Vec<u32>),
+    /// The `n`-th pass submitted by [`Backend::begin_read_ids`]; its readback is pending.
+    Pending(u64),
+}
+
 /// The engine's operator set.
 pub trait Backend {
     /// An activation tensor (f32) or id tensor (u32 on the device).
@@ -76,6 +85,13 @@ pub trait Backend {
     fn nearest_code(&mut self, x: &Self::T, codebook: &Self::W) -> Self::T;
     /// One sampled id per logits row (rows at `offset + r * stride`).
     fn sample(&mut self, logits: &Self::T, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec) -> Self::T;
+    /// [`Backend::sample`] into the persistent `[rows]` id tensor `dst` (a state), which a later
+    /// pass can embed without the ids visiting the host (pipelined decoding).
+    #[allow(clippy::too_many_arguments)]
+    fn sample_into(&mut self, logits: &Self::T, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, dst: &Self::T) {
+        let ids = self.sample(logits, rows, vocab, offset, stride, spec);
+        self.copy_into(&ids, strides(0, rows, rows), dst, strides(0, rows, rows), 1, 1, rows);
+    }
     /// Copies a strided block into `dst` in place.
     #[allow(clippy::too_many_arguments)]
     fn copy_into(&mut self, src: &Self::T, ss: Strides, dst: &Self::T, ds: Strides, batch: usize, rows: usize, cols: usize);
@@ -93,5 +109,23 @@ pub trait Backend {
     /// [`Backend::fetch`] for one id tensor.
     fn read_ids(&mut self, t: &Self::T) -> Result<Vec<u32>> {
         Ok(self.fetch(&[], &[t])?.1.remove(0))
+    }
+    /// Starts everything recorded and a read of the id tensor `t` without waiting for it: the
+    /// next pass can be recorded and submitted while this one runs. [`Backend::finish_read_ids`]
+    /// gives the ids; reads finish in the order they began.
+    fn begin_read_ids(&mut self, t: &Self::T) -> Result<IdsRead> {
+        Ok(IdsRead::Ready(self.read_ids(t)?))
+    }
+    /// Waits for a read begun by [`Backend::begin_read_ids`].
+    fn finish_read_ids(&mut self, read: IdsRead) -> Result<Vec<u32>> {
+        match read {
+            IdsRead::Ready(ids) => Ok(ids),
+            IdsRead::Pending(n) => Err(crate::Error::invalid(format!("pass {n} was not begun by this backend"))),
+        }
+    }
+    /// Whether generation should keep the next decode step in flight while the host reads the
+    /// last one's ids (see `model::sampler::generate`). False for backends that run eagerly.
+    fn pipelines_decode(&self) -> bool {
+        false
     }
 }

@@ -39,6 +39,8 @@ pub struct Gpu {
     pub direct_upload: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
+    /// Readback staging buffers not in use (a pipelined decode has two in flight).
+    staging: Mutex<Vec<Arc<wgpu::Buffer>>>,
     /// The last pass's device objects, for the next pass of the same structure.
     prepared: Mutex<Option<Prepared>>,
     pass_stats: Mutex<PassCacheStats>,
@@ -162,6 +164,7 @@ impl Gpu {
             device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
+            staging: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
             pass_stats: Mutex::new(PassCacheStats::default()),
         })
@@ -312,6 +315,31 @@ impl Gpu {
         })))
     }
 
+    /// A mappable readback buffer of at least `size` bytes, from the staging pool.
+    pub(crate) fn take_staging(&self, size: u64) -> Arc<wgpu::Buffer> {
+        let size = size.max(4).next_multiple_of(4);
+        let mut pool = self.staging.lock().unwrap();
+        if let Some(i) = pool.iter().position(|b| b.size() >= size && b.size() <= size * 2) {
+            return pool.swap_remove(i);
+        }
+        drop(pool);
+        Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        }))
+    }
+
+    /// Gives an unmapped readback buffer back to the staging pool (a few are kept).
+    pub(crate) fn give_staging(&self, buf: Arc<wgpu::Buffer>) {
+        let mut pool = self.staging.lock().unwrap();
+        pool.push(buf);
+        if pool.len() > 4 {
+            pool.remove(0);
+        }
+    }
+
     /// Gives intermediate buffers back to the pool.
     pub(crate) fn recycle(&self, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>) {
         let mut pool = self.pool.lock().unwrap();
@@ -327,6 +355,7 @@ impl Gpu {
     pub fn trim(&self) {
         self.forget_cached_pass();
         self.pool.lock().unwrap().clear();
+        self.staging.lock().unwrap().clear();
     }
 
     /// Takes the last pass's device objects out of the cache (another thread's pass meanwhile

@@ -31,7 +31,6 @@ pub(crate) struct Prepared {
     params: wgpu::Buffer,
     pipelines: Vec<Arc<wgpu::ComputePipeline>>,
     bind_groups: Vec<wgpu::BindGroup>,
-    staging: wgpu::Buffer,
     out_sizes: Vec<u64>,
 }
 
@@ -139,20 +138,22 @@ impl Graph {
             pipelines.push(pipeline);
         }
         let out_sizes: Vec<u64> = outputs.iter().map(|o| (o.numel() * 4) as u64).collect();
-        let staging = gpu.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: out_sizes.iter().sum::<u64>().max(4),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        Ok(Prepared { structure, _fixed: fixed, slots, slot_of: plan.slot_of, params, pipelines, bind_groups, staging, out_sizes })
+        Ok(Prepared { structure, _fixed: fixed, slots, slot_of: plan.slot_of, params, pipelines, bind_groups, out_sizes })
     }
 
-    /// Runs the pass: one encoder, one compute pass, the outputs copied into one staging buffer,
-    /// one submit, one wait, one readback. Device objects come from the previous pass when it
-    /// had the same structure, else they are prepared (intermediates from the buffer plan).
+    /// Runs the pass and reads its outputs back: [`Graph::submit`], then [`Submitted::wait`].
     /// Returns each output's raw little-endian bytes.
     pub fn run(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Vec<Vec<u8>>> {
+        self.submit(gpu, outputs)?.wait(gpu)
+    }
+
+    /// Submits the pass: one encoder, one compute pass, the outputs copied into one staging
+    /// buffer, one submit; the readback is left to [`Submitted::wait`], so the host can record
+    /// and submit the next pass meanwhile (the queue runs passes in order). Device objects come
+    /// from the previous pass when it had the same structure, else they are prepared
+    /// (intermediates from the buffer plan); either way they are cached again at once, for the
+    /// next pass.
+    pub fn submit(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Submitted> {
         let t0 = std::time::Instant::now();
         let (structure, fixed) = self.structure(outputs);
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -204,55 +205,85 @@ impl Graph {
                 pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
             }
         }
+        let total: u64 = p.out_sizes.iter().sum();
+        let staging = (total > 0).then(|| gpu.take_staging(total));
         let mut off = 0;
         for (o, &sz) in outputs.iter().zip(&p.out_sizes) {
             let buf = match &o.buf {
                 BufRef::Temp(i) => &p.slots[p.slot_of[*i]],
                 BufRef::Fixed(buf) => buf,
             };
-            if sz > 0 {
-                encoder.copy_buffer_to_buffer(buf, 0, &p.staging, off, sz);
+            if let (Some(st), true) = (&staging, sz > 0) {
+                encoder.copy_buffer_to_buffer(buf, 0, st, off, sz);
             }
             off += sz;
         }
         let t_encoded = t0.elapsed();
-        gpu.queue.submit([encoder.finish()]);
+        let index = gpu.queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
+            gpu.keep_prepared(p);
             return Err(Error::Gpu(format!("forward pass rejected: {e}")));
         }
-        let result = if outputs.is_empty() {
-            gpu.wait()?;
-            Vec::new()
-        } else {
-            let (tx, rx) = std::sync::mpsc::channel();
-            p.staging.map_async(wgpu::MapMode::Read, .., move |r| {
-                let _ = tx.send(r);
-            });
-            gpu.wait()?;
-            rx.recv()
-                .map_err(|_| Error::Gpu("readback callback dropped".into()))?
-                .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
-            let view = p.staging.get_mapped_range(..).map_err(|e| Error::Gpu(format!("readback: {e:?}")))?;
-            let mut res = Vec::with_capacity(outputs.len());
-            let mut off = 0usize;
-            for &sz in &p.out_sizes {
-                res.push(view[off..off + sz as usize].to_vec());
-                off += sz as usize;
-            }
-            drop(view);
-            p.staging.unmap();
-            res
-        };
+        let out_sizes = p.out_sizes.clone();
         gpu.keep_prepared(p);
+        Ok(Submitted { index, staging, out_sizes, dispatches: self.dispatches.len(), reused, t0, t_prepared, t_encoded })
+    }
+}
+
+/// A submitted pass whose outputs are still on the device (see [`Graph::submit`]).
+pub struct Submitted {
+    index: wgpu::SubmissionIndex,
+    staging: Option<Arc<wgpu::Buffer>>,
+    out_sizes: Vec<u64>,
+    dispatches: usize,
+    reused: bool,
+    t0: std::time::Instant,
+    t_prepared: std::time::Duration,
+    t_encoded: std::time::Duration,
+}
+
+impl Submitted {
+    /// Waits for this pass (not for any submitted after it) and reads its outputs back.
+    pub fn wait(self, gpu: &Gpu) -> Result<Vec<Vec<u8>>> {
+        let until = wgpu::PollType::Wait { submission_index: Some(self.index.clone()), timeout: None };
+        let result = match &self.staging {
+            None => {
+                gpu.device.poll(until).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+                vec![Vec::new(); self.out_sizes.len()]
+            }
+            Some(staging) => {
+                let (tx, rx) = std::sync::mpsc::channel();
+                staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                    let _ = tx.send(r);
+                });
+                gpu.device.poll(until).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+                rx.recv()
+                    .map_err(|_| Error::Gpu("readback callback dropped".into()))?
+                    .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
+                let view = staging.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("readback: {e:?}")))?;
+                let mut res = Vec::with_capacity(self.out_sizes.len());
+                let mut off = 0usize;
+                for &sz in &self.out_sizes {
+                    res.push(view[off..off + sz as usize].to_vec());
+                    off += sz as usize;
+                }
+                drop(view);
+                staging.unmap();
+                res
+            }
+        };
+        if let Some(st) = self.staging {
+            gpu.give_staging(st);
+        }
         if std::env::var_os("ATTT2M_PROFILE").is_some() {
             let s = gpu.pass_cache_stats();
             eprintln!(
                 "graph: {} dispatches, device objects {} in {:?}, encoded at {:?}, total {:?} (passes reused {}, prepared {})",
-                self.dispatches.len(),
-                if reused { "reused" } else { "prepared" },
-                t_prepared,
-                t_encoded,
-                t0.elapsed(),
+                self.dispatches,
+                if self.reused { "reused" } else { "prepared" },
+                self.t_prepared,
+                self.t_encoded,
+                self.t0.elapsed(),
                 s.reused,
                 s.prepared
             );

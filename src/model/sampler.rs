@@ -1,6 +1,8 @@
 //! Autoregressive code generation (spec §4.1) on the backend: per step one recorded pass
 //! (the new row of every sequence through the cached decoder, logits, `sample`) and one small
-//! readback of the sampled ids, which feed the next step's `tok_emb` lookup.
+//! readback of the sampled ids, which feed the next step's `tok_emb` lookup. Where the backend
+//! pipelines decoding (GPUs), the ids also stay on the device and the next step is submitted
+//! before they are read back, so the device does not idle during the host's round trip.
 
 use crate::backend::Backend;
 use crate::model::transformer::{Conditioning, Transformer};
@@ -75,35 +77,74 @@ pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Ten
     let (wt, st) = (b.input(&word), b.input(&sentence));
     let mut logits = dec.prefill(b, t, &Conditioning { word: &wt, sentence: &st }, &[], false)?;
     let end = cfg.end_id();
-    let mut out = vec![Vec::new(); batch];
-    let mut done = vec![false; batch];
-    for step in 0u32.. {
+    let spec_at = |step: u32| SampleSpec {
+        greedy: opts.greedy,
+        seed: opts.seed,
+        step,
+        temperature: if opts.greedy { 1.0 } else { opts.temperature },
+        top_k: opts.top_k,
         // All live sequences have `step` codes: END is masked for the whole batch alike.
-        let spec = SampleSpec {
-            greedy: opts.greedy,
-            seed: opts.seed,
-            step,
-            temperature: if opts.greedy { 1.0 } else { opts.temperature },
-            top_k: opts.top_k,
-            mask_id: ((step as usize) < opts.min_tokens).then_some(end),
-        };
-        let ids = b.sample(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec);
-        let ids = b.read_ids(&ids)?;
-        for (r, &id) in ids.iter().enumerate() {
-            if done[r] {
-                continue;
-            }
-            if id == end {
-                done[r] = true;
+        mask_id: ((step as usize) < opts.min_tokens).then_some(end),
+    };
+    let mut codes = Codes { out: vec![Vec::new(); batch], done: vec![false; batch], end, max };
+    if b.pipelines_decode() {
+        // Step s + 1 embeds step s's ids from the device state and is in flight while the host
+        // reads step s's ids; at most one step (after the last END) is wasted.
+        let ids_state = b.state("sampled ids", &[batch])?;
+        b.sample_into(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec_at(0), &ids_state);
+        let mut pending = b.begin_read_ids(&ids_state)?;
+        for step in 0u32.. {
+            let next = if (step as usize) + 1 < max {
+                let logits = dec.step_on_device(b, t, &ids_state)?;
+                b.sample_into(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec_at(step + 1), &ids_state);
+                Some(b.begin_read_ids(&ids_state)?)
             } else {
-                out[r].push(id);
-                done[r] = out[r].len() >= max;
+                None
+            };
+            let ids = b.finish_read_ids(pending)?;
+            if codes.take(&ids) {
+                if let Some(n) = next {
+                    b.finish_read_ids(n)?;
+                }
+                break;
             }
+            pending = next.expect("below the cap a live sequence has a next step");
         }
-        if done.iter().all(|&d| d) {
+        return Ok(codes.out);
+    }
+    for step in 0u32.. {
+        let ids = b.sample(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec_at(step));
+        let ids = b.read_ids(&ids)?;
+        if codes.take(&ids) {
             break;
         }
         logits = dec.step(b, t, &ids)?;
     }
-    Ok(out)
+    Ok(codes.out)
+}
+
+/// The codes of a batch so far; finished sequences keep their output frozen.
+struct Codes {
+    out: Vec<Vec<u32>>,
+    done: Vec<bool>,
+    end: u32,
+    max: usize,
+}
+
+impl Codes {
+    /// Takes one sampled id per sequence; true when every sequence is done.
+    fn take(&mut self, ids: &[u32]) -> bool {
+        for (r, &id) in ids.iter().enumerate() {
+            if self.done[r] {
+                continue;
+            }
+            if id == self.end {
+                self.done[r] = true;
+            } else {
+                self.out[r].push(id);
+                self.done[r] = self.out[r].len() >= self.max;
+            }
+        }
+        self.done.iter().all(|&d| d)
+    }
 }

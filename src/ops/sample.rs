@@ -7,6 +7,14 @@ use crate::gpu::{groups_for, GTensor, Graph, Kernel};
 /// One u32 id per logits row; rows are read at `offset + r * stride`.
 pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec) -> GTensor {
     let out = g.temp("ids", &[rows]);
+    sample_into(g, logits, rows, vocab, offset, stride, spec, &out);
+    out
+}
+
+/// [`sample`] into `out` (at least `rows` elements; a persistent state for pipelined decoding).
+#[allow(clippy::too_many_arguments)]
+pub fn sample_into(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, out: &GTensor) {
+    assert!(out.numel() >= rows, "sample_into: {rows} ids do not fit a tensor of {}", out.numel());
     let params = [
         rows as u32, vocab as u32, offset as u32, stride as u32,
         spec.seed as u32, (spec.seed >> 32) as u32, spec.step, spec.greedy as u32,
@@ -14,5 +22,4 @@ pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset
     ];
     let k = Kernel { shader: "sample", entry: "main", defines: &[] };
     g.dispatch(format!("sample {rows}x{vocab}"), k, &params, &[(&logits.buf, Access::Read), (&out.buf, Access::Write)], groups_for(rows));
-    out
 }

@@ -101,7 +101,7 @@ impl<B: Backend> Transformer<B> {
         let wp = self.word_emb.forward(b, &wt, LinearOpts::default(), None);
         let word_kv: Vec<B::T> = self.cross.iter().map(|blk| blk.word_kv(b, &wp)).collect();
         let kv: Vec<KvSource<B>> = self.blocks.iter().map(|_| KvSource::Pass).collect();
-        let logits = self.record(b, &word_kv, words, Some(&st), ids, batch, 0, &kv, true);
+        let logits = self.record(b, &word_kv, words, Some(&st), Codes::Host(ids), batch, 0, &kv, true);
         let mut out = b.read(&[&logits])?.remove(0);
         if word.shape.len() == 2 {
             out = out.reshape(&[k + 1, self.config.classes()])?;
@@ -208,11 +208,17 @@ impl<B: Backend> Transformer<B> {
     /// given (then `pos0 == 0`), then the codes `ids` (`batch * k`, batch-major). Returns the
     /// logits `[batch, n or 1, classes]` of every row or only the last.
     #[allow(clippy::too_many_arguments)]
-    fn record(&self, b: &mut B, word_kv: &[B::T], words: usize, sentence: Option<&B::T>, ids: &[u32], batch: usize, pos0: usize, kv: &[KvSource<B>], all_rows: bool) -> B::T {
+    fn record(&self, b: &mut B, word_kv: &[B::T], words: usize, sentence: Option<&B::T>, ids: Codes<B>, batch: usize, pos0: usize, kv: &[KvSource<B>], all_rows: bool) -> B::T {
         let c = self.config.embed_dim;
-        let k = ids.len() / batch;
+        let k = match ids {
+            Codes::Host(ids) => ids.len() / batch,
+            Codes::Device(t) => b.shape(t)[0] / batch,
+        };
         let codes = (k > 0).then(|| {
-            let idt = b.input_ids(ids);
+            let idt = match ids {
+                Codes::Host(ids) => b.input_ids(ids),
+                Codes::Device(t) => t.clone(),
+            };
             let e = b.embedding(&self.tok_emb, &idt, 0, batch * k);
             let mut x = b.reshape(&e, &[batch, k, c]);
             // Code i0 sits at sequence position i0 + 1 (the sentence token is position 0).
@@ -251,6 +257,19 @@ impl<B: Backend> Transformer<B> {
         self.head.forward(b, &h, LinearOpts::default(), None)
     }
 }
+
+/// The codes a pass embeds: ids from the host, or a `[batch * k]` id tensor already on the device.
+enum Codes<'a, B: Backend> {
+    Host(&'a [u32]),
+    Device(&'a B::T),
+}
+
+impl<B: Backend> Clone for Codes<'_, B> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<B: Backend> Copy for Codes<'_, B> {}
 
 /// Incremental decoding state of a batch: word K/V per cross block and K/V caches per GPT
 /// block, all persistent backend states. Reusable: [`Decoder::prefill`] starts over.
@@ -301,7 +320,7 @@ impl<B: Backend> Decoder<B> {
             b.copy_into(&kv, strides(0, 2 * c, bs), state, strides(0, 2 * c, bs), self.batch, self.words, 2 * c);
         }
         let kv = self.sources(t);
-        let logits = t.record(b, &self.word_kv, self.words, Some(cond.sentence), prefix, self.batch, 0, &kv, all_rows);
+        let logits = t.record(b, &self.word_kv, self.words, Some(cond.sentence), Codes::Host(prefix), self.batch, 0, &kv, all_rows);
         self.len = k + 1;
         Ok(logits)
     }
@@ -316,7 +335,28 @@ impl<B: Backend> Decoder<B> {
         }
         t.check_ids(ids, self.len + 1)?;
         let kv = self.sources(t);
-        let logits = t.record(b, &self.word_kv, self.words, None, ids, self.batch, self.len, &kv, false);
+        let logits = t.record(b, &self.word_kv, self.words, None, Codes::Host(ids), self.batch, self.len, &kv, false);
+        self.len += 1;
+        Ok(logits)
+    }
+
+    /// [`Decoder::step`] with the codes already on the device: `ids` is a `[batch]` id state
+    /// written by [`Backend::sample_into`] in an earlier pass, so this step can be submitted
+    /// before that pass's ids are read back.
+    pub fn step_on_device(&mut self, b: &mut B, t: &Transformer<B>, ids: &B::T) -> Result<B::T> {
+        if self.len == 0 {
+            return Err(Error::invalid("decoder step before prefill"));
+        }
+        if b.shape(ids) != [self.batch] {
+            return Err(Error::invalid(format!("step needs a [{}] id tensor, got {:?}", self.batch, b.shape(ids))));
+        }
+        // The sampler draws from `classes` ids, all rows of tok_emb.
+        if t.config.classes() > t.tok_rows {
+            return Err(Error::invalid(format!("{} classes exceed tok_emb's {} rows", t.config.classes(), t.tok_rows)));
+        }
+        t.check_ids(&[], self.len + 1)?;
+        let kv = self.sources(t);
+        let logits = t.record(b, &self.word_kv, self.words, None, Codes::Device(ids), self.batch, self.len, &kv, false);
         self.len += 1;
         Ok(logits)
     }
