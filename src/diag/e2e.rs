@@ -44,6 +44,8 @@ pub struct E2e {
     pub state_bytes: u64,
     /// Largest per-pass intermediate allocation from the buffer plan.
     pub peak_intermediate_bytes: u64,
+    /// Whether the next decode step was kept in flight while the host read the last one's ids.
+    pub pipelined: bool,
 }
 
 /// Runs the end-to-end benchmark for each batch size; prints a table when `print`.
@@ -66,6 +68,10 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
     engine.generate(&["warm up"], &GenerateOptions { sampling: warm, samples: 1 })?;
     if print {
         println!("\nend to end, synthetic weights of the released HumanML3D shapes ({synth_s:.1} s to synthesise; a 2-code warm-up request took {:.2} s, the figures below are warm)", t.elapsed().as_secs_f64());
+        println!(
+            "decode steps {} (ATTT2M_PIPELINE)",
+            if engine.backend.pipelined { "pipelined: the next step is in flight while the host reads the last one's ids" } else { "one at a time: each step's ids are read before the next is submitted" }
+        );
         println!("{:>5} {:>4} {:>8} {:>9} {:>9} {:>6} {:>10} {:>9} {:>10} {:>9} {:>9} {:>12} {:>11} {:>12}", "batch", "w", "load s", "token ms", "CLIP ms", "steps", "ms/step", "codes/s", "decode ms", "joints ms", "total s", "weights MiB", "states MiB", "interm. MiB");
     }
     let mut out = Vec::new();
@@ -93,6 +99,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
             weight_bytes,
             state_bytes: engine.backend.persistent_bytes - before,
             peak_intermediate_bytes: engine.backend.peak_intermediate_bytes,
+            pipelined: engine.backend.pipelined,
         };
         if print {
             let mib = |b: u64| b as f64 / (1 << 20) as f64;
