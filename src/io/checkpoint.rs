@@ -287,11 +287,11 @@ fn contiguous(t: &TensorRef, storage: &[u8]) -> std::result::Result<StoredTensor
     }
     let shape = t.size.clone();
     Ok(match t.storage.dtype {
-        StorageDType::F32 => StoredTensor { dtype: DType::F32, shape, bytes },
-        StorageDType::F16 => StoredTensor { dtype: DType::F16, shape, bytes },
-        StorageDType::BF16 => StoredTensor { dtype: DType::BF16, shape, bytes },
-        StorageDType::I32 => StoredTensor { dtype: DType::I32, shape, bytes },
-        StorageDType::I64 => StoredTensor { dtype: DType::I64, shape, bytes },
+        StorageDType::F32 => StoredTensor { dtype: DType::F32, shape, bytes: bytes.into() },
+        StorageDType::F16 => StoredTensor { dtype: DType::F16, shape, bytes: bytes.into() },
+        StorageDType::BF16 => StoredTensor { dtype: DType::BF16, shape, bytes: bytes.into() },
+        StorageDType::I32 => StoredTensor { dtype: DType::I32, shape, bytes: bytes.into() },
+        StorageDType::I64 => StoredTensor { dtype: DType::I64, shape, bytes: bytes.into() },
         StorageDType::F64 => {
             let v: Vec<f32> = bytes
                 .chunks_exact(8)

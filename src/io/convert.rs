@@ -288,8 +288,8 @@ fn concat_rows(path: &Path, ts: &[&StoredTensor]) -> Result<StoredTensor> {
     }
     let mut shape = first.shape.clone();
     shape[0] = ts.iter().map(|t| t.shape[0]).sum();
-    let bytes = ts.iter().flat_map(|t| t.bytes.iter().copied()).collect();
-    Ok(StoredTensor { dtype: first.dtype, shape, bytes })
+    let bytes: Vec<u8> = ts.iter().flat_map(|t| t.bytes.iter().copied()).collect();
+    Ok(StoredTensor { dtype: first.dtype, shape, bytes: bytes.into() })
 }
 
 /// Transposes a 2-D tensor, moving whole elements.
@@ -302,7 +302,7 @@ fn transpose2(t: &StoredTensor) -> StoredTensor {
             bytes[d..d + es].copy_from_slice(&t.bytes[s..s + es]);
         }
     }
-    StoredTensor { dtype: t.dtype, shape: vec![c, r], bytes }
+    StoredTensor { dtype: t.dtype, shape: vec![c, r], bytes: bytes.into() }
 }
 
 /// Rounds every float tensor to f16 except those `keep` names.

@@ -188,8 +188,8 @@ fn init_tensor(e: &ExpectedKey, all: &[ExpectedKey], seed: u64) -> StoredTensor 
         "tril" => tril(&e.shape),
         "arange" => {
             let v: Vec<i64> = (0..n as i64).collect();
-            let bytes = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-            return StoredTensor { dtype: DType::I64, shape: e.shape.clone(), bytes };
+            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+            return StoredTensor { dtype: DType::I64, shape: e.shape.clone(), bytes: bytes.into() };
         }
         _ => rng.vec(n, 1.0 / (fan_in(&e.shape) as f32).sqrt()),
     };

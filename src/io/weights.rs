@@ -68,7 +68,51 @@ impl std::fmt::Display for DType {
 pub struct StoredTensor {
     pub dtype: DType,
     pub shape: Vec<usize>,
-    pub bytes: Vec<u8>,
+    pub bytes: TensorBytes,
+}
+
+/// A tensor's bytes: its own, or a range of a mapped weights file (no copy at load).
+#[derive(Clone)]
+pub enum TensorBytes {
+    /// Bytes in memory.
+    Owned(Vec<u8>),
+    /// `len` bytes at `start` of a read-only file mapping shared by the file's tensors.
+    Mapped { map: std::sync::Arc<memmap2::Mmap>, start: usize, len: usize },
+}
+
+impl std::ops::Deref for TensorBytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            TensorBytes::Owned(v) => v,
+            TensorBytes::Mapped { map, start, len } => &map[*start..*start + *len],
+        }
+    }
+}
+
+impl From<Vec<u8>> for TensorBytes {
+    fn from(v: Vec<u8>) -> Self {
+        TensorBytes::Owned(v)
+    }
+}
+
+impl PartialEq for TensorBytes {
+    fn eq(&self, other: &Self) -> bool {
+        **self == **other
+    }
+}
+
+impl PartialEq<Vec<u8>> for TensorBytes {
+    fn eq(&self, other: &Vec<u8>) -> bool {
+        **self == other[..]
+    }
+}
+
+impl std::fmt::Debug for TensorBytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let how = if matches!(self, TensorBytes::Mapped { .. }) { "mapped" } else { "owned" };
+        write!(f, "{} bytes ({how})", self.len())
+    }
 }
 
 impl StoredTensor {
@@ -124,8 +168,8 @@ impl StoredTensor {
         #[cfg(target_endian = "little")]
         let bytes = bytemuck::cast_slice(values).to_vec();
         #[cfg(not(target_endian = "little"))]
-        let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        StoredTensor { dtype: DType::F32, shape: shape.to_vec(), bytes }
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        StoredTensor { dtype: DType::F32, shape: shape.to_vec(), bytes: bytes.into() }
     }
 
     /// An f16 tensor from f32 values, rounded to nearest-even f16.
@@ -143,8 +187,8 @@ impl StoredTensor {
             bytemuck::cast_slice(&h).to_vec()
         };
         #[cfg(not(target_endian = "little"))]
-        let bytes = values.iter().flat_map(|v| half::f16::from_f32(*v).to_bits().to_le_bytes()).collect();
-        StoredTensor { dtype: DType::F16, shape: shape.to_vec(), bytes }
+        let bytes: Vec<u8> = values.iter().flat_map(|v| half::f16::from_f32(*v).to_bits().to_le_bytes()).collect();
+        StoredTensor { dtype: DType::F16, shape: shape.to_vec(), bytes: bytes.into() }
     }
 
     /// An i32 tensor from values.
@@ -154,8 +198,8 @@ impl StoredTensor {
             values.len(),
             "values do not fit shape {shape:?}"
         );
-        let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        StoredTensor { dtype: DType::I32, shape: shape.to_vec(), bytes }
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        StoredTensor { dtype: DType::I32, shape: shape.to_vec(), bytes: bytes.into() }
     }
 
     /// The values as i32 (from i32, or from i64 when every value fits), else `None`.
@@ -186,7 +230,7 @@ impl View for &StoredTensor {
         &self.shape
     }
     fn data(&self) -> Cow<'_, [u8]> {
-        Cow::Borrowed(&self.bytes)
+        Cow::Borrowed(&self.bytes[..])
     }
     fn data_len(&self) -> usize {
         self.bytes.len()
@@ -211,17 +255,24 @@ impl WeightStore {
         if len == 0 {
             return Self::from_bytes(path, &[]);
         }
-        // Mapped rather than read: each tensor is then copied once, from the page cache into
-        // its own buffer, instead of the whole file first landing in fresh memory.
-        // SAFETY: the mapping is read-only and dropped before this returns; the tensors own
-        // copies. A file truncated meanwhile by another process would fault, as with any reader
-        // of a mapped file.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
-        Self::from_bytes(path, &map)
+        // Mapped rather than read: the tensors are ranges of the mapping, and a weight is read
+        // straight from the page cache when it is packed for the device (a read would first
+        // copy the whole file into fresh memory).
+        // SAFETY: the mapping is read-only. A file changed or truncated by another process while
+        // its store is alive changes or faults those reads, as with any reader of a mapped file;
+        // model loading keeps a store only for the duration of the load.
+        let map = std::sync::Arc::new(unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?);
+        Self::parse(path, &map, Some(&map))
     }
 
     /// Parses safetensors bytes; `path_for_errors` is only used in messages.
     pub fn from_bytes(path_for_errors: &Path, bytes: &[u8]) -> Result<Self> {
+        Self::parse(path_for_errors, bytes, None)
+    }
+
+    /// Parses `bytes`; with `map` (the mapping `bytes` is), tensors refer to it instead of
+    /// copying their data.
+    fn parse(path_for_errors: &Path, bytes: &[u8], map: Option<&std::sync::Arc<memmap2::Mmap>>) -> Result<Self> {
         let path = path_for_errors.to_path_buf();
         // The crate checks the header length, JSON, contiguous offsets, shape×dtype sizes
         // (with overflow checks) and that the data ends exactly where the header says.
@@ -233,7 +284,12 @@ impl WeightStore {
             meta.metadata().clone().unwrap_or_default().into_iter().collect();
         let mut tensors = BTreeMap::new();
         for (name, view) in st.iter() {
-            let t = stored_from_view(view.dtype(), view.shape(), view.data())
+            let data = view.data();
+            let keep = || match map {
+                Some(m) => TensorBytes::Mapped { map: m.clone(), start: data.as_ptr() as usize - m.as_ptr() as usize, len: data.len() },
+                None => data.to_vec().into(),
+            };
+            let t = stored_from_view(view.dtype(), view.shape(), data, keep)
                 .map_err(|msg| Error::format(&path, format!("tensor `{name}`: {msg}")))?;
             tensors.insert(name.to_string(), t);
         }
@@ -333,9 +389,10 @@ fn stored_from_view(
     dtype: StDtype,
     shape: &[usize],
     data: &[u8],
+    bytes: impl FnOnce() -> TensorBytes,
 ) -> std::result::Result<StoredTensor, String> {
     let shape = shape.to_vec();
-    let keep = |d: DType| StoredTensor { dtype: d, shape: shape.clone(), bytes: data.to_vec() };
+    let keep = |d: DType| StoredTensor { dtype: d, shape: shape.clone(), bytes: bytes() };
     Ok(match dtype {
         StDtype::F32 => keep(DType::F32),
         StDtype::F16 => keep(DType::F16),
@@ -477,5 +534,23 @@ mod tests {
         assert!(s.f32("c").is_err());
         let e = s.f32_shaped("a", &[3, 2]).unwrap_err().to_string();
         assert!(e.contains("`a`") && e.contains("[3, 2]") && e.contains("[2, 3]"), "{e}");
+    }
+
+    #[test]
+    fn opened_files_are_mapped_not_copied() {
+        let mut t = BTreeMap::new();
+        t.insert("a".to_string(), StoredTensor::from_f32(&[2, 3], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+        t.insert("b".to_string(), StoredTensor::from_f16(&[3], &[0.5, 1.0 / 3.0, -2.0]));
+        let path = std::env::temp_dir().join(format!("attt2m-mapped-{}.safetensors", std::process::id()));
+        write_safetensors(&path, &t, &BTreeMap::new()).unwrap();
+        let s = WeightStore::open(&path).unwrap();
+        assert_eq!(s.tensors, t);
+        assert!(s.tensors.values().all(|v| matches!(v.bytes, TensorBytes::Mapped { .. })));
+        assert_eq!(s.f32("b").unwrap().data, vec![0.5, half::f16::from_f32(1.0 / 3.0).to_f32(), -2.0]);
+        drop(s);
+        // A tensor outlives its store: it holds the mapping.
+        let a = WeightStore::open(&path).unwrap().tensors.remove("a").unwrap();
+        assert_eq!(a.to_f32(), vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        std::fs::remove_file(&path).unwrap();
     }
 }
