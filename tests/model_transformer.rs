@@ -227,6 +227,9 @@ fn pipelined_decode_gives_the_same_codes_gpu() {
     let t = Transformer::load(&mut b, &f.weights).unwrap();
     let conds = vec![(f.word.clone(), f.sentence.clone()); 3];
     let opts = SampleOptions { seed: 7, top_k: 5, ..Default::default() };
+    // A read begun and never finished (as a generation that failed midway leaves) is dropped.
+    let stray = b.state("stray", &[1]).unwrap();
+    let _never_finished = b.begin_read_ids(&stray).unwrap();
     let piped = generate(&mut b, &t, &conds, &opts).unwrap();
     b.pipelined = false;
     let stepped = generate(&mut b, &t, &conds, &opts).unwrap();

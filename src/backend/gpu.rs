@@ -289,13 +289,23 @@ impl Backend for GpuBackend {
             super::IdsRead::Ready(ids) => return Ok(ids),
             super::IdsRead::Pending(n) => n,
         };
-        match self.in_flight.front() {
-            Some((m, _)) if *m == n => {}
-            _ => return Err(Error::invalid(format!("id read {n} is not the oldest in flight (reads finish in the order they began)"))),
+        // Older reads nobody finished (a generation that failed midway) are waited for and dropped.
+        while let Some((m, _)) = self.in_flight.front() {
+            if *m >= n {
+                break;
+            }
+            let (_, stale) = self.in_flight.pop_front().expect("front exists");
+            let _ = stale.wait(&self.gpu);
         }
-        let (_, submitted) = self.in_flight.pop_front().expect("checked above");
-        let bytes = submitted.wait(&self.gpu)?;
-        Ok(bytemuck::pod_collect_to_vec(&bytes[0]))
+        match self.in_flight.pop_front() {
+            Some((m, submitted)) if m == n => Ok(bytemuck::pod_collect_to_vec(&submitted.wait(&self.gpu)?[0])),
+            other => {
+                if let Some(o) = other {
+                    self.in_flight.push_front(o);
+                }
+                Err(Error::invalid(format!("id read {n} is not in flight (each read finishes once)")))
+            }
+        }
     }
     fn pipelines_decode(&self) -> bool {
         self.pipelined

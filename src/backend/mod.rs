@@ -112,7 +112,7 @@ pub trait Backend {
     }
     /// Starts everything recorded and a read of the id tensor `t` without waiting for it: the
     /// next pass can be recorded and submitted while this one runs. [`Backend::finish_read_ids`]
-    /// gives the ids; reads finish in the order they began.
+    /// gives the ids; finishing a read drops any older read not finished.
     fn begin_read_ids(&mut self, t: &Self::T) -> Result<IdsRead> {
         Ok(IdsRead::Ready(self.read_ids(t)?))
     }

@@ -296,17 +296,9 @@ impl Gpu {
                 self.max_binding()
             )));
         }
-        let mut pool = self.pool.lock().unwrap();
-        let best = pool
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| b.size() >= size && b.size() <= size * 2)
-            .min_by_key(|(_, b)| b.size())
-            .map(|(i, _)| i);
-        if let Some(i) = best {
-            return Ok(pool.swap_remove(i));
+        if let Some(b) = take_pooled(&self.pool, size) {
+            return Ok(b);
         }
-        drop(pool);
         Ok(Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("intermediate"),
             size,
@@ -318,11 +310,9 @@ impl Gpu {
     /// A mappable readback buffer of at least `size` bytes, from the staging pool.
     pub(crate) fn take_staging(&self, size: u64) -> Arc<wgpu::Buffer> {
         let size = size.max(4).next_multiple_of(4);
-        let mut pool = self.staging.lock().unwrap();
-        if let Some(i) = pool.iter().position(|b| b.size() >= size && b.size() <= size * 2) {
-            return pool.swap_remove(i);
+        if let Some(b) = take_pooled(&self.staging, size) {
+            return b;
         }
-        drop(pool);
         Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size,
@@ -333,21 +323,12 @@ impl Gpu {
 
     /// Gives an unmapped readback buffer back to the staging pool (a few are kept).
     pub(crate) fn give_staging(&self, buf: Arc<wgpu::Buffer>) {
-        let mut pool = self.staging.lock().unwrap();
-        pool.push(buf);
-        if pool.len() > 4 {
-            pool.remove(0);
-        }
+        give_pooled(&self.staging, [buf], 4);
     }
 
     /// Gives intermediate buffers back to the pool.
     pub(crate) fn recycle(&self, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>) {
-        let mut pool = self.pool.lock().unwrap();
-        pool.extend(bufs);
-        // Bound the pool so a one-off large graph does not pin memory forever.
-        while pool.len() > 64 {
-            pool.remove(0);
-        }
+        give_pooled(&self.pool, bufs, 64);
     }
 
     /// Drops every pooled intermediate buffer and the cached device objects of the last pass
@@ -410,6 +391,27 @@ impl Gpu {
             .map(|_| ())
             .map_err(|e| Error::Gpu(format!("poll: {e}")))
     }
+}
+
+/// The smallest pooled buffer of `size` to `2 * size` bytes, taken out of `pool`.
+fn take_pooled(pool: &Mutex<Vec<Arc<wgpu::Buffer>>>, size: u64) -> Option<Arc<wgpu::Buffer>> {
+    let mut pool = pool.lock().unwrap();
+    let best = pool
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.size() >= size && b.size() <= size * 2)
+        .min_by_key(|(_, b)| b.size())
+        .map(|(i, _)| i)?;
+    Some(pool.swap_remove(best))
+}
+
+/// Puts buffers back into `pool`, keeping at most `cap` (the oldest go first) so that a one-off
+/// large pass does not pin memory forever.
+fn give_pooled(pool: &Mutex<Vec<Arc<wgpu::Buffer>>>, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>, cap: usize) {
+    let mut pool = pool.lock().unwrap();
+    pool.extend(bufs);
+    let excess = pool.len().saturating_sub(cap);
+    pool.drain(..excess);
 }
 
 #[cfg(test)]
