@@ -1,8 +1,9 @@
 //! Running a recorded [`Graph`]. Its device objects (intermediate buffers, the params buffer,
-//! one bind group per dispatch, the readback staging buffer) are prepared once and kept by the
-//! [`Gpu`]; the next pass with the same structure (the same kernels over the same buffers, as
-//! every decode step of a generation is) reuses them and only rewrites params and inputs, so a
-//! step records and submits without creating a single device object.
+//! one bind group per dispatch) are prepared once and kept by the [`Gpu`], and readback staging
+//! comes from the `Gpu`'s pool; the next pass with the same structure (the same kernels over the
+//! same buffers, as every decode step of a generation is) reuses them and only rewrites params
+//! and inputs, so a step records and submits without creating a single device object. A pass is
+//! submitted and read back in two calls, so the next pass can be submitted in between.
 
 use super::graph::{Access, BufRef, GTensor, Graph, PARAM_SLOT};
 use super::shaders::Kernel;
