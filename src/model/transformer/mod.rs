@@ -327,26 +327,19 @@ impl<B: Backend> Decoder<B> {
 
     /// Records one code per sequence at the next position; returns `[batch, 1, classes]`.
     pub fn step(&mut self, b: &mut B, t: &Transformer<B>, ids: &[u32]) -> Result<B::T> {
-        if self.len == 0 {
-            return Err(Error::invalid("decoder step before prefill"));
-        }
+        self.require_prefill()?;
         if ids.len() != self.batch {
             return Err(Error::invalid(format!("step needs {} ids (one per sequence), got {}", self.batch, ids.len())));
         }
         t.check_ids(ids, self.len + 1)?;
-        let kv = self.sources(t);
-        let logits = t.record(b, &self.word_kv, self.words, None, Codes::Host(ids), self.batch, self.len, &kv, false);
-        self.len += 1;
-        Ok(logits)
+        self.record_step(b, t, Codes::Host(ids))
     }
 
     /// [`Decoder::step`] with the codes already on the device: `ids` is a `[batch]` id state
     /// written by [`Backend::sample_into`] in an earlier pass, so this step can be submitted
     /// before that pass's ids are read back.
     pub fn step_on_device(&mut self, b: &mut B, t: &Transformer<B>, ids: &B::T) -> Result<B::T> {
-        if self.len == 0 {
-            return Err(Error::invalid("decoder step before prefill"));
-        }
+        self.require_prefill()?;
         if b.shape(ids) != [self.batch] {
             return Err(Error::invalid(format!("step needs a [{}] id tensor, got {:?}", self.batch, b.shape(ids))));
         }
@@ -355,8 +348,20 @@ impl<B: Backend> Decoder<B> {
             return Err(Error::invalid(format!("{} classes exceed tok_emb's {} rows", t.config.classes(), t.tok_rows)));
         }
         t.check_ids(&[], self.len + 1)?;
+        self.record_step(b, t, Codes::Device(ids))
+    }
+
+    fn require_prefill(&self) -> Result<()> {
+        if self.len == 0 {
+            return Err(Error::invalid("decoder step before prefill"));
+        }
+        Ok(())
+    }
+
+    /// Records one code per sequence at the next position (the ids already checked).
+    fn record_step(&mut self, b: &mut B, t: &Transformer<B>, codes: Codes<B>) -> Result<B::T> {
         let kv = self.sources(t);
-        let logits = t.record(b, &self.word_kv, self.words, None, Codes::Device(ids), self.batch, self.len, &kv, false);
+        let logits = t.record(b, &self.word_kv, self.words, None, codes, self.batch, self.len, &kv, false);
         self.len += 1;
         Ok(logits)
     }
