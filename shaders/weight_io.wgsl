@@ -1,8 +1,30 @@
 // Included by the kernels that read a weight matrix (matmul, gemv, conv1d): the weight binding
-// (f32 rows, or W_F16: f16 pairs packed in u32, read as u64 words with W_U64), the bias, and the
-// output with an optional fused residual (RESIDUAL). Bindings 2..5; the including kernel declares
-// its params and input.
+// (f32 rows, or W_F16: f16 pairs packed in u32, read as u64 words with W_U64; W_WIDE: 32-byte
+// words of either), the bias, and the output with an optional fused residual (RESIDUAL).
+// Bindings 2..5; the including kernel declares its params and input.
 
+#ifdef W_WIDE
+// 32 bytes per load (gemv_wide): 16 halves or 8 floats per vec4<u64>. unpack2x16float becomes one
+// vector conversion per 8 lanes on llvmpipe's 256-bit path, cheaper here than half2's integer ops.
+@group(0) @binding(2) var<storage, read> w: array<vec4<u64>>;
+fn h4(v: u64) -> vec4<f32> { return vec4<f32>(unpack2x16float(u32(v & 0xfffffffflu)), unpack2x16float(u32(v >> 32u))); }
+fn f4(a: u64, b: u64) -> vec4<f32> { return bitcast<vec4<f32>>(vec4<u32>(u32(a & 0xfffffffflu), u32(a >> 32u), u32(b & 0xfffffffflu), u32(b >> 32u))); }
+#ifdef W_F16
+// Inputs xa..xd against 16-value block `i` of the weights.
+fn w16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, i: u32) -> f32 {
+    let v = w[i];
+    return (dot(xa, h4(v.x)) + dot(xb, h4(v.y))) + (dot(xc, h4(v.z)) + dot(xd, h4(v.w)));
+}
+fn w4(i: u32) -> vec4<f32> { return h4(w[i >> 2u][i & 3u]); }
+#else
+fn w16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, i: u32) -> f32 {
+    let u = w[2u * i];
+    let v = w[2u * i + 1u];
+    return (dot(xa, f4(u.x, u.y)) + dot(xb, f4(u.z, u.w))) + (dot(xc, f4(v.x, v.y)) + dot(xd, f4(v.z, v.w)));
+}
+fn w4(i: u32) -> vec4<f32> { let v = w[i >> 1u]; if ((i & 1u) == 0u) { return f4(v.x, v.y); } return f4(v.z, v.w); }
+#endif
+#else
 #ifdef W_F16
 #ifdef W_U64
 // Four halves per 64-bit word: one load where vec2<u32> takes two (llvmpipe loads per component;
@@ -16,6 +38,7 @@ fn w4(i: u32) -> vec4<f32> { let v = w[i]; return vec4<f32>(half2(v.x), half2(v.
 #else
 @group(0) @binding(2) var<storage, read> w: array<vec4<f32>>;
 fn w4(i: u32) -> vec4<f32> { return w[i]; }
+#endif
 #endif
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 #ifdef RESIDUAL

@@ -73,6 +73,12 @@ impl GpuBackend {
         self.graph.int64 = on && self.gpu.int64;
     }
 
+    /// Turns the 32-byte-word GEMV on or off for later passes (on by default where
+    /// [`Gpu::wide`]); without it the subgroup family's GEMV is `gemv_sg`.
+    pub fn use_wide_loads(&mut self, on: bool) {
+        self.graph.wide = on && self.gpu.wide;
+    }
+
     fn wrap(&self, t: GTensor) -> GpuTensor {
         GpuTensor { generation: Some(self.generation), t }
     }

@@ -29,6 +29,9 @@ pub struct Gpu {
     /// Whether shaders have 64-bit integers: f16 weights are then read four halves per 64-bit
     /// load. `ATTT2M_INT64=0` turns this off.
     pub int64: bool,
+    /// Whether decode GEMVs read weights 32 bytes per load (`gemv_wide`), where subgroups are 8
+    /// lanes wide and shaders have 64-bit integers (llvmpipe). `ATTT2M_WIDE=0` turns this off.
+    pub wide: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU
     /// devices, whose invocations stream best one row each. `ATTT2M_COALESCED=0/1` overrides.
@@ -156,12 +159,13 @@ impl Gpu {
             && info.subgroup_max_size == 8
             && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
+        let wide = subgroup8 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
         let coalesced = match std::env::var("ATTT2M_COALESCED") {
             Ok(v) => v != "0",
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, subgroup8, int64, coalesced, direct_upload,
+            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),

@@ -68,6 +68,8 @@ pub struct Graph {
     pub int64: bool,
     /// Launchers may pick the coalesced kernel variants (see [`crate::gpu::Gpu::coalesced`]).
     pub coalesced: bool,
+    /// Launchers may pick the GEMV that reads 32-byte weight words (see [`crate::gpu::Gpu::wide`]).
+    pub wide: bool,
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
@@ -76,12 +78,12 @@ pub(super) const PARAM_SLOT: u64 = 256;
 impl Graph {
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { subgroup8: self.subgroup8, int64: self.int64, coalesced: self.coalesced, ..Self::default() }
+        Graph { subgroup8: self.subgroup8, int64: self.int64, coalesced: self.coalesced, wide: self.wide, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, coalesced: gpu.coalesced, ..Self::default() }
+        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

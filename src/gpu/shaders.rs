@@ -24,6 +24,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("matmul_sg16", include_str!("../../shaders/matmul_sg16.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("gemv_sg", include_str!("../../shaders/gemv_sg.wgsl")),
+    ("gemv_wide", include_str!("../../shaders/gemv_wide.wgsl")),
     ("gemv_coop", include_str!("../../shaders/gemv_coop.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
     ("conv1d_sg", include_str!("../../shaders/conv1d_sg.wgsl")),

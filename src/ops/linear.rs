@@ -1,8 +1,8 @@
 //! Linear layers: register-blocked matmul (`shaders/matmul.wgsl`) for many rows, a streaming GEMV
-//! (`shaders/gemv.wgsl`, or `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a
-//! decode step.
+//! (`shaders/gemv.wgsl`, `gemv_sg.wgsl` / `gemv_wide.wgsl` with 8-lane subgroups, or
+//! `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a decode step.
 
-use super::{weight_variant, LinearOpts};
+use super::{weight_variant, wide_variant, LinearOpts};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
@@ -28,6 +28,9 @@ pub enum LinearKernel {
     GemvColumns,
     /// As `GemvColumns`, with the input shared by subgroup broadcast.
     GemvSubgroup,
+    /// As `GemvSubgroup`, reading the weights 32 bytes per load (needs 64-bit integers, k a
+    /// multiple of 32, 4-aligned input rows; the launcher falls back to `GemvSubgroup` otherwise).
+    GemvWide,
     /// A workgroup per few output columns, its invocations striding along k (coalesced reads),
     /// partial sums reduced in workgroup memory.
     GemvCooperative,
@@ -68,15 +71,22 @@ pub fn linear_into(
         LinearKernel::Auto => LinearKernel::Matmul,
         k => k,
     };
+    let xs = if views.x_stride == 0 { k } else { views.x_stride };
+    let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
+    // 16-value blocks of whole 32-input chunks, each row starting on a block.
+    let wide_fits = x4 && k % 32 == 0 && w.stride % 16 == 0 && g.int64;
     let kernel = match kernel {
-        LinearKernel::Gemv if g.subgroup8 => LinearKernel::GemvSubgroup,
+        LinearKernel::Gemv if g.subgroup8 && g.wide && wide_fits => LinearKernel::GemvWide,
+        LinearKernel::GemvWide if g.subgroup8 && wide_fits => LinearKernel::GemvWide,
+        LinearKernel::Gemv | LinearKernel::GemvWide if g.subgroup8 => LinearKernel::GemvSubgroup,
+        LinearKernel::GemvWide => LinearKernel::GemvColumns,
         LinearKernel::Gemv if g.coalesced => LinearKernel::GemvCooperative,
         LinearKernel::Gemv => LinearKernel::GemvColumns,
         LinearKernel::Matmul if g.subgroup8 => LinearKernel::MatmulSubgroup,
         LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
-    let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup | LinearKernel::GemvCooperative);
+    let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup | LinearKernel::GemvWide | LinearKernel::GemvCooperative);
     assert!(!is_gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
     let params = [
         m as u32,
@@ -102,6 +112,7 @@ pub fn linear_into(
     let (shader, invocations) = match kernel {
         LinearKernel::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
         LinearKernel::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
+        LinearKernel::GemvWide => ("gemv_wide", n.div_ceil(const_u32("gemv_wide", "GEMV_WIDE_COLS") as usize)),
         // One workgroup per column block.
         LinearKernel::GemvCooperative => ("gemv_coop", n.div_ceil(const_u32("gemv_coop", "GEMV_COOP_COLS") as usize) * crate::gpu::WG as usize),
         LinearKernel::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => {
@@ -118,9 +129,8 @@ pub fn linear_into(
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
         }
     };
-    let xs = if views.x_stride == 0 { k } else { views.x_stride };
-    let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
-    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some(), x4, g.int64) };
+    let defines = if kernel == LinearKernel::GemvWide { wide_variant(w, residual.is_some()) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
+    let kern = Kernel { shader, entry: "main", defines };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
 }
 

@@ -48,6 +48,19 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
     WEIGHT_VARIANTS[(residual as usize) | (f16 as usize) << 1 | (x4 as usize) << 2 | ((u64 && f16) as usize) << 3]
 }
 
+/// The wide GEMV's variants (32-byte weight words, 4-aligned input rows), by f16 and residual.
+const WIDE_VARIANTS: [&[&str]; 4] = [
+    &["W_WIDE", "X4"],
+    &["W_WIDE", "X4", "RESIDUAL"],
+    &["W_WIDE", "X4", "W_F16"],
+    &["W_WIDE", "X4", "W_F16", "RESIDUAL"],
+];
+
+/// Defines of `gemv_wide` for weights `w`, with or without a fused residual.
+pub(crate) fn wide_variant(w: &GpuWeight, residual: bool) -> &'static [&'static str] {
+    WIDE_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1]
+}
+
 /// Every kernel variant the engine can dispatch (validated by naga in `tests/shaders.rs`).
 pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
@@ -59,6 +72,9 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
                 v.push(Kernel { shader, entry: "main", defines: d });
             }
         }
+    }
+    for d in WIDE_VARIANTS {
+        v.push(Kernel { shader: "gemv_wide", entry: "main", defines: d });
     }
     for (shader, entry, defines) in [
         ("layernorm", "main", &[][..]),

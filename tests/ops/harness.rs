@@ -25,20 +25,27 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
 /// One backend per kernel family the adapter can run: the portable kernels, the coalesced ones
 /// (GPU-shaped, run here too), and where subgroups are 8 lanes wide (lavapipe) the subgroup
 /// variants; f16 weights both as 32-bit pairs and, where shaders have 64-bit integers, as 64-bit
-/// words. Each is tagged `family=<name> int64=<bool>`. `coalesced`: whether the op has a coalesced
-/// variant (else that family would only repeat the portable run).
+/// words; and in the subgroup family the GEMV with 32-byte weight words (`gemv_wide`, f32 and f16).
+/// Each is tagged `family=<name> int64=<bool> wide=<bool>`. `coalesced` / `wide`: whether the op
+/// has a coalesced / wide variant (else that run would only repeat another).
 #[allow(dead_code)] // not every test crate that includes the harness compares variants
-pub fn gpu_variants(dtype: WeightDType, coalesced: bool) -> Vec<(String, GpuBackend)> {
+pub fn gpu_variants(dtype: WeightDType, coalesced: bool, wide_op: bool) -> Vec<(String, GpuBackend)> {
     let mut v = Vec::new();
     for family in KernelFamily::ALL.into_iter().filter(|&f| coalesced || f != KernelFamily::Coalesced) {
-        for i64 in [false, true] {
+        for (i64, wide) in [(false, false), (true, false), (true, true)] {
             let mut b = gpu_backend(dtype);
-            if (family == KernelFamily::Subgroup && !b.gpu.subgroup8) || (i64 && (!b.gpu.int64 || dtype != WeightDType::F16)) {
+            let runs = match (i64, wide) {
+                (false, _) => true,
+                (true, false) => b.gpu.int64 && dtype == WeightDType::F16,
+                (true, true) => wide_op && family == KernelFamily::Subgroup && b.gpu.wide,
+            };
+            if !runs || (family == KernelFamily::Subgroup && !b.gpu.subgroup8) {
                 continue;
             }
             b.use_kernel_family(family);
             b.use_int64_loads(i64);
-            v.push((format!("family={} int64={i64}", family.label()), b));
+            b.use_wide_loads(wide);
+            v.push((format!("family={} int64={i64} wide={wide}", family.label()), b));
         }
     }
     v

@@ -25,7 +25,7 @@ fn shapes() {
         let bt = rng.tensor(&[c], 1.0);
         let want = run(&mut cpu(), &x, &g, &bt);
         let _l = lock();
-        for (variant, mut b) in gpu_variants(WeightDType::F32, true) {
+        for (variant, mut b) in gpu_variants(WeightDType::F32, true, false) {
             let got = run(&mut b, &x, &g, &bt);
             assert_close(&format!("layernorm {rows}x{c} {variant}"), &got, &want, 1e-5, 1e-5);
         }

@@ -1,5 +1,6 @@
 //! Linear: matmul (4x4 register tiles, and 8x16 subgroup tiles where subgroups are 8 lanes) and GEMV paths
-//! (row-streaming, cooperative with coalesced reads, subgroup), f32 and f16 weights, bias, fused
+//! (row-streaming, cooperative with coalesced reads, subgroup, subgroup with 32-byte weight words),
+//! f32 and f16 weights, bias, fused
 //! activations, input ReLU and residual. Tolerance f32: atol 1e-5 + rtol 1e-4 (scaled by sqrt k);
 //! f16 storage: the reference uses the same f16-rounded weights, so f32 tolerances still hold.
 
@@ -34,7 +35,7 @@ fn check(m: usize, k: usize, n: usize, dtype: WeightDType, opts: LinearOpts, wit
     let want = run(&mut cpu(), &x, &w, bias.as_ref(), opts, res.as_ref());
     let _g = lock();
     // Every kernel family the adapter runs (portable and subgroup tiles, 32- and 64-bit f16 loads).
-    for (variant, mut b) in gpu_variants(dtype, true) {
+    for (variant, mut b) in gpu_variants(dtype, true, true) {
         let got = run(&mut b, &x, &w, bias.as_ref(), opts, res.as_ref());
         let what = format!("linear {m}x{k}->{n} {dtype:?} {opts:?} bias={with_bias} res={with_res} {variant}");
         assert_close(&what, &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
@@ -60,6 +61,36 @@ fn model_sizes() {
     check(1, 1024, 4096, WeightDType::F16, LinearOpts { act: Act::Gelu, x_relu: false }, true, false, 12);
     check(51, 1024, 1024, WeightDType::F32, LinearOpts::default(), true, true, 13);
     check(8, 4096, 1024, WeightDType::F16, LinearOpts::default(), true, true, 14);
+}
+
+#[test]
+fn decode_gemv_shapes() {
+    // One row (a decode step): k a multiple of 32 takes gemv_wide where it runs, including n of 1,
+    // primes and non-multiples of its 8 columns per lane and 64 per workgroup; k = 48 and 100 fall
+    // back to gemv_sg.
+    let shapes = [(32, 1), (32, 9), (96, 13), (160, 67), (224, 130), (512, 61), (48, 5), (100, 33), (4096, 37)];
+    let acts = [Act::None, Act::Relu, Act::Gelu, Act::QuickGelu];
+    for (i, &(k, n)) in shapes.iter().enumerate() {
+        for dtype in [WeightDType::F32, WeightDType::F16] {
+            let opts = LinearOpts { act: acts[i % 4], x_relu: i % 3 == 0 };
+            check(1, k, n, dtype, opts, i % 2 == 0, i % 3 != 1, 100 + i as u64);
+        }
+    }
+}
+
+#[test]
+fn lavapipe_takes_the_wide_gemv() {
+    // gemv_wide is what CI's device runs for decode steps; make sure it is not silently skipped.
+    let mut b = gpu_backend(WeightDType::F16);
+    if b.gpu.info.name.contains("llvmpipe") && std::env::var_os("ATTT2M_WIDE").is_none() {
+        assert!(b.gpu.wide, "llvmpipe should get the wide GEMV (8-lane subgroups and 64-bit integers)");
+        let mut rng = Rng::new(5);
+        let w = b.matrix("w", &rng.tensor(&[64, 1024], 0.03)).unwrap();
+        let x = b.input(&rng.tensor(&[1, 1024], 1.0));
+        let y = b.linear(&x, &w, None, LinearOpts::default(), None);
+        let plan = b.describe_plan(&[&y]);
+        assert!(plan.contains("gemv_wide 1x1024->64"), "decode GEMV did not take gemv_wide:\n{plan}");
+    }
 }
 
 #[test]

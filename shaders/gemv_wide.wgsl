@@ -1,0 +1,51 @@
+// Decode-shaped linear layer for 8-lane subgroups with 64-bit integers (llvmpipe): as gemv_sg.wgsl,
+// but each weight load is a vec4<u64>, 32 bytes (16 halves or 8 floats; W_WIDE in weight_io).
+// llvmpipe runs a storage load as a loop over the lanes whose per-lane overhead dwarfs the bytes
+// moved, so the widest word is the cheapest per byte. The input comes in 32-input chunks, one vec4
+// per lane, shared by subgroup broadcast 16 inputs at a time. Needs k % 32 == 0 and row strides
+// that are a multiple of 16 values (the launcher checks both); X4 variants only.
+
+const GEMV_WIDE_COLS: u32 = 8u;
+
+#include linear_io
+
+// xa..xd (16 inputs) against 16-input block `blk` of the four rows at `rows` (in blocks).
+fn dots16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, rows: vec4<u32>, blk: u32) -> vec4<f32> {
+    return vec4<f32>(w16(xa, xb, xc, xd, rows.x + blk), w16(xa, xb, xc, xd, rows.y + blk),
+                     w16(xa, xb, xc, xd, rows.z + blk), w16(xa, xb, xc, xd, rows.w + blk));
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {
+    let col = linear_id(wid, nwg, lid) * GEMV_WIDE_COLS;
+    // Only whole subgroups may leave early: every lane takes part in the broadcasts.
+    if (col - lane * GEMV_WIDE_COLS >= p.n) { return; }
+    // Row bases in 16-value blocks (w_stride4 counts 4-value blocks).
+    let c = cols8(col);
+    let lo_rows = c.lo / 4u;
+    let hi_rows = c.hi / 4u;
+    let chunks = p.k / 32u;
+    for (var r = 0u; r < p.m; r++) {
+        var lo = vec4<f32>(0.0);
+        var hi = vec4<f32>(0.0);
+        for (var ch = 0u; ch < chunks; ch++) {
+            let xl = x4(r, (ch * 8u + lane) * 4u);
+            let blk = ch * 2u;
+            // Unrolled: subgroupBroadcast takes a constant lane.
+            {
+                let xa = subgroupBroadcast(xl, 0u); let xb = subgroupBroadcast(xl, 1u);
+                let xc = subgroupBroadcast(xl, 2u); let xd = subgroupBroadcast(xl, 3u);
+                lo += dots16(xa, xb, xc, xd, lo_rows, blk);
+                hi += dots16(xa, xb, xc, xd, hi_rows, blk);
+            }
+            {
+                let xa = subgroupBroadcast(xl, 4u); let xb = subgroupBroadcast(xl, 5u);
+                let xc = subgroupBroadcast(xl, 6u); let xd = subgroupBroadcast(xl, 7u);
+                lo += dots16(xa, xb, xc, xd, lo_rows, blk + 1u);
+                hi += dots16(xa, xb, xc, xd, hi_rows, blk + 1u);
+            }
+        }
+        store8(r, col, lo, hi);
+    }
+}
