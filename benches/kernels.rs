@@ -9,13 +9,13 @@ use std::sync::Arc;
 fn main() -> attt2m::Result<()> {
     let gpu = Arc::new(Gpu::new(None)?);
     println!("adapter: {}", gpu.describe());
-    let copy = diag::run_case(&cases::copy_probe(), &gpu, 10, false, diag::Family::Portable)?;
+    let copy = diag::run_case(&cases::copy_probe(), &gpu, 10, false, diag::Variant::PORTABLE)?;
     println!("copy bandwidth (WGSL copy kernel, 32 MiB): {:.2} GB/s", copy.gbps.unwrap_or(0.0));
     let mut out = Vec::new();
     for c in &cases::full() {
         // The portable kernel and, where the adapter has 8-lane subgroups, the subgroup variant.
-        for family in diag::variants(c, &gpu) {
-            out.push(diag::run_case(c, &gpu, 10, true, family)?);
+        for variant in diag::variants(c, &gpu) {
+            out.push(diag::run_case(c, &gpu, 10, true, variant)?);
         }
     }
     print!("{}", diag::table(&out, copy.gbps));

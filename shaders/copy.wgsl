@@ -11,6 +11,12 @@ struct Params {
     src_off: u32, src_rs: u32, src_bs: u32, dst_off: u32, dst_rs: u32, dst_bs: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef COPY_WIDE
+// 8-aligned rows, where shaders have 64-bit integers: 32-byte words (offsets, strides and cols in
+// 8-element units), the cheapest per byte on llvmpipe, whose loads and stores run per lane.
+@group(0) @binding(1) var<storage, read> src: array<vec4<u64>>;
+@group(0) @binding(2) var<storage, read_write> dst: array<vec4<u64>>;
+#else
 #ifdef COPY_VEC4
 // 4-aligned rows: the same copy in vec4s (offsets, strides and cols are in vec4 units here).
 @group(0) @binding(1) var<storage, read> src: array<vec4<f32>>;
@@ -18,6 +24,7 @@ struct Params {
 #else
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+#endif
 #endif
 
 @compute @workgroup_size(WG)

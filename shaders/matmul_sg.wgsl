@@ -26,6 +26,18 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let w0b = min(c0, p.n - 1u) * p.w_stride4;
     let w1b = min(c1, p.n - 1u) * p.w_stride4;
     var a = array<vec2<f32>, 8>();
+#ifdef W_WIDE
+    // 16 inputs per step from one 32-byte-word block per column (k % 16 == 0, X4).
+    for (var kw = 0u; kw < p.k / 16u; kw++) {
+        let b0 = wblock(w0b / 4u + kw);
+        let b1 = wblock(w1b / 4u + kw);
+        let k0 = kw * 16u;
+        a = rows8_acc(a, x4(xr, k0), wquad(b0, 0u), wquad(b1, 0u));
+        a = rows8_acc(a, x4(xr, k0 + 4u), wquad(b0, 1u), wquad(b1, 1u));
+        a = rows8_acc(a, x4(xr, k0 + 8u), wquad(b0, 2u), wquad(b1, 2u));
+        a = rows8_acc(a, x4(xr, k0 + 12u), wquad(b0, 3u), wquad(b1, 3u));
+    }
+#else
     let kb_n = (p.k + 3u) / 4u;
     for (var kb = 0u; kb < kb_n; kb++) {
         let xl = x4_any(xr, kb * 4u);
@@ -33,5 +45,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let w1 = w4(w1b + kb);
         a = rows8_acc(a, xl, w0, w1);
     }
+#endif
     for (var r = 0u; r < 8u; r++) { store(m0 + r, c0, a[r].x); store(m0 + r, c1, a[r].y); }
 }

@@ -27,6 +27,19 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let w1b = min(c1, p.n - 1u) * p.w_stride4;
     var a = array<vec2<f32>, 8>();
     var ah = array<vec2<f32>, 8>();
+#ifdef W_WIDE
+    // 16 inputs per step from one 32-byte-word block per column (k % 16 == 0, X4).
+    for (var kw = 0u; kw < p.k / 16u; kw++) {
+        let b0 = wblock(w0b / 4u + kw);
+        let b1 = wblock(w1b / 4u + kw);
+        let k0 = kw * 16u;
+        // Unrolled: wquad takes a constant quad.
+        { let w0 = wquad(b0, 0u); let w1 = wquad(b1, 0u); a = rows8_acc(a, x4(xr, k0), w0, w1); ah = rows8_acc(ah, x4(xr2, k0), w0, w1); }
+        { let w0 = wquad(b0, 1u); let w1 = wquad(b1, 1u); a = rows8_acc(a, x4(xr, k0 + 4u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 4u), w0, w1); }
+        { let w0 = wquad(b0, 2u); let w1 = wquad(b1, 2u); a = rows8_acc(a, x4(xr, k0 + 8u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 8u), w0, w1); }
+        { let w0 = wquad(b0, 3u); let w1 = wquad(b1, 3u); a = rows8_acc(a, x4(xr, k0 + 12u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 12u), w0, w1); }
+    }
+#else
     let kb_n = (p.k + 3u) / 4u;
     for (var kb = 0u; kb < kb_n; kb++) {
         let xl = x4_any(xr, kb * 4u);
@@ -36,6 +49,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         a = rows8_acc(a, xl, w0, w1);
         ah = rows8_acc(ah, xh, w0, w1);
     }
+#endif
     for (var r = 0u; r < 8u; r++) {
         store(m0 + r, c0, a[r].x); store(m0 + r, c1, a[r].y);
         store(m0 + 8u + r, c0, ah[r].x); store(m0 + 8u + r, c1, ah[r].y);

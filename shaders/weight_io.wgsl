@@ -4,26 +4,35 @@
 // Bindings 2..5; the including kernel declares its params and input.
 
 #ifdef W_WIDE
-// 32 bytes per load (gemv_wide): 16 halves or 8 floats per vec4<u64>. unpack2x16float becomes one
-// vector conversion per 8 lanes on llvmpipe's 256-bit path, cheaper here than half2's integer ops.
+// 32-byte words (vec4<u64>: 16 halves or 8 floats), for gemv_wide and the subgroup matmuls: llvmpipe
+// runs a storage load as a loop over the lanes whose per-lane overhead dwarfs the bytes moved, so
+// the widest word is the cheapest per byte. Kernels read 16-value blocks (row strides are a multiple
+// of 16) and unpack them a quad at a time. unpack2x16float becomes one vector conversion per 8
+// lanes on llvmpipe's 256-bit path, cheaper here than half2's integer ops.
 @group(0) @binding(2) var<storage, read> w: array<vec4<u64>>;
 fn h4(v: u64) -> vec4<f32> { return vec4<f32>(unpack2x16float(u32(v & 0xfffffffflu)), unpack2x16float(u32(v >> 32u))); }
 fn f4(a: u64, b: u64) -> vec4<f32> { return bitcast<vec4<f32>>(vec4<u32>(u32(a & 0xfffffffflu), u32(a >> 32u), u32(b & 0xfffffffflu), u32(b >> 32u))); }
 #ifdef W_F16
-// Inputs xa..xd against 16-value block `i` of the weights.
-fn w16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, i: u32) -> f32 {
-    let v = w[i];
-    return (dot(xa, h4(v.x)) + dot(xb, h4(v.y))) + (dot(xc, h4(v.z)) + dot(xd, h4(v.w)));
-}
+// 16-value block `i` of the weights as loaded, and its quad q (0..3, a constant).
+struct WBlock { a: vec4<u64> }
+fn wblock(i: u32) -> WBlock { return WBlock(w[i]); }
+fn wquad(b: WBlock, q: u32) -> vec4<f32> { return h4(b.a[q]); }
 fn w4(i: u32) -> vec4<f32> { return h4(w[i >> 2u][i & 3u]); }
 #else
-fn w16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, i: u32) -> f32 {
-    let u = w[2u * i];
-    let v = w[2u * i + 1u];
-    return (dot(xa, f4(u.x, u.y)) + dot(xb, f4(u.z, u.w))) + (dot(xc, f4(v.x, v.y)) + dot(xd, f4(v.z, v.w)));
+struct WBlock { a: vec4<u64>, b: vec4<u64> }
+fn wblock(i: u32) -> WBlock { return WBlock(w[2u * i], w[2u * i + 1u]); }
+fn wquad(b: WBlock, q: u32) -> vec4<f32> {
+    let v = select(b.b, b.a, q < 2u);
+    if ((q & 1u) == 0u) { return f4(v.x, v.y); }
+    return f4(v.z, v.w);
 }
 fn w4(i: u32) -> vec4<f32> { let v = w[i >> 1u]; if ((i & 1u) == 0u) { return f4(v.x, v.y); } return f4(v.z, v.w); }
 #endif
+// Inputs xa..xd against 16-value block `i`.
+fn w16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, i: u32) -> f32 {
+    let b = wblock(i);
+    return (dot(xa, wquad(b, 0u)) + dot(xb, wquad(b, 1u))) + (dot(xc, wquad(b, 2u)) + dot(xd, wquad(b, 3u)));
+}
 #else
 #ifdef W_F16
 #ifdef W_U64

@@ -73,8 +73,9 @@ impl GpuBackend {
         self.graph.int64 = on && self.gpu.int64;
     }
 
-    /// Turns the 32-byte-word GEMV on or off for later passes (on by default where
-    /// [`Gpu::wide`]); without it the subgroup family's GEMV is `gemv_sg`.
+    /// Turns 32-byte weight words on or off for later passes (on by default where [`Gpu::wide`]):
+    /// `gemv_wide` for decode GEMVs and `W_WIDE` in the subgroup matmuls; without it the subgroup
+    /// family reads f16 weights as 64-bit words.
     pub fn use_wide_loads(&mut self, on: bool) {
         self.graph.wide = on && self.gpu.wide;
     }

@@ -60,8 +60,8 @@ pub fn run_selftest(args: &SelftestArgs) -> anyhow::Result<()> {
     let list = if args.quick { cases::quick() } else { cases::full() };
     let mut outcomes: Vec<Outcome> = Vec::new();
     for c in &list {
-        for family in diag::variants(c, &gpu) {
-            outcomes.push(diag::run_case(c, &gpu, 3, true, family)?);
+        for variant in diag::variants(c, &gpu) {
+            outcomes.push(diag::run_case(c, &gpu, 3, true, variant)?);
         }
     }
     let failed = outcomes.iter().filter(|o| !o.pass).count();
@@ -82,7 +82,7 @@ pub fn run_selftest(args: &SelftestArgs) -> anyhow::Result<()> {
 /// Kernel benchmark: every op at the model's sizes, with the copy bandwidth as the yardstick.
 pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
-    let copy = diag::run_case(&cases::copy_probe(), &gpu, args.reps, false, diag::Family::Portable)?;
+    let copy = diag::run_case(&cases::copy_probe(), &gpu, args.reps, false, diag::Variant::PORTABLE)?;
     let copy_gbps = copy.gbps;
     if !args.json {
         println!("adapter: {}", gpu.describe());
@@ -91,8 +91,8 @@ pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut outcomes = Vec::new();
     if !args.e2e_only {
         for c in cases::full().iter().filter(|c| args.filter.as_deref().is_none_or(|f| c.op.contains(f))) {
-            for family in diag::variants(c, &gpu) {
-                outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference, family)?);
+            for variant in diag::variants(c, &gpu) {
+                outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference, variant)?);
             }
         }
         if !args.json {

@@ -107,9 +107,10 @@ pub struct Outcome {
 
 /// Device time per repetition: the difference of a 1-rep and an `reps`-rep pass, so submit and
 /// readback overhead cancel.
-fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, family: Family) -> Result<(Tensor, f64)> {
+fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, variant: Variant) -> Result<(Tensor, f64)> {
     let mut backend = GpuBackend::new(gpu.clone(), case.dtype);
-    backend.use_kernel_family(family);
+    backend.use_kernel_family(variant.family);
+    backend.use_wide_loads(variant.wide);
     let mut r = OnGpu(backend);
     let (out, _) = (case.run)(&mut r, 1)?; // warm-up: pipelines compiled, buffers pooled
     let (_, one) = (case.run)(&mut r, 1)?;
@@ -124,25 +125,54 @@ pub use crate::gpu::KernelFamily as Family;
 pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook", "layernorm"];
 /// Ops with a coalesced kernel variant beside the portable one.
 pub const COALESCED_OPS: &[&str] = &["gemv", "layernorm"];
+/// Ops with a subgroup variant that reads weights 32 bytes per load (`gemv_wide`, `W_WIDE`).
+pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "codebook"];
 
-/// The kernel families to run `case` with on `gpu`: portable, plus coalesced and subgroup where
-/// they apply (coalesced runs on any device, so CPU devices check it too).
-pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Family> {
-    let mut v = vec![Family::Portable];
+/// A kernel variant to run a case with: a family and, in the subgroup family, whether weights
+/// are read 32 bytes per load.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Variant {
+    /// Kernel family.
+    pub family: Family,
+    /// 32-byte weight words (see [`Gpu::wide`]).
+    pub wide: bool,
+}
+
+impl Variant {
+    /// The portable kernels.
+    pub const PORTABLE: Variant = Variant { family: Family::Portable, wide: false };
+
+    /// Its name in tables.
+    pub fn label(self) -> &'static str {
+        if self.wide {
+            "wide"
+        } else {
+            self.family.label()
+        }
+    }
+}
+
+/// The kernel variants to run `case` with on `gpu`: portable, plus coalesced, subgroup and wide
+/// where they apply (coalesced runs on any device, so CPU devices check it too).
+pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
+    let mut v = vec![Variant::PORTABLE];
     if COALESCED_OPS.contains(&case.op) {
-        v.push(Family::Coalesced);
+        v.push(Variant { family: Family::Coalesced, wide: false });
     }
     if gpu.subgroup8 && SUBGROUP_OPS.contains(&case.op) {
-        v.push(Family::Subgroup);
+        v.push(Variant { family: Family::Subgroup, wide: false });
+    }
+    if gpu.wide && WIDE_OPS.contains(&case.op) {
+        v.push(Variant { family: Family::Subgroup, wide: true });
     }
     v
 }
 
-/// Runs a case with one kernel family (subgroup falls back to portable where the device has no
+/// Runs a case with one kernel variant (subgroup falls back to portable where the device has no
 /// 8-lane subgroups): device result and time, optionally the reference and the check.
-pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, family: Family) -> Result<Outcome> {
-    let family = if family == Family::Subgroup && !gpu.subgroup8 { Family::Portable } else { family };
-    let (got, gpu_ms) = time_gpu(case, gpu, reps, family)?;
+pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: Variant) -> Result<Outcome> {
+    let variant = if variant.family == Family::Subgroup && !gpu.subgroup8 { Variant::PORTABLE } else { variant };
+    let (got, gpu_ms) = time_gpu(case, gpu, reps, variant)?;
     let (mut max_abs_err, mut pass, mut cpu_ms) = (None, true, None);
     if check {
         let (want, secs) = (case.run)(&mut OnCpu(CpuBackend::new()), 1)?;
@@ -167,7 +197,7 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, family: F
         op: case.op.into(),
         shape: case.shape.clone(),
         dtype: format!("{:?}", case.dtype).to_lowercase(),
-        kernels: family.label().into(),
+        kernels: variant.label().into(),
         max_abs_err,
         tolerance: format!("{:.0e}+{:.0e}|ref|", case.atol, case.rtol),
         pass,

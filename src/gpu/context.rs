@@ -29,8 +29,9 @@ pub struct Gpu {
     /// Whether shaders have 64-bit integers: f16 weights are then read four halves per 64-bit
     /// load. `ATTT2M_INT64=0` turns this off.
     pub int64: bool,
-    /// Whether decode GEMVs read weights 32 bytes per load (`gemv_wide`), where subgroups are 8
-    /// lanes wide and shaders have 64-bit integers (llvmpipe). `ATTT2M_WIDE=0` turns this off.
+    /// Whether the GEMV and the subgroup matmuls read weights 32 bytes per load (`gemv_wide`,
+    /// `W_WIDE`), where subgroups are 8 lanes wide and shaders have 64-bit integers (llvmpipe).
+    /// `ATTT2M_WIDE=0` turns this off.
     pub wide: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU

@@ -8,9 +8,16 @@ use crate::gpu::{groups_for, GTensor, Graph, Kernel};
 /// Copies `batch x rows x cols` elements of `src` (at `ss`) into `dst` (at `ds`), in place.
 #[allow(clippy::too_many_arguments)]
 pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds: Strides, batch: usize, rows: usize, cols: usize) {
-    // 4-aligned blocks are copied in vec4s.
+    // 8-aligned blocks are copied in 32-byte words where shaders have 64-bit integers, 4-aligned
+    // ones in vec4s.
     let all = [cols, ss.offset, ss.row_stride, ss.batch_stride, ds.offset, ds.row_stride, ds.batch_stride];
-    let (unit, defines): (usize, &'static [&'static str]) = if all.iter().all(|v| v % 4 == 0) { (4, &["COPY_VEC4"]) } else { (1, &[]) };
+    let (unit, defines): (usize, &'static [&'static str]) = if g.int64 && all.iter().all(|v| v % 8 == 0) {
+        (8, &["COPY_WIDE"])
+    } else if all.iter().all(|v| v % 4 == 0) {
+        (4, &["COPY_VEC4"])
+    } else {
+        (1, &[])
+    };
     let cols = cols / unit;
     let params = [
         batch as u32, rows as u32, cols as u32,
@@ -18,5 +25,5 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
         (ds.offset / unit) as u32, (ds.row_stride / unit) as u32, (ds.batch_stride / unit) as u32,
     ];
     let k = Kernel { shader: "copy", entry: "main", defines };
-    g.dispatch(format!("copy {batch}x{rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
+    g.dispatch(format!("copy x{unit} {batch}x{rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
 }

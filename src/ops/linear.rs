@@ -18,7 +18,8 @@ pub enum LinearKernel {
     /// 4x4 register-blocked tiles, one per invocation.
     Matmul4x4,
     /// 8x16 tiles (up to 8 rows) or 16x16 tiles, one per 8-lane subgroup, input rows shared by
-    /// subgroup broadcast.
+    /// subgroup broadcast; weights in 32-byte words where the graph allows wide loads and k is a
+    /// multiple of 16.
     MatmulSubgroup,
     /// The device's best GEMV: [`LinearKernel::GemvSubgroup`] where subgroups are 8 lanes
     /// wide, else [`LinearKernel::GemvCooperative`] in the coalesced family (GPUs), else
@@ -73,8 +74,10 @@ pub fn linear_into(
     };
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
-    // 16-value blocks of whole 32-input chunks, each row starting on a block.
-    let wide_fits = x4 && k % 32 == 0 && w.stride % 16 == 0 && g.int64;
+    // 32-byte weight words: rows start on 16-value blocks, the input is 4-aligned, and k is whole
+    // blocks (the GEMV: whole 32-input chunks).
+    let wide_blocks = x4 && k % 16 == 0 && w.stride % 16 == 0 && g.int64;
+    let wide_fits = wide_blocks && k % 32 == 0;
     let kernel = match kernel {
         LinearKernel::Gemv if g.subgroup8 && g.wide && wide_fits => LinearKernel::GemvWide,
         LinearKernel::GemvWide if g.subgroup8 && wide_fits => LinearKernel::GemvWide,
@@ -129,7 +132,8 @@ pub fn linear_into(
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
         }
     };
-    let defines = if kernel == LinearKernel::GemvWide { wide_variant(w, residual.is_some()) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
+    let wide = kernel == LinearKernel::GemvWide || (kernel == LinearKernel::MatmulSubgroup && g.wide && wide_blocks);
+    let defines = if wide { wide_variant(w, residual.is_some()) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
     let kern = Kernel { shader, entry: "main", defines };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
 }

@@ -48,7 +48,8 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
     WEIGHT_VARIANTS[(residual as usize) | (f16 as usize) << 1 | (x4 as usize) << 2 | ((u64 && f16) as usize) << 3]
 }
 
-/// The wide GEMV's variants (32-byte weight words, 4-aligned input rows), by f16 and residual.
+/// Variants of the kernels that read 32-byte weight words (`gemv_wide`, and `matmul_sg` /
+/// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by f16 and residual.
 const WIDE_VARIANTS: [&[&str]; 4] = [
     &["W_WIDE", "X4"],
     &["W_WIDE", "X4", "RESIDUAL"],
@@ -56,7 +57,7 @@ const WIDE_VARIANTS: [&[&str]; 4] = [
     &["W_WIDE", "X4", "W_F16", "RESIDUAL"],
 ];
 
-/// Defines of `gemv_wide` for weights `w`, with or without a fused residual.
+/// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual.
 pub(crate) fn wide_variant(w: &GpuWeight, residual: bool) -> &'static [&'static str] {
     WIDE_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1]
 }
@@ -73,8 +74,10 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
             }
         }
     }
-    for d in WIDE_VARIANTS {
-        v.push(Kernel { shader: "gemv_wide", entry: "main", defines: d });
+    for shader in ["gemv_wide", "matmul_sg", "matmul_sg16"] {
+        for d in WIDE_VARIANTS {
+            v.push(Kernel { shader, entry: "main", defines: d });
+        }
     }
     for (shader, entry, defines) in [
         ("layernorm", "main", &[][..]),
@@ -96,6 +99,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("sample", "main", &[]),
         ("copy", "main", &[]),
         ("copy", "main", &["COPY_VEC4"]),
+        ("copy", "main", &["COPY_WIDE"]),
     ] {
         v.push(Kernel { shader, entry, defines });
     }

@@ -1,5 +1,5 @@
 //! Data movement: gather (three sources), embedding (f32 and f16 tables), nearest upsampling,
-//! strided copy into a persistent state. All exact.
+//! strided copy into a persistent state (in 32-byte words, vec4s or elements by alignment). All exact.
 
 use crate::harness::*;
 use attt2m::backend::{strides, Backend};
@@ -21,6 +21,35 @@ fn run<B: Backend>(b: &mut B, a: &Tensor, bb: &Tensor, c: &Tensor, map: &[u32], 
     let mut out = b.read(&[&g, &e, &up, &sel]).unwrap();
     out.extend(b.read(&[&st]).unwrap()); // states persist across passes
     out
+}
+
+/// `copy_into` of `cols`-wide rows of `x` `[2, 3, cols]` at `offset` into a `[2, 5, stride]` state.
+fn strided_copy<B: Backend>(b: &mut B, x: &Tensor, cols: usize, offset: usize, stride: usize) -> (B::T, B::T) {
+    let xt = b.input(x);
+    let st = b.state("cache", &[2, 5, stride]).unwrap();
+    b.copy_into(&xt, strides(0, cols, 3 * cols), &st, strides(offset, stride, 5 * stride), 2, 3, cols);
+    (xt, st)
+}
+
+#[test]
+fn strided_copy_is_exact_at_every_alignment() {
+    // (cols, dst offset, dst row stride, words): 32-byte words (8-aligned, where shaders have
+    // 64-bit integers), vec4s (4-aligned) and single elements.
+    let cases = [(8, 8, 16, 8), (24, 16, 40, 8), (16, 4, 20, 4), (12, 0, 12, 4), (7, 3, 11, 1), (8, 1, 9, 1)];
+    for (i, &(cols, offset, stride, unit)) in cases.iter().enumerate() {
+        let x = Rng::new(20 + i as u64).tensor(&[2, 3, cols], 1.0);
+        let mut c = cpu();
+        let (_, st) = strided_copy(&mut c, &x, cols, offset, stride);
+        let want = c.read(&[&st]).unwrap().remove(0);
+        let _g = lock();
+        let mut g = gpu_backend(WeightDType::F32);
+        let unit = if unit == 8 && !g.gpu.int64 { 4 } else { unit };
+        let (_, st) = strided_copy(&mut g, &x, cols, offset, stride);
+        let plan = g.describe_plan(&[&st]);
+        assert!(plan.contains(&format!("copy x{unit} ")), "copy of {cols} at {offset}/{stride} should move {unit}-element words:\n{plan}");
+        let got = g.read(&[&st]).unwrap().remove(0);
+        assert_eq!(got, want, "copy of {cols} columns at {offset}, stride {stride}");
+    }
 }
 
 #[test]
