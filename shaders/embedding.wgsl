@@ -1,5 +1,5 @@
 // Embedding lookup: out[r, c] = table[ids[ids_offset + r], c], table stored like a weight matrix
-// (rows padded to 4, f32 or W_F16 packed pairs).
+// (rows padded to 4, f32 or W_F16 packed pairs; W_IL: interleaved, see weight_io.wgsl).
 
 struct Params { rows: u32, c: u32, stride: u32, ids_offset: u32, n_ids: u32 }
 @group(0) @binding(0) var<uniform> p: Params;
@@ -21,5 +21,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let r = i / p.c;
     let c = i % p.c;
     let id = min(ids[p.ids_offset + r], p.n_ids - 1u);
+#ifdef W_IL
+    // Interleaved table (GpuWeight::interleaved): 16-value blocks of 64-row groups.
+    let blk = ((id / 64u) * (p.stride / 16u) + c / 16u) * 64u + (id % 8u) * 8u + (id / 8u) % 8u;
+    out[i] = tval(blk * 16u + c % 16u);
+#else
     out[i] = tval(id * p.stride + c);
+#endif
 }

@@ -3,16 +3,18 @@
 // llvmpipe runs a storage load as a loop over the lanes whose per-lane overhead dwarfs the bytes
 // moved, so the widest word is the cheapest per byte. The input comes in 32-input chunks, one vec4
 // per lane, shared by subgroup broadcast 16 inputs at a time. Needs k % 32 == 0 and row strides
-// that are a multiple of 16 values (the launcher checks both); X4 variants only.
+// that are a multiple of 16 values (the launcher checks both); X4 variants only. With W_IL the
+// weights are interleaved so that each subgroup's 64 rows are one contiguous stream.
 
 const GEMV_WIDE_COLS: u32 = 8u;
 
 #include linear_io
 
-// xa..xd (16 inputs) against 16-input block `blk` of the four rows at `rows` (in blocks).
+// xa..xd (16 inputs) against block `blk` of the four rows whose block 0 is at `rows`.
 fn dots16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, rows: vec4<u32>, blk: u32) -> vec4<f32> {
-    return vec4<f32>(w16(xa, xb, xc, xd, rows.x + blk), w16(xa, xb, xc, xd, rows.y + blk),
-                     w16(xa, xb, xc, xd, rows.z + blk), w16(xa, xb, xc, xd, rows.w + blk));
+    let o = blk * W_BLOCK_STEP;
+    return vec4<f32>(w16(xa, xb, xc, xd, rows.x + o), w16(xa, xb, xc, xd, rows.y + o),
+                     w16(xa, xb, xc, xd, rows.z + o), w16(xa, xb, xc, xd, rows.w + o));
 }
 
 @compute @workgroup_size(WG)
@@ -21,10 +23,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let col = linear_id(wid, nwg, lid) * GEMV_WIDE_COLS;
     // Only whole subgroups may leave early: every lane takes part in the broadcasts.
     if (col - lane * GEMV_WIDE_COLS >= p.n) { return; }
-    // Row bases in 16-value blocks (w_stride4 counts 4-value blocks).
-    let c = cols8(col);
-    let lo_rows = c.lo / 4u;
-    let hi_rows = c.hi / 4u;
+    // Block 0 of each of the 8 columns' weight rows, clamped to the last column: columns past the
+    // edge are loaded but never stored.
+    let last = vec4<u32>(p.n - 1u);
+    let lo_rows = wbase(min(vec4<u32>(col) + vec4<u32>(0u, 1u, 2u, 3u), last));
+    let hi_rows = wbase(min(vec4<u32>(col + 4u) + vec4<u32>(0u, 1u, 2u, 3u), last));
     let chunks = p.k / 32u;
     for (var r = 0u; r < p.m; r++) {
         var lo = vec4<f32>(0.0);

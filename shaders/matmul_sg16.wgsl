@@ -29,9 +29,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var ah = array<vec2<f32>, 8>();
 #ifdef W_WIDE
     // 16 inputs per step from one 32-byte-word block per column (k % 16 == 0, X4).
+    let wb = wbase(min(vec4<u32>(c0, c1, 0u, 0u), vec4<u32>(p.n - 1u)));
     for (var kw = 0u; kw < p.k / 16u; kw++) {
-        let b0 = wblock(w0b / 4u + kw);
-        let b1 = wblock(w1b / 4u + kw);
+        let b0 = wblock(wb.x + kw * W_BLOCK_STEP);
+        let b1 = wblock(wb.y + kw * W_BLOCK_STEP);
         let k0 = kw * 16u;
         // Unrolled: wquad takes a constant quad.
         { let w0 = wquad(b0, 0u); let w1 = wquad(b1, 0u); a = rows8_acc(a, x4(xr, k0), w0, w1); ah = rows8_acc(ah, x4(xr2, k0), w0, w1); }

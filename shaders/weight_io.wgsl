@@ -28,6 +28,19 @@ fn wquad(b: WBlock, q: u32) -> vec4<f32> {
 }
 fn w4(i: u32) -> vec4<f32> { let v = w[i >> 1u]; if ((i & 1u) == 0u) { return f4(v.x, v.y); } return f4(v.z, v.w); }
 #endif
+#ifdef W_IL
+// Interleaved layout (GpuWeight::interleaved): rows in groups of 64, and within a group the blocks
+// ordered [block][row % 8][(row / 8) % 8], so one gemv_wide subgroup streams one contiguous run.
+const W_BLOCK_STEP: u32 = 64u;
+fn wbase(rows: vec4<u32>) -> vec4<u32> {
+    return (rows / 64u) * (p.w_stride4 / 4u) * 64u + (rows % 8u) * 8u + (rows / 8u) % 8u;
+}
+#else
+const W_BLOCK_STEP: u32 = 1u;
+fn wbase(rows: vec4<u32>) -> vec4<u32> { return rows * (p.w_stride4 / 4u); }
+#endif
+// Block b of a row is block wbase(row) + b * W_BLOCK_STEP.
+
 // Inputs xa..xd against 16-value block `i`.
 fn w16(xa: vec4<f32>, xb: vec4<f32>, xc: vec4<f32>, xd: vec4<f32>, i: u32) -> f32 {
     let b = wblock(i);

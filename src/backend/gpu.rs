@@ -25,6 +25,9 @@ pub struct GpuBackend {
     /// default where [`Gpu::coalesced`] (GPUs, whose steps are short enough for the host's
     /// round trip to matter), off on CPU devices. `ATTT2M_PIPELINE=0/1` overrides.
     pub pipelined: bool,
+    /// Whether later [`Backend::matrix`] uploads use the interleaved layout where they can (see
+    /// [`Gpu::interleave`]; also needs the graph's wide loads).
+    pub interleave: bool,
     /// Passes begun by `begin_read_ids`, oldest first, and the number of the next.
     in_flight: std::collections::VecDeque<(u64, crate::gpu::pass::Submitted)>,
     next_read: u64,
@@ -45,6 +48,7 @@ impl GpuBackend {
             Ok(v) => v != "0",
             Err(_) => gpu.coalesced,
         };
+        let interleave = gpu.interleave;
         GpuBackend {
             gpu,
             dtype,
@@ -54,6 +58,7 @@ impl GpuBackend {
             peak_intermediate_bytes: 0,
             last_dispatches: 0,
             pipelined,
+            interleave,
             in_flight: Default::default(),
             next_read: 0,
         }
@@ -61,10 +66,12 @@ impl GpuBackend {
 
     /// Picks the kernel family of later passes (to compare or test them; by default the device's
     /// own, see [`Gpu`]). `Subgroup` falls back to the portable kernels where the adapter's
-    /// subgroups are not 8 lanes wide.
+    /// subgroups are not 8 lanes wide. The 32-byte-word kernels belong to the subgroup family:
+    /// they are on with it where [`Gpu::wide`], off with the others.
     pub fn use_kernel_family(&mut self, family: KernelFamily) {
         self.graph.subgroup8 = family == KernelFamily::Subgroup && self.gpu.subgroup8;
         self.graph.coalesced = family == KernelFamily::Coalesced;
+        self.graph.wide = family == KernelFamily::Subgroup && self.gpu.wide;
     }
 
     /// Turns 64-bit f16 weight loads on or off for later passes (on by default where shaders
@@ -143,7 +150,11 @@ impl Backend for GpuBackend {
     }
     fn matrix(&mut self, label: &str, t: &Tensor) -> Result<GpuWeight> {
         let (n, k) = dims2(label, t)?;
-        let w = self.gpu.weight(label, &t.data, n, k, self.dtype)?;
+        let w = if self.interleave && self.graph.wide && k % 32 == 0 {
+            self.gpu.weight_interleaved(label, &t.data, n, k, self.dtype)?
+        } else {
+            self.gpu.weight(label, &t.data, n, k, self.dtype)?
+        };
         self.persistent_bytes += w.bytes();
         Ok(w)
     }

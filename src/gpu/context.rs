@@ -33,6 +33,10 @@ pub struct Gpu {
     /// `W_WIDE`), where subgroups are 8 lanes wide and shaders have 64-bit integers (llvmpipe).
     /// `ATTT2M_WIDE=0` turns this off.
     pub wide: bool,
+    /// Whether, with [`Gpu::wide`], weight matrices whose rows are whole 32-value chunks are
+    /// stored interleaved ([`GpuWeight::interleaved`]), so a GEMV subgroup streams one run of
+    /// memory instead of 64 rows. `ATTT2M_INTERLEAVE=0` turns this off.
+    pub interleave: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU
     /// devices, whose invocations stream best one row each. `ATTT2M_COALESCED=0/1` overrides.
@@ -161,12 +165,13 @@ impl Gpu {
             && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
         let wide = subgroup8 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
+        let interleave = wide && std::env::var("ATTT2M_INTERLEAVE").map(|v| v != "0").unwrap_or(true);
         let coalesced = match std::env::var("ATTT2M_COALESCED") {
             Ok(v) => v != "0",
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, coalesced, direct_upload,
+            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
@@ -288,8 +293,17 @@ impl Gpu {
     pub fn weight(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
         let stride = cols.next_multiple_of(4);
         let len = (rows * stride * dtype.bytes()) as u64;
-        let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, stride, dtype, out))?;
-        Ok(GpuWeight { buf, rows, cols, stride, dtype })
+        let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, stride, dtype, false, out))?;
+        Ok(GpuWeight { buf, rows, cols, stride, dtype, interleaved: false })
+    }
+
+    /// Uploads a `[rows, cols]` weight matrix in the interleaved layout of the 32-byte-word
+    /// kernels (see [`GpuWeight::interleaved`]); `cols` must be a multiple of 32.
+    pub fn weight_interleaved(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
+        assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
+        let len = (rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) * cols * dtype.bytes()) as u64;
+        let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, cols, dtype, true, out))?;
+        Ok(GpuWeight { buf, rows, cols, stride: cols, dtype, interleaved: true })
     }
 
     /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).

@@ -22,6 +22,11 @@ impl WeightDType {
     }
 }
 
+/// Rows per group of the interleaved layout (a subgroup of `gemv_wide`: 8 lanes x 8 columns).
+pub const INTERLEAVE_ROWS: usize = 64;
+/// Values per interleaved block (one 32-byte f16 word, two f32 words).
+pub const INTERLEAVE_BLOCK: usize = 16;
+
 /// A `[rows, cols]` weight matrix on the device, each row padded to `stride` (a multiple of 4).
 #[derive(Clone, Debug)]
 pub struct GpuWeight {
@@ -35,6 +40,18 @@ pub struct GpuWeight {
     pub stride: usize,
     /// Storage type.
     pub dtype: WeightDType,
+    /// Row-major (false), or interleaved for CPU devices (true): rows in groups of
+    /// [`INTERLEAVE_ROWS`] (the last one zero-padded), and within a group the 16-value blocks
+    /// ordered `[block][row % 8][(row / 8) % 8]`, so that the 64 rows a `gemv_wide` subgroup
+    /// streams are one contiguous stream (see [`interleaved_block`]). Needs `cols % 32 == 0`;
+    /// only the 32-byte-word kernels and the embedding lookup read it.
+    pub interleaved: bool,
+}
+
+/// Index of 16-value block `block` of `row` in an interleaved matrix of `stride` values per row.
+pub fn interleaved_block(row: usize, block: usize, stride: usize) -> usize {
+    let blocks = stride / INTERLEAVE_BLOCK;
+    ((row / INTERLEAVE_ROWS) * blocks + block) * INTERLEAVE_ROWS + (row % 8) * 8 + (row / 8) % 8
 }
 
 impl GpuWeight {
@@ -45,12 +62,17 @@ impl GpuWeight {
 }
 
 /// Pads each of `rows` rows of `cols` values to `stride` and encodes them for the device into
-/// `out` (`rows * stride` values), one row at a time through a small scratch row.
-pub fn write_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, mut out: wgpu::WriteOnly<'_, [u8]>) {
+/// `out` (`rows * stride` values), one row at a time through a small scratch row. With
+/// `interleaved`, `out` holds whole groups of [`INTERLEAVE_ROWS`] rows (padding rows zero) and
+/// each row's blocks go to their interleaved places.
+pub fn write_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool, mut out: wgpu::WriteOnly<'_, [u8]>) {
     assert!(stride >= cols && stride % 4 == 0);
     assert_eq!(data.len(), rows * cols);
     let row_bytes = stride * dtype.bytes();
-    assert_eq!(out.len(), rows * row_bytes);
+    let stored_rows = if interleaved { rows.next_multiple_of(INTERLEAVE_ROWS) } else { rows };
+    assert!(!interleaved || stride % INTERLEAVE_BLOCK == 0);
+    assert_eq!(out.len(), stored_rows * row_bytes);
+    let block_bytes = INTERLEAVE_BLOCK * dtype.bytes();
     // Row scratch, padding included (zero); `half`'s slice conversion uses F16C where present.
     let mut f32_row = vec![0f32; stride];
     let mut f16_row = vec![half::f16::ZERO; stride];
@@ -67,6 +89,20 @@ pub fn write_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: 
                 bytemuck::cast_slice(&f16_row)
             }
         };
-        out.slice(r * row_bytes..(r + 1) * row_bytes).copy_from_slice(bytes);
+        if interleaved {
+            for (b, block) in bytes.chunks_exact(block_bytes).enumerate() {
+                let at = interleaved_block(r, b, stride) * block_bytes;
+                out.slice(at..at + block_bytes).copy_from_slice(block);
+            }
+        } else {
+            out.slice(r * row_bytes..(r + 1) * row_bytes).copy_from_slice(bytes);
+        }
+    }
+    // Padding rows of the last group: zero (staging memory is not), though kernels clamp to row n-1.
+    for r in rows..stored_rows {
+        for b in 0..stride / INTERLEAVE_BLOCK {
+            let at = interleaved_block(r, b, stride) * block_bytes;
+            out.slice(at..at + block_bytes).fill(0);
+        }
     }
 }

@@ -7,7 +7,12 @@ use crate::gpu::{groups_for, BufRef, GTensor, GpuWeight, Graph, Kernel, WeightDT
 pub fn embedding(g: &mut Graph, table: &GpuWeight, ids: &GTensor, ids_offset: usize, rows: usize) -> GTensor {
     let c = table.cols;
     let out = g.temp("embedding", &[rows, c]);
-    let defines: &'static [&'static str] = if table.dtype == WeightDType::F16 { &["W_F16"] } else { &[] };
+    let defines: &'static [&'static str] = match (table.dtype == WeightDType::F16, table.interleaved) {
+        (false, false) => &[],
+        (true, false) => &["W_F16"],
+        (false, true) => &["W_IL"],
+        (true, true) => &["W_F16", "W_IL"],
+    };
     let k = Kernel { shader: "embedding", entry: "main", defines };
     let tb = BufRef::Fixed(table.buf.clone());
     g.dispatch(

@@ -2,7 +2,7 @@
 //! (`shaders/gemv.wgsl`, `gemv_sg.wgsl` / `gemv_wide.wgsl` with 8-lane subgroups, or
 //! `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a decode step.
 
-use super::{weight_variant, wide_variant, LinearOpts};
+use super::{weight_variant, wide_variant, LinearOpts, Strides};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
@@ -64,7 +64,7 @@ pub fn linear_into(
     views: RowViews,
     kernel: LinearKernel,
 ) {
-    let (n, k) = (w.rows, w.cols);
+    let k = w.cols;
     let gemv_max = const_u32("gemv", "GEMV_MAX_M") as usize;
     let kernel = match kernel {
         // The tiled matmuls beat the GEMVs from two rows up (measured on llvmpipe).
@@ -74,6 +74,20 @@ pub fn linear_into(
     };
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
+    // Interleaved weights are read by the 32-byte-word kernels only (which run wherever weights
+    // are made so); an input that is not 4-aligned is first copied into one that is.
+    if w.interleaved {
+        assert!(k % 32 == 0 && w.stride == k, "interleaved weights have k % 32 == 0 and unpadded rows");
+        if !x4 {
+            let xc = g.temp("linear input", &[m, k]);
+            let (src, dst) = (Strides { offset: views.x_offset, row_stride: xs, batch_stride: 0 }, Strides { offset: 0, row_stride: k, batch_stride: 0 });
+            super::copy::copy_strided(g, x, src, &xc, dst, 1, m, k);
+            return linear_into(g, &xc, m, w, bias, opts, residual, out, RowViews { x_offset: 0, x_stride: k, ..views }, kernel);
+        }
+        let gemv = !matches!(kernel, LinearKernel::Matmul | LinearKernel::Matmul4x4 | LinearKernel::MatmulSubgroup);
+        let kernel = if gemv && m <= gemv_max { LinearKernel::GemvWide } else { LinearKernel::MatmulSubgroup };
+        return record(g, x, m, w, bias, opts, residual, out, views, kernel, true);
+    }
     // 32-byte weight words: rows start on 16-value blocks, the input is 4-aligned, and k is whole
     // blocks (the GEMV: whole 32-input chunks).
     let wide_blocks = x4 && k % 16 == 0 && w.stride % 16 == 0 && g.int64;
@@ -91,6 +105,16 @@ pub fn linear_into(
     };
     let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup | LinearKernel::GemvWide | LinearKernel::GemvCooperative);
     assert!(!is_gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
+    let wide = kernel == LinearKernel::GemvWide || (kernel == LinearKernel::MatmulSubgroup && g.wide && wide_blocks);
+    record(g, x, m, w, bias, opts, residual, out, views, kernel, wide);
+}
+
+/// Records one resolved kernel (`wide`: its 32-byte-word variant).
+#[allow(clippy::too_many_arguments)]
+fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>, out: &GTensor, views: RowViews, kernel: LinearKernel, wide: bool) {
+    let (n, k) = (w.rows, w.cols);
+    let xs = if views.x_stride == 0 { k } else { views.x_stride };
+    let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
     let params = [
         m as u32,
         n as u32,
@@ -100,7 +124,7 @@ pub fn linear_into(
         bias.is_some() as u32,
         opts.x_relu as u32,
         views.x_offset as u32,
-        if views.x_stride == 0 { k } else { views.x_stride } as u32,
+        xs as u32,
         views.out_offset as u32,
         if views.out_stride == 0 { n } else { views.out_stride } as u32,
     ];
@@ -132,7 +156,6 @@ pub fn linear_into(
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
         }
     };
-    let wide = kernel == LinearKernel::GemvWide || (kernel == LinearKernel::MatmulSubgroup && g.wide && wide_blocks);
     let defines = if wide { wide_variant(w, residual.is_some()) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
     let kern = Kernel { shader, entry: "main", defines };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));

@@ -49,17 +49,21 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
 }
 
 /// Variants of the kernels that read 32-byte weight words (`gemv_wide`, and `matmul_sg` /
-/// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by f16 and residual.
-const WIDE_VARIANTS: [&[&str]; 4] = [
+/// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by residual, f16 and interleaved weights.
+const WIDE_VARIANTS: [&[&str]; 8] = [
     &["W_WIDE", "X4"],
     &["W_WIDE", "X4", "RESIDUAL"],
     &["W_WIDE", "X4", "W_F16"],
     &["W_WIDE", "X4", "W_F16", "RESIDUAL"],
+    &["W_WIDE", "X4", "W_IL"],
+    &["W_WIDE", "X4", "RESIDUAL", "W_IL"],
+    &["W_WIDE", "X4", "W_F16", "W_IL"],
+    &["W_WIDE", "X4", "W_F16", "RESIDUAL", "W_IL"],
 ];
 
 /// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual.
 pub(crate) fn wide_variant(w: &GpuWeight, residual: bool) -> &'static [&'static str] {
-    WIDE_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1]
+    WIDE_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1 | (w.interleaved as usize) << 2]
 }
 
 /// Every kernel variant the engine can dispatch (validated by naga in `tests/shaders.rs`).
@@ -93,6 +97,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("gather", "main", &[]),
         ("embedding", "main", &[]),
         ("embedding", "main", &["W_F16"]),
+        ("embedding", "main", &["W_IL"]),
+        ("embedding", "main", &["W_F16", "W_IL"]),
         ("upsample", "main", &[]),
         ("codebook", "main", &[]),
         ("codebook", "norms_main", &["CB_NORMS"]),

@@ -25,14 +25,15 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
 /// One backend per kernel family the adapter can run: the portable kernels, the coalesced ones
 /// (GPU-shaped, run here too), and where subgroups are 8 lanes wide (lavapipe) the subgroup
 /// variants; f16 weights both as 32-bit pairs and, where shaders have 64-bit integers, as 64-bit
-/// words; and in the subgroup family the GEMV with 32-byte weight words (`gemv_wide`, f32 and f16).
-/// Each is tagged `family=<name> int64=<bool> wide=<bool>`. `coalesced` / `wide`: whether the op
-/// has a coalesced / wide variant (else that run would only repeat another).
+/// words; and in the subgroup family the kernels with 32-byte weight words (`gemv_wide`,
+/// `W_WIDE`, f32 and f16), on row-major and on interleaved weights. Each is tagged
+/// `family=<name> int64=<bool> wide=<bool> interleaved=<bool>`. `coalesced` / `wide`: whether the
+/// op has a coalesced / wide variant (else that run would only repeat another).
 #[allow(dead_code)] // not every test crate that includes the harness compares variants
 pub fn gpu_variants(dtype: WeightDType, coalesced: bool, wide_op: bool) -> Vec<(String, GpuBackend)> {
     let mut v = Vec::new();
     for family in KernelFamily::ALL.into_iter().filter(|&f| coalesced || f != KernelFamily::Coalesced) {
-        for (i64, wide) in [(false, false), (true, false), (true, true)] {
+        for (i64, wide, il) in [(false, false, false), (true, false, false), (true, true, false), (true, true, true)] {
             let mut b = gpu_backend(dtype);
             let runs = match (i64, wide) {
                 (false, _) => true,
@@ -45,7 +46,8 @@ pub fn gpu_variants(dtype: WeightDType, coalesced: bool, wide_op: bool) -> Vec<(
             b.use_kernel_family(family);
             b.use_int64_loads(i64);
             b.use_wide_loads(wide);
-            v.push((format!("family={} int64={i64} wide={wide}", family.label()), b));
+            b.interleave = il;
+            v.push((format!("family={} int64={i64} wide={wide} interleaved={il}", family.label()), b));
         }
     }
     v

@@ -79,6 +79,39 @@ fn decode_gemv_shapes() {
 }
 
 #[test]
+fn strided_input_views() {
+    // linear_into with an input view that is not 4-aligned (offset 3, row stride 70): the
+    // interleaved weights' kernels need aligned rows, so the launcher copies the input first.
+    use attt2m::gpu::{Graph, WeightDType};
+    use attt2m::ops::linear::{linear_into, LinearKernel, RowViews};
+    let (m, k, n, xs) = (3, 64, 70, 70);
+    let mut rng = Rng::new(9);
+    let xbig = rng.tensor(&[m * xs + 3], 1.0);
+    let w = round_f16(&rng.tensor(&[n, k], 0.1));
+    let x = Tensor::new(vec![m, k], (0..m).flat_map(|r| xbig.data[3 + r * xs..3 + r * xs + k].to_vec()).collect()).unwrap();
+    let want = run(&mut cpu(), &x, &w, None, LinearOpts::default(), None);
+    let _g = lock();
+    let gpu = gpu();
+    for interleaved in [false, true] {
+        for rows in [1, m] {
+            if interleaved && !gpu.wide {
+                continue;
+            }
+            let wt = if interleaved { gpu.weight_interleaved("w", &w.data, n, k, WeightDType::F16) } else { gpu.weight("w", &w.data, n, k, WeightDType::F16) }.unwrap();
+            let mut g = Graph::for_gpu(&gpu);
+            let xt = g.input_f32("x", &[xbig.numel()], &xbig.data);
+            let out = g.temp("y", &[rows, n]);
+            let views = RowViews { x_offset: 3, x_stride: xs, ..Default::default() };
+            linear_into(&mut g, &xt, rows, &wt, None, LinearOpts::default(), None, &out, views, LinearKernel::Auto);
+            let got = g.run_f32(&gpu, &[&out]).unwrap().remove(0);
+            let got = Tensor::new(vec![rows, n], got).unwrap();
+            let want = Tensor::new(vec![rows, n], want.data[..rows * n].to_vec()).unwrap();
+            assert_close(&format!("strided input, {rows} rows, interleaved={interleaved}"), &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
+        }
+    }
+}
+
+#[test]
 fn lavapipe_takes_the_wide_gemv() {
     // gemv_wide is what CI's device runs for decode steps; make sure it is not silently skipped.
     let mut b = gpu_backend(WeightDType::F16);

@@ -53,6 +53,32 @@ fn strided_copy_is_exact_at_every_alignment() {
 }
 
 #[test]
+fn embedding_from_interleaved_tables() {
+    // A table with whole 32-value rows is stored interleaved where the wide kernels run (70 rows:
+    // one full 64-row group and a padded one); lookups must read the same rows as row-major.
+    let table = Rng::new(7).tensor(&[70, 64], 1.0);
+    let ids = [0u32, 63, 64, 69, 8, 9, 17, 3];
+    for dtype in [WeightDType::F32, WeightDType::F16] {
+        let table = Tensor { shape: table.shape.clone(), data: table.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let mut c = cpu();
+        let (tw, it) = (c.matrix("table", &table).unwrap(), c.input_ids(&ids));
+        let e = c.embedding(&tw, &it, 0, ids.len());
+        let want = c.read(&[&e]).unwrap().remove(0);
+        let _g = lock();
+        for interleave in [false, true] {
+            let mut g = gpu_backend(dtype);
+            g.interleave = interleave;
+            let tw = g.matrix("table", &table).unwrap();
+            assert_eq!(tw.interleaved, interleave && g.gpu.wide, "layout of the table");
+            let it = g.input_ids(&ids);
+            let e = g.embedding(&tw, &it, 0, ids.len());
+            let got = g.read(&[&e]).unwrap().remove(0);
+            assert_eq!(got, want, "embedding {dtype:?} interleaved={}", tw.interleaved);
+        }
+    }
+}
+
+#[test]
 fn data_movement_is_exact() {
     let mut rng = Rng::new(5);
     let a = rng.tensor(&[12 * 4], 1.0);
