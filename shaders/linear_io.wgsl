@@ -1,6 +1,7 @@
 // Included by the linear-layer kernels (matmul, gemv): their params, the input rows x (X4: rows
-// are 4-aligned, one vec4 load per 4 inputs), the weight/bias/output bindings, the input loaders
-// and the epilogue (bias, activation, residual, store).
+// are 4-aligned, one vec4 load per 4 inputs; X8, with W_WIDE: 8-aligned, one 32-byte load per 8),
+// the weight/bias/output bindings, the input loaders and the epilogue (bias, activation, residual,
+// store).
 
 struct Params {
     m: u32, n: u32, k: u32, w_stride4: u32,
@@ -8,13 +9,33 @@ struct Params {
     x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef X8
+@group(0) @binding(1) var<storage, read> x: array<vec4<u64>>;
+#else
 #ifdef X4
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
 #else
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 #endif
+#endif
 #include weight_io
 
+#ifdef X8
+// Inputs k0..k0+8 of row `row` (k0 % 8 == 0) from one 32-byte word.
+struct X8 { lo: vec4<f32>, hi: vec4<f32> }
+fn x8(row: u32, k0: u32) -> X8 {
+    let v = x[(p.x_offset + row * p.x_stride + k0) / 8u];
+    var r = X8(f4(v.x, v.y), f4(v.z, v.w));
+    if (p.x_relu != 0u) { r = X8(max(r.lo, vec4<f32>(0.0)), max(r.hi, vec4<f32>(0.0))); }
+    return r;
+}
+fn x4(row: u32, k0: u32) -> vec4<f32> {
+    let h = x8(row, k0 & ~7u);
+    return select(h.lo, h.hi, (k0 & 4u) != 0u);
+}
+fn x4_tail(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
+fn x4_any(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
+#else
 // Inputs k0..k0+4 of row `row` (a full block: k0 + 4 <= k).
 #ifdef X4
 fn x4(row: u32, k0: u32) -> vec4<f32> {
@@ -48,6 +69,7 @@ fn x4_any(row: u32, k0: u32) -> vec4<f32> {
     if (k0 + 4u <= p.k) { return x4(row, k0); }
     return x4_tail(row, k0);
 }
+#endif
 #endif
 
 // Weight-row bases of the 8 output columns from `col` (GEMVs), clamped to the last column:

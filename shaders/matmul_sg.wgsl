@@ -33,10 +33,19 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let b0 = wblock(wb.x + kw * W_BLOCK_STEP);
         let b1 = wblock(wb.y + kw * W_BLOCK_STEP);
         let k0 = kw * 16u;
+#ifdef X8
+        let xa = x8(xr, k0);
+        a = rows8_acc(a, xa.lo, wquad(b0, 0u), wquad(b1, 0u));
+        a = rows8_acc(a, xa.hi, wquad(b0, 1u), wquad(b1, 1u));
+        let xb = x8(xr, k0 + 8u);
+        a = rows8_acc(a, xb.lo, wquad(b0, 2u), wquad(b1, 2u));
+        a = rows8_acc(a, xb.hi, wquad(b0, 3u), wquad(b1, 3u));
+#else
         a = rows8_acc(a, x4(xr, k0), wquad(b0, 0u), wquad(b1, 0u));
         a = rows8_acc(a, x4(xr, k0 + 4u), wquad(b0, 1u), wquad(b1, 1u));
         a = rows8_acc(a, x4(xr, k0 + 8u), wquad(b0, 2u), wquad(b1, 2u));
         a = rows8_acc(a, x4(xr, k0 + 12u), wquad(b0, 3u), wquad(b1, 3u));
+#endif
     }
 #else
     let kb_n = (p.k + 3u) / 4u;

@@ -35,10 +35,25 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let b1 = wblock(wb.y + kw * W_BLOCK_STEP);
         let k0 = kw * 16u;
         // Unrolled: wquad takes a constant quad.
+#ifdef X8
+        {
+            let xl = x8(xr, k0);
+            let xh = x8(xr2, k0);
+            { let w0 = wquad(b0, 0u); let w1 = wquad(b1, 0u); a = rows8_acc(a, xl.lo, w0, w1); ah = rows8_acc(ah, xh.lo, w0, w1); }
+            { let w0 = wquad(b0, 1u); let w1 = wquad(b1, 1u); a = rows8_acc(a, xl.hi, w0, w1); ah = rows8_acc(ah, xh.hi, w0, w1); }
+        }
+        {
+            let xl = x8(xr, k0 + 8u);
+            let xh = x8(xr2, k0 + 8u);
+            { let w0 = wquad(b0, 2u); let w1 = wquad(b1, 2u); a = rows8_acc(a, xl.lo, w0, w1); ah = rows8_acc(ah, xh.lo, w0, w1); }
+            { let w0 = wquad(b0, 3u); let w1 = wquad(b1, 3u); a = rows8_acc(a, xl.hi, w0, w1); ah = rows8_acc(ah, xh.hi, w0, w1); }
+        }
+#else
         { let w0 = wquad(b0, 0u); let w1 = wquad(b1, 0u); a = rows8_acc(a, x4(xr, k0), w0, w1); ah = rows8_acc(ah, x4(xr2, k0), w0, w1); }
         { let w0 = wquad(b0, 1u); let w1 = wquad(b1, 1u); a = rows8_acc(a, x4(xr, k0 + 4u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 4u), w0, w1); }
         { let w0 = wquad(b0, 2u); let w1 = wquad(b1, 2u); a = rows8_acc(a, x4(xr, k0 + 8u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 8u), w0, w1); }
         { let w0 = wquad(b0, 3u); let w1 = wquad(b1, 3u); a = rows8_acc(a, x4(xr, k0 + 12u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 12u), w0, w1); }
+#endif
     }
 #else
     let kb_n = (p.k + 3u) / 4u;

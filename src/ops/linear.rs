@@ -75,17 +75,19 @@ pub fn linear_into(
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
     // Interleaved weights are read by the 32-byte-word kernels only (which run wherever weights
-    // are made so); an input that is not 4-aligned is first copied into one that is.
+    // are made so); an input that is not 4-aligned (8-aligned for the matmuls) is first copied
+    // into one that is.
     if w.interleaved {
         assert!(k % 32 == 0 && w.stride == k, "interleaved weights have k % 32 == 0 and unpadded rows");
-        if !x4 {
+        let gemv = !matches!(kernel, LinearKernel::Matmul | LinearKernel::Matmul4x4 | LinearKernel::MatmulSubgroup) && m <= gemv_max;
+        let x8 = views.x_offset % 8 == 0 && xs % 8 == 0;
+        if !x4 || (!gemv && !x8) {
             let xc = g.temp("linear input", &[m, k]);
             let (src, dst) = (Strides { offset: views.x_offset, row_stride: xs, batch_stride: 0 }, Strides { offset: 0, row_stride: k, batch_stride: 0 });
             super::copy::copy_strided(g, x, src, &xc, dst, 1, m, k);
             return linear_into(g, &xc, m, w, bias, opts, residual, out, RowViews { x_offset: 0, x_stride: k, ..views }, kernel);
         }
-        let gemv = !matches!(kernel, LinearKernel::Matmul | LinearKernel::Matmul4x4 | LinearKernel::MatmulSubgroup);
-        let kernel = if gemv && m <= gemv_max { LinearKernel::GemvWide } else { LinearKernel::MatmulSubgroup };
+        let kernel = if gemv { LinearKernel::GemvWide } else { LinearKernel::MatmulSubgroup };
         return record(g, x, m, w, bias, opts, residual, out, views, kernel, true);
     }
     // 32-byte weight words: rows start on 16-value blocks, the input is 4-aligned, and k is whole
@@ -156,7 +158,9 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
         }
     };
-    let defines = if wide { wide_variant(w, residual.is_some()) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
+    // The wide matmuls read 8-aligned input rows as 32-byte words too.
+    let x8 = kernel == LinearKernel::MatmulSubgroup && views.x_offset % 8 == 0 && xs % 8 == 0;
+    let defines = if wide { wide_variant(w, residual.is_some(), x8) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
     let kern = Kernel { shader, entry: "main", defines };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
 }

@@ -49,8 +49,9 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
 }
 
 /// Variants of the kernels that read 32-byte weight words (`gemv_wide`, and `matmul_sg` /
-/// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by residual, f16 and interleaved weights.
-const WIDE_VARIANTS: [&[&str]; 8] = [
+/// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by residual, f16 and interleaved weights,
+/// and (matmuls) 8-aligned input rows read as 32-byte words too.
+const WIDE_VARIANTS: [&[&str]; 16] = [
     &["W_WIDE", "X4"],
     &["W_WIDE", "X4", "RESIDUAL"],
     &["W_WIDE", "X4", "W_F16"],
@@ -59,11 +60,20 @@ const WIDE_VARIANTS: [&[&str]; 8] = [
     &["W_WIDE", "X4", "RESIDUAL", "W_IL"],
     &["W_WIDE", "X4", "W_F16", "W_IL"],
     &["W_WIDE", "X4", "W_F16", "RESIDUAL", "W_IL"],
+    &["W_WIDE", "X4", "X8"],
+    &["W_WIDE", "X4", "X8", "RESIDUAL"],
+    &["W_WIDE", "X4", "X8", "W_F16"],
+    &["W_WIDE", "X4", "X8", "W_F16", "RESIDUAL"],
+    &["W_WIDE", "X4", "X8", "W_IL"],
+    &["W_WIDE", "X4", "X8", "RESIDUAL", "W_IL"],
+    &["W_WIDE", "X4", "X8", "W_F16", "W_IL"],
+    &["W_WIDE", "X4", "X8", "W_F16", "RESIDUAL", "W_IL"],
 ];
 
-/// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual.
-pub(crate) fn wide_variant(w: &GpuWeight, residual: bool) -> &'static [&'static str] {
-    WIDE_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1 | (w.interleaved as usize) << 2]
+/// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual, with or
+/// without 32-byte input words (`x8`, matmuls only).
+pub(crate) fn wide_variant(w: &GpuWeight, residual: bool, x8: bool) -> &'static [&'static str] {
+    WIDE_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1 | (w.interleaved as usize) << 2 | (x8 as usize) << 3]
 }
 
 /// Every kernel variant the engine can dispatch (validated by naga in `tests/shaders.rs`).
@@ -79,7 +89,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         }
     }
     for shader in ["gemv_wide", "matmul_sg", "matmul_sg16"] {
-        for d in WIDE_VARIANTS {
+        // The GEMV reads its input in vec4s: no X8 variants.
+        for d in WIDE_VARIANTS.iter().take(if shader == "gemv_wide" { 8 } else { 16 }) {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
     }

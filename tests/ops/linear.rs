@@ -80,33 +80,37 @@ fn decode_gemv_shapes() {
 
 #[test]
 fn strided_input_views() {
-    // linear_into with an input view that is not 4-aligned (offset 3, row stride 70): the
-    // interleaved weights' kernels need aligned rows, so the launcher copies the input first.
-    use attt2m::gpu::{Graph, WeightDType};
+    // linear_into with input views that are not 4-aligned (offset 3, row stride 70) or 4- but not
+    // 8-aligned (offset 4, row stride 68): the interleaved weights' kernels need aligned rows
+    // (the matmuls 8-aligned), so the launcher copies the input first; row-major weights take
+    // the unaligned loaders.
+    use attt2m::gpu::Graph;
     use attt2m::ops::linear::{linear_into, LinearKernel, RowViews};
-    let (m, k, n, xs) = (3, 64, 70, 70);
-    let mut rng = Rng::new(9);
-    let xbig = rng.tensor(&[m * xs + 3], 1.0);
-    let w = round_f16(&rng.tensor(&[n, k], 0.1));
-    let x = Tensor::new(vec![m, k], (0..m).flat_map(|r| xbig.data[3 + r * xs..3 + r * xs + k].to_vec()).collect()).unwrap();
-    let want = run(&mut cpu(), &x, &w, None, LinearOpts::default(), None);
-    let _g = lock();
+    let (m, k, n) = (3, 64, 70);
     let gpu = gpu();
-    for interleaved in [false, true] {
-        for rows in [1, m] {
-            if interleaved && !gpu.wide {
-                continue;
+    for (offset, xs) in [(3, 70), (4, 68)] {
+        let mut rng = Rng::new(9);
+        let xbig = rng.tensor(&[m * xs + offset], 1.0);
+        let w = round_f16(&rng.tensor(&[n, k], 0.1));
+        let x = Tensor::new(vec![m, k], (0..m).flat_map(|r| xbig.data[offset + r * xs..offset + r * xs + k].to_vec()).collect()).unwrap();
+        let want = run(&mut cpu(), &x, &w, None, LinearOpts::default(), None);
+        let _g = lock();
+        for interleaved in [false, true] {
+            for rows in [1, m] {
+                if interleaved && !gpu.wide {
+                    continue;
+                }
+                let wt = if interleaved { gpu.weight_interleaved("w", &w.data, n, k, WeightDType::F16) } else { gpu.weight("w", &w.data, n, k, WeightDType::F16) }.unwrap();
+                let mut g = Graph::for_gpu(&gpu);
+                let xt = g.input_f32("x", &[xbig.numel()], &xbig.data);
+                let out = g.temp("y", &[rows, n]);
+                let views = RowViews { x_offset: offset, x_stride: xs, ..Default::default() };
+                linear_into(&mut g, &xt, rows, &wt, None, LinearOpts::default(), None, &out, views, LinearKernel::Auto);
+                let got = Tensor::new(vec![rows, n], g.run_f32(&gpu, &[&out]).unwrap().remove(0)).unwrap();
+                let want = Tensor::new(vec![rows, n], want.data[..rows * n].to_vec()).unwrap();
+                let what = format!("input at {offset}, stride {xs}, {rows} rows, interleaved={interleaved}");
+                assert_close(&what, &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
             }
-            let wt = if interleaved { gpu.weight_interleaved("w", &w.data, n, k, WeightDType::F16) } else { gpu.weight("w", &w.data, n, k, WeightDType::F16) }.unwrap();
-            let mut g = Graph::for_gpu(&gpu);
-            let xt = g.input_f32("x", &[xbig.numel()], &xbig.data);
-            let out = g.temp("y", &[rows, n]);
-            let views = RowViews { x_offset: 3, x_stride: xs, ..Default::default() };
-            linear_into(&mut g, &xt, rows, &wt, None, LinearOpts::default(), None, &out, views, LinearKernel::Auto);
-            let got = g.run_f32(&gpu, &[&out]).unwrap().remove(0);
-            let got = Tensor::new(vec![rows, n], got).unwrap();
-            let want = Tensor::new(vec![rows, n], want.data[..rows * n].to_vec()).unwrap();
-            assert_close(&format!("strided input, {rows} rows, interleaved={interleaved}"), &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
         }
     }
 }
