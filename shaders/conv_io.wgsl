@@ -8,7 +8,12 @@ struct Params {
     act: u32, x_relu: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef X4
+// cin % 4 == 0: every input quad is one aligned vec4 load (conv1d_sg).
+@group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
+#else
 @group(0) @binding(1) var<storage, read> x: array<f32>;
+#endif
 #include weight_io
 
 // Input row feeding output step `t` through tap `j`, or -1 when it falls in the zero padding.
@@ -21,6 +26,9 @@ fn src_row(t: u32, j: u32) -> i32 {
 fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
     if (row < 0) { return vec4<f32>(0.0); }
     let base = (b * p.t_in + u32(row)) * p.cin;
+#ifdef X4
+    var v = x[(base + c0) / 4u];
+#else
     var v: vec4<f32>;
     if (c0 + 4u <= p.cin) {
         v = vec4<f32>(x[base + c0], x[base + c0 + 1u], x[base + c0 + 2u], x[base + c0 + 3u]);
@@ -28,6 +36,7 @@ fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
         v = vec4<f32>(0.0);
         for (var i = 0u; i < 4u; i++) { if (c0 + i < p.cin) { v[i] = x[base + c0 + i]; } }
     }
+#endif
     if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
     return v;
 }

@@ -126,7 +126,7 @@ pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "co
 /// Ops with a coalesced kernel variant beside the portable one.
 pub const COALESCED_OPS: &[&str] = &["gemv", "layernorm"];
 /// Ops with a subgroup variant that reads weights 32 bytes per load (`gemv_wide`, `W_WIDE`).
-pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "codebook"];
+pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "codebook"];
 
 /// A kernel variant to run a case with: a family and, in the subgroup family, whether weights
 /// are read 32 bytes per load.

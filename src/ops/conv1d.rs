@@ -1,6 +1,6 @@
 //! 1-D temporal convolution (`shaders/conv1d.wgsl`).
 
-use super::{weight_variant, ConvOpts, ConvSpec};
+use super::{weight_variant, wide_variant, ConvOpts, ConvSpec};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
@@ -52,7 +52,16 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         let (tt, tn) = (const_u32("conv1d", "CV_TT") as usize, const_u32("conv1d", "CV_TN") as usize);
         ("conv1d", batch * t_out.div_ceil(tt) * cout.div_ceil(tn))
     };
-    let kern = Kernel { shader, entry: "main", defines: weight_variant(w, residual.is_some(), false, g.int64) };
+    // The subgroup kernel loads 4-aligned input rows in vec4s, and with cin % 16 == 0 reads the
+    // weights in 32-byte words where the graph allows.
+    let defines = if !g.subgroup8 {
+        weight_variant(w, residual.is_some(), false, g.int64)
+    } else if g.wide && g.int64 && cin % 16 == 0 {
+        wide_variant(w, residual.is_some(), false)
+    } else {
+        weight_variant(w, residual.is_some(), cin % 4 == 0, g.int64)
+    };
+    let kern = Kernel { shader, entry: "main", defines };
     g.dispatch(format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
     out
 }

@@ -81,16 +81,21 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
     let mut v = Vec::new();
     for shader in ["matmul", "matmul_sg", "matmul_sg16", "gemv", "gemv_sg", "gemv_coop", "conv1d", "conv1d_sg"] {
-        // conv1d reads its input per element: no X4 variants.
+        // The portable conv1d reads its input per element: no X4 variants.
         for (i, d) in WEIGHT_VARIANTS.iter().enumerate() {
-            if !(shader.starts_with("conv1d") && i & 4 != 0) {
+            if !(shader == "conv1d" && i & 4 != 0) {
                 v.push(Kernel { shader, entry: "main", defines: d });
             }
         }
     }
-    for shader in ["gemv_wide", "matmul_sg", "matmul_sg16"] {
-        // The GEMV reads its input in vec4s: no X8 variants.
-        for d in WIDE_VARIANTS.iter().take(if shader == "gemv_wide" { 8 } else { 16 }) {
+    for shader in ["gemv_wide", "matmul_sg", "matmul_sg16", "conv1d_sg"] {
+        // The GEMV reads its input in vec4s: no X8 variants; conv weights are never interleaved.
+        let n = match shader {
+            "gemv_wide" => 8,
+            "conv1d_sg" => 4,
+            _ => 16,
+        };
+        for d in WIDE_VARIANTS.iter().take(n) {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
     }

@@ -26,7 +26,7 @@ fn check(batch: usize, t: usize, cin: usize, cout: usize, spec: ConvSpec, opts: 
     let res = with_res.then(|| rng.tensor(&[batch, t_out, cout], 1.0));
     let want = run(&mut cpu(), &x, &w, &bias, spec, opts, res.as_ref());
     let _g = lock();
-    for (variant, mut b) in gpu_variants(WeightDType::F32, false, false) {
+    for (variant, mut b) in gpu_variants(WeightDType::F32, false, true) {
         let got = run(&mut b, &x, &w, &bias, spec, opts, res.as_ref());
         assert_close(&format!("conv {batch}x{t}x{cin}->{cout} {spec:?} {opts:?} {variant}"), &got, &want, 1e-5 * ((cin * spec.ksize) as f32).sqrt(), 1e-4);
     }
@@ -48,6 +48,10 @@ fn odd_shapes() {
     check(1, 6, 10, 7, spec(3, 1, 1, 1, 2), relu, false, 6);
     check(2, 9, 13, 13, spec(1, 1, 0, 1, 1), ConvOpts::default(), true, 7);
     check(1, 4, 263, 31, spec(3, 1, 1, 1, 1), relu, false, 8);
+    // cin % 4 == 0 (vec4 input loads) and cin % 16 == 0 (32-byte weight words) in the subgroup kernel.
+    check(2, 9, 12, 7, spec(3, 1, 2, 2, 1), pre, true, 9);
+    check(1, 11, 16, 13, spec(3, 2, 1, 1, 2), relu, true, 10);
+    check(2, 5, 48, 9, spec(4, 1, 3, 3, 1), pre, false, 11);
 }
 
 #[test]
@@ -60,17 +64,19 @@ fn model_sizes() {
 
 #[test]
 fn f16_weights() {
-    let mut rng = Rng::new(9);
-    let (t, cin, cout) = (11, 10, 9);
-    let sp = spec(3, 1, 1, 1, 1);
-    let x = rng.tensor(&[1, t, cin], 1.0);
-    let w = rng.tensor(&[cout, cin, 3], 0.2);
-    let w16 = Tensor { shape: w.shape.clone(), data: w.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
-    let bias = rng.tensor(&[cout], 0.3);
-    let want = run(&mut cpu(), &x, &w16, &bias, sp, ConvOpts::default(), None);
-    let _g = lock();
-    for (variant, mut b) in gpu_variants(WeightDType::F16, false, false) {
-        let got = run(&mut b, &x, &w, &bias, sp, ConvOpts::default(), None);
-        assert_close(&format!("conv f16 {variant}"), &got, &want, 1e-5, 1e-4);
+    // cin 10: per-element input loads; cin 32: vec4 inputs and 32-byte weight words.
+    for (t, cin, cout) in [(11, 10, 9), (7, 32, 19)] {
+        let mut rng = Rng::new(9);
+        let sp = spec(3, 1, 1, 1, 1);
+        let x = rng.tensor(&[1, t, cin], 1.0);
+        let w = rng.tensor(&[cout, cin, 3], 0.2);
+        let w16 = Tensor { shape: w.shape.clone(), data: w.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let bias = rng.tensor(&[cout], 0.3);
+        let want = run(&mut cpu(), &x, &w16, &bias, sp, ConvOpts::default(), None);
+        let _g = lock();
+        for (variant, mut b) in gpu_variants(WeightDType::F16, false, true) {
+            let got = run(&mut b, &x, &w, &bias, sp, ConvOpts::default(), None);
+            assert_close(&format!("conv f16 cin {cin} {variant}"), &got, &want, 1e-5 * (cin as f32 / 10.0).sqrt(), 1e-4);
+        }
     }
 }
