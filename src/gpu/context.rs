@@ -454,8 +454,8 @@ mod tests {
     }
 
     /// Both upload paths (in place through a mapping, and through the queue's staging memory)
-    /// give the packed rows: f32 or f16, each row padded with zeros to a multiple of 4, and a
-    /// byte length rounded up to 4 with a zero tail.
+    /// give the packed rows: f32 or f16, each row padded with zeros to a multiple of 4 (or
+    /// interleaved, padding rows zero), and a byte length rounded up to 4 with a zero tail.
     #[test]
     fn direct_and_staged_uploads_write_the_same_bytes() {
         let mut gpu = Gpu::new(None).unwrap();
@@ -481,6 +481,28 @@ mod tests {
                     }
                 }
                 assert_eq!(got, want, "{dtype:?} weight, direct={direct}");
+            }
+            // Interleaved: 70 rows of 32 -> two 64-row groups, block (row, b) at its place, the
+            // 58 padding rows zero on both paths.
+            let (rows, cols) = (70, 32);
+            let data: Vec<f32> = (0..rows * cols).map(|i| (i as f32 - 900.0) * 0.01).collect();
+            for dtype in [WeightDType::F32, WeightDType::F16] {
+                let w = gpu.weight_interleaved("w", &data, rows, cols, dtype).unwrap();
+                let got = read_back(&gpu, &w.buf);
+                let bytes = dtype.bytes();
+                let mut want = vec![0u8; 128 * cols * bytes];
+                for r in 0..rows {
+                    for c in 0..cols {
+                        let block = ((r / 64) * (cols / 16) + c / 16) * 64 + (r % 8) * 8 + (r / 8) % 8;
+                        let at = (block * 16 + c % 16) * bytes;
+                        let v = data[r * cols + c];
+                        match dtype {
+                            WeightDType::F32 => want[at..at + 4].copy_from_slice(&v.to_le_bytes()),
+                            WeightDType::F16 => want[at..at + 2].copy_from_slice(&half::f16::from_f32(v).to_bits().to_le_bytes()),
+                        }
+                    }
+                }
+                assert_eq!(got, want, "interleaved {dtype:?} weight, direct={direct}");
             }
             let odd = gpu.upload_bytes("odd", &[1, 2, 3, 4, 5, 6, 7]).unwrap();
             assert_eq!(read_back(&gpu, &odd), vec![1, 2, 3, 4, 5, 6, 7, 0], "direct={direct}");
