@@ -24,8 +24,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let n0 = (rem % tiles_n) * CVS_TN;
     let c0 = n0 + lane;
     let c1 = n0 + 8u + lane;
-    let w0b = min(c0, p.cout - 1u) * p.w_stride4;
-    let w1b = min(c1, p.cout - 1u) * p.w_stride4;
     var a = array<vec2<f32>, 8>();
 #ifdef W_WIDE
     // cin % 16 == 0: each tap's channels are whole 16-value blocks of 32-byte weight words.
@@ -44,6 +42,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         }
     }
 #else
+    let w0b = min(c0, p.cout - 1u) * p.w_stride4;
+    let w1b = min(c1, p.cout - 1u) * p.w_stride4;
     let nb = p.cin4 / 4u;
     for (var j = 0u; j < p.ksize; j++) {
         let s = src_row(t0 + lane, j);

@@ -23,8 +23,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let xr = min(m0 + lane, p.m - 1u);
     let c0 = n0 + lane;
     let c1 = n0 + 8u + lane;
-    let w0b = min(c0, p.n - 1u) * p.w_stride4;
-    let w1b = min(c1, p.n - 1u) * p.w_stride4;
     var a = array<vec2<f32>, 8>();
 #ifdef W_WIDE
     // 16 inputs per step from one 32-byte-word block per column (k % 16 == 0, X4).
@@ -48,6 +46,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #endif
     }
 #else
+    let w0b = min(c0, p.n - 1u) * p.w_stride4;
+    let w1b = min(c1, p.n - 1u) * p.w_stride4;
     let kb_n = (p.k + 3u) / 4u;
     for (var kb = 0u; kb < kb_n; kb++) {
         let xl = x4_any(xr, kb * 4u);
