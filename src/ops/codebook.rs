@@ -16,6 +16,7 @@ fn norms(g: &mut Graph, m: &BufRef, rows: usize, dim: usize, stride: usize) -> G
 /// One u32 code id per row of `x` (`[rows, dim]`).
 pub fn nearest_code(g: &mut Graph, x: &GTensor, codebook: &GpuWeight) -> GTensor {
     assert_eq!(codebook.dtype, WeightDType::F32, "the codebook is kept in f32 so codes stay exact");
+    assert!(!codebook.interleaved, "the codebook norms read row-major rows");
     let dim = *x.shape.last().unwrap();
     assert_eq!(dim, codebook.cols, "codebook: latent dim");
     let (rows, codes) = (x.numel() / dim, codebook.rows);

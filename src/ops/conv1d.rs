@@ -30,6 +30,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     assert_eq!(x.shape[2], cin, "conv1d: input channels");
     let cin4 = cin.next_multiple_of(4);
     assert_eq!(w.cols, spec.ksize * cin4, "conv1d: weight taps/channels");
+    assert!(!w.interleaved, "conv weights are row-major ([cout, k, cin4])");
     let cout = w.rows;
     let t_out = spec.t_out(t_in);
     let out = g.temp("conv1d", &[batch, t_out, cout]);

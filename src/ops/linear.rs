@@ -21,9 +21,10 @@ pub enum LinearKernel {
     /// subgroup broadcast; weights in 32-byte words where the graph allows wide loads and k is a
     /// multiple of 16.
     MatmulSubgroup,
-    /// The device's best GEMV: [`LinearKernel::GemvSubgroup`] where subgroups are 8 lanes
-    /// wide, else [`LinearKernel::GemvCooperative`] in the coalesced family (GPUs), else
-    /// [`LinearKernel::GemvColumns`].
+    /// The device's best GEMV: [`LinearKernel::GemvWide`] where the graph allows wide loads and
+    /// the shape fits, else [`LinearKernel::GemvSubgroup`] where subgroups are 8 lanes wide, else
+    /// [`LinearKernel::GemvCooperative`] in the coalesced family (GPUs), else
+    /// [`LinearKernel::GemvColumns`]. Interleaved weights always take the wide kernels.
     Gemv,
     /// Each invocation streams a few weight rows (output columns) once per input row.
     GemvColumns,
