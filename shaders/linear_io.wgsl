@@ -1,12 +1,16 @@
 // Included by the linear-layer kernels (matmul, gemv): their params, the input rows x (X4: rows
 // are 4-aligned, one vec4 load per 4 inputs; X8, with W_WIDE: 8-aligned, one 32-byte load per 8),
 // the weight/bias/output bindings, the input loaders and the epilogue (bias, activation, residual,
-// store).
+// store; columns from `split` on into a second destination, so a fused Q|K|V projection writes
+// K|V straight into the KV cache).
 
 struct Params {
     m: u32, n: u32, k: u32, w_stride4: u32,
     act: u32, has_bias: u32, x_relu: u32,
     x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
+    // Columns split.. go to out2 (a KV cache): row r at out2_offset + (r / out2_rows) *
+    // out2_bstride + (r % out2_rows) * out2_stride. split == n: no second destination.
+    split: u32, out2_offset: u32, out2_stride: u32, out2_rows: u32, out2_bstride: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef X8
@@ -19,6 +23,12 @@ struct Params {
 #endif
 #endif
 #include weight_io
+// The second destination of a split output (the launcher binds `out` again when there is none).
+#ifdef RESIDUAL
+@group(0) @binding(6) var<storage, read_write> out2: array<f32>;
+#else
+@group(0) @binding(5) var<storage, read_write> out2: array<f32>;
+#endif
 
 #ifdef X8
 // Inputs k0..k0+8 of row `row` (k0 % 8 == 0) from one 32-byte word.
@@ -96,6 +106,10 @@ fn store(row: u32, col: u32, acc: f32) {
     var v = acc;
     if (p.has_bias != 0u) { v += bias[col]; }
     v = activate(v, p.act);
+    if (col >= p.split) {
+        out2[p.out2_offset + (row / p.out2_rows) * p.out2_bstride + (row % p.out2_rows) * p.out2_stride + col - p.split] = v;
+        return;
+    }
     let o = p.out_offset + row * p.out_stride + col;
 #ifdef RESIDUAL
     v += res[o];

@@ -201,6 +201,11 @@ impl Backend for GpuBackend {
         let out = ops::linear::linear(&mut self.graph, &x, w, b.as_ref(), opts, r.as_ref());
         self.wrap(out)
     }
+    fn linear_split(&mut self, x: &GpuTensor, w: &GpuWeight, b: Option<&GpuTensor>, opts: LinearOpts, split: usize, dst: &GpuTensor, at: Strides) -> GpuTensor {
+        let (x, b, d) = (self.get(x).clone(), b.map(|b| self.get(b).clone()), self.get(dst).clone());
+        let out = ops::linear::linear_split(&mut self.graph, &x, w, b.as_ref(), opts, split, &d, at);
+        self.wrap(out)
+    }
     fn conv1d(&mut self, x: &GpuTensor, w: &GpuWeight, b: &GpuTensor, spec: ConvSpec, opts: ConvOpts, residual: Option<&GpuTensor>) -> GpuTensor {
         let (x, b, r) = (self.get(x).clone(), self.get(b).clone(), residual.map(|r| self.get(r).clone()));
         let cin = x.shape[2];

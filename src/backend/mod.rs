@@ -61,6 +61,19 @@ pub trait Backend {
 
     /// `act(x W^T + b) (+ residual)` over the last dimension.
     fn linear(&mut self, x: &Self::T, w: &Self::W, b: Option<&Self::T>, opts: LinearOpts, residual: Option<&Self::T>) -> Self::T;
+    /// [`Backend::linear`] of `x` `[batch, rows, k]` whose output columns `split..` go straight
+    /// into `dst` at `at` (row i of batch entry b at `at.offset + b * at.batch_stride + i *
+    /// at.row_stride`): the K|V part of a fused Q|K|V projection, written into the KV cache.
+    /// Returns the first `split` columns, `[batch, rows, split]`.
+    #[allow(clippy::too_many_arguments)]
+    fn linear_split(&mut self, x: &Self::T, w: &Self::W, b: Option<&Self::T>, opts: LinearOpts, split: usize, dst: &Self::T, at: Strides) -> Self::T {
+        let sh = self.shape(x);
+        let (batch, rows) = (sh[0], sh[1]);
+        let y = self.linear(x, w, b, opts, None);
+        let n = *self.shape(&y).last().unwrap();
+        self.copy_into(&y, strides(split, n, rows * n), dst, at, batch, rows, n - split);
+        self.select(&y, strides(0, n, rows * n), batch, rows, split)
+    }
     /// 1-D convolution of `[batch, t, cin]`.
     fn conv1d(&mut self, x: &Self::T, w: &Self::W, b: &Self::T, spec: ConvSpec, opts: ConvOpts, residual: Option<&Self::T>) -> Self::T;
     /// LayerNorm over the last dimension.

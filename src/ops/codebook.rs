@@ -21,7 +21,7 @@ pub fn nearest_code(g: &mut Graph, x: &GTensor, codebook: &GpuWeight) -> GTensor
     assert_eq!(dim, codebook.cols, "codebook: latent dim");
     let (rows, codes) = (x.numel() / dim, codebook.rows);
     let xc = g.temp("x.c", &[rows, codes]);
-    linear_into(g, x, rows, codebook, None, LinearOpts::default(), None, &xc, RowViews::default(), LinearKernel::Matmul);
+    linear_into(g, x, rows, codebook, None, LinearOpts::default(), None, &xc, None, RowViews::default(), LinearKernel::Matmul);
     let xx = norms(g, &x.buf, rows, dim, dim);
     let cc = norms(g, &BufRef::Fixed(codebook.buf.clone()), codes, dim, codebook.stride);
     let out = g.temp("codes", &[rows]);

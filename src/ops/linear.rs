@@ -49,6 +49,21 @@ pub struct RowViews {
     pub out_offset: usize,
     /// Output row stride (0 = contiguous).
     pub out_stride: usize,
+    /// Columns from `split.from` on written to the second destination instead (see [`SplitView`]).
+    pub split: Option<SplitView>,
+}
+
+/// Where columns `from..n` of a linear's output go instead of `out`: row `r` (of `rows_per_batch`
+/// per batch entry) to `at.offset + (r / rows_per_batch) * at.batch_stride + (r % rows_per_batch)
+/// * at.row_stride` of the `out2` tensor given to [`linear_into`].
+#[derive(Clone, Copy, Debug)]
+pub struct SplitView {
+    /// First column that goes to `out2`.
+    pub from: usize,
+    /// Its place in `out2`.
+    pub at: Strides,
+    /// Output rows per batch entry.
+    pub rows_per_batch: usize,
 }
 
 /// Records `out = act(x W^T + b) (+ residual)` for `m` rows of `x`, writing into `out`.
@@ -62,10 +77,13 @@ pub fn linear_into(
     opts: LinearOpts,
     residual: Option<&GTensor>,
     out: &GTensor,
+    out2: Option<&GTensor>,
     views: RowViews,
     kernel: LinearKernel,
 ) {
     let k = w.cols;
+    assert_eq!(out2.is_some(), views.split.is_some(), "a split output needs its second destination, and only it");
+    assert!(views.split.is_none() || residual.is_none(), "split outputs take no residual");
     let gemv_max = const_u32("gemv", "GEMV_MAX_M") as usize;
     let kernel = match kernel {
         // The tiled matmuls beat the GEMVs from two rows up (measured on llvmpipe).
@@ -86,10 +104,10 @@ pub fn linear_into(
             let xc = g.temp("linear input", &[m, k]);
             let (src, dst) = (Strides { offset: views.x_offset, row_stride: xs, batch_stride: 0 }, Strides { offset: 0, row_stride: k, batch_stride: 0 });
             super::copy::copy_strided(g, x, src, &xc, dst, 1, m, k);
-            return linear_into(g, &xc, m, w, bias, opts, residual, out, RowViews { x_offset: 0, x_stride: k, ..views }, kernel);
+            return linear_into(g, &xc, m, w, bias, opts, residual, out, out2, RowViews { x_offset: 0, x_stride: k, ..views }, kernel);
         }
         let kernel = if gemv { LinearKernel::GemvWide } else { LinearKernel::MatmulSubgroup };
-        return record(g, x, m, w, bias, opts, residual, out, views, kernel, true);
+        return record(g, x, m, w, bias, opts, residual, out, out2, views, kernel, true);
     }
     // 32-byte weight words: rows start on 16-value blocks, the input is 4-aligned, and k is whole
     // blocks (the GEMV: whole 32-input chunks).
@@ -109,12 +127,12 @@ pub fn linear_into(
     let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup | LinearKernel::GemvWide | LinearKernel::GemvCooperative);
     assert!(!is_gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
     let wide = kernel == LinearKernel::GemvWide || (kernel == LinearKernel::MatmulSubgroup && g.wide && wide_blocks);
-    record(g, x, m, w, bias, opts, residual, out, views, kernel, wide);
+    record(g, x, m, w, bias, opts, residual, out, out2, views, kernel, wide);
 }
 
 /// Records one resolved kernel (`wide`: its 32-byte-word variant).
 #[allow(clippy::too_many_arguments)]
-fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>, out: &GTensor, views: RowViews, kernel: LinearKernel, wide: bool) {
+fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>, out: &GTensor, out2: Option<&GTensor>, views: RowViews, kernel: LinearKernel, wide: bool) {
     let (n, k) = (w.rows, w.cols);
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
@@ -130,6 +148,11 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         xs as u32,
         views.out_offset as u32,
         if views.out_stride == 0 { n } else { views.out_stride } as u32,
+        views.split.map_or(n, |s| s.from) as u32,
+        views.split.map_or(0, |s| s.at.offset) as u32,
+        views.split.map_or(0, |s| s.at.row_stride) as u32,
+        views.split.map_or(1, |s| s.rows_per_batch) as u32,
+        views.split.map_or(0, |s| s.at.batch_stride) as u32,
     ];
     let wbuf = crate::gpu::BufRef::Fixed(w.buf.clone());
     // Without a bias the weight buffer stands in for the (unread) bias binding.
@@ -139,6 +162,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         binds.push((&r.buf, Access::Read));
     }
     binds.push((&out.buf, Access::Write));
+    binds.push((&out2.unwrap_or(out).buf, Access::Write));
     let (shader, invocations) = match kernel {
         LinearKernel::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
         LinearKernel::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
@@ -174,6 +198,20 @@ pub fn linear(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>,
     let mut shape = x.shape.clone();
     *shape.last_mut().unwrap() = w.rows;
     let out = g.temp("linear", &shape);
-    linear_into(g, x, m, w, bias, opts, residual, &out, RowViews::default(), LinearKernel::Auto);
+    linear_into(g, x, m, w, bias, opts, residual, &out, None, RowViews::default(), LinearKernel::Auto);
+    out
+}
+
+/// [`linear`] of `x` `[batch, rows, k]` whose columns `split..` go into `dst` at `at` (row i of
+/// batch entry b at `at.offset + b * at.batch_stride + i * at.row_stride`) in the same dispatch;
+/// returns the first `split` columns, `[batch, rows, split]`.
+#[allow(clippy::too_many_arguments)]
+pub fn linear_split(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, split: usize, dst: &GTensor, at: Strides) -> GTensor {
+    let (batch, rows, k) = (x.shape[0], x.shape[1], x.shape[2]);
+    assert_eq!(k, w.cols, "linear: input has {k} features, weight expects {}", w.cols);
+    assert!(split <= w.rows, "split at {split} of {} columns", w.rows);
+    let out = g.temp("linear", &[batch, rows, split]);
+    let views = RowViews { out_stride: split, split: Some(SplitView { from: split, at, rows_per_batch: rows }), ..Default::default() };
+    linear_into(g, x, batch * rows, w, bias, opts, None, &out, Some(dst), views, LinearKernel::Auto);
     out
 }

@@ -105,11 +105,49 @@ fn strided_input_views() {
                 let xt = g.input_f32("x", &[xbig.numel()], &xbig.data);
                 let out = g.temp("y", &[rows, n]);
                 let views = RowViews { x_offset: offset, x_stride: xs, ..Default::default() };
-                linear_into(&mut g, &xt, rows, &wt, None, LinearOpts::default(), None, &out, views, LinearKernel::Auto);
+                linear_into(&mut g, &xt, rows, &wt, None, LinearOpts::default(), None, &out, None, views, LinearKernel::Auto);
                 let got = Tensor::new(vec![rows, n], g.run_f32(&gpu, &[&out]).unwrap().remove(0)).unwrap();
                 let want = Tensor::new(vec![rows, n], want.data[..rows * n].to_vec()).unwrap();
                 let what = format!("input at {offset}, stride {xs}, {rows} rows, interleaved={interleaved}");
                 assert_close(&what, &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
+            }
+        }
+    }
+}
+
+/// `linear_split` of `x` `[batch, rows, k]` into a `[batch, 7, stride]` state at row `pos`.
+fn split_run<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, split: usize, pos: usize, stride: usize) -> Vec<Tensor> {
+    let (batch, n) = (x.shape[0], w.shape[0]);
+    let (wt, bt, xt) = (b.matrix("w", w).unwrap(), b.constant("b", bias).unwrap(), b.input(x));
+    let st = b.state("cache", &[batch, 7, stride]).unwrap();
+    let at = attt2m::backend::strides(pos * stride + 1, stride, 7 * stride);
+    assert!(1 + n - split <= stride);
+    let q = b.linear_split(&xt, &wt, Some(&bt), LinearOpts { act: Act::Gelu, x_relu: false }, split, &st, at);
+    let mut out = b.read(&[&q]).unwrap();
+    out.extend(b.read(&[&st]).unwrap());
+    out
+}
+
+#[test]
+fn split_output_into_a_cache() {
+    // A fused projection's columns split.. written straight into a state at a position, the rest
+    // returned: one row (the GEMVs), several rows and batch entries (the matmuls), k that does and
+    // does not fit the wide kernels, f32 and f16.
+    for (i, &(batch, rows, k, n, split)) in [(1, 1, 64, 96, 32), (2, 1, 64, 96, 32), (1, 5, 64, 30, 11), (2, 3, 13, 17, 5), (1, 1, 512, 1536, 512)].iter().enumerate() {
+        for dtype in [WeightDType::F32, WeightDType::F16] {
+            let mut rng = Rng::new(40 + i as u64);
+            let x = rng.tensor(&[batch, rows, k], 1.0);
+            let w = round_f16(&rng.tensor(&[n, k], 1.0 / (k as f32).sqrt()));
+            let bias = rng.tensor(&[n], 0.5);
+            let (pos, stride) = (7 - rows, n - split + 3);
+            let want = split_run(&mut cpu(), &x, &w, &bias, split, pos, stride);
+            let _g = lock();
+            for (variant, mut b) in gpu_variants(dtype, true, true) {
+                let got = split_run(&mut b, &x, &w, &bias, split, pos, stride);
+                for (j, what) in ["returned columns", "cache"].iter().enumerate() {
+                    let label = format!("split {batch}x{rows}x{k}->{n} at {split} {dtype:?} {what} {variant}");
+                    assert_close(&label, &got[j], &want[j], 1e-5 * (k as f32).sqrt(), 1e-4);
+                }
             }
         }
     }

@@ -49,7 +49,6 @@ impl<B: Backend> GptBlock<B> {
         let sh = b.shape(x);
         let (batch, n) = (sh[0], sh[1]);
         let h = self.ln1.forward(b, x);
-        let qkv = self.qkv.forward(b, &h, LinearOpts::default(), None);
         let spec = AttnSpec {
             batch,
             q_len: n,
@@ -60,16 +59,18 @@ impl<B: Backend> GptBlock<B> {
             mask: MaskKind::Causal,
             q_pos0: pos0,
         };
-        let q = (&qkv, strides(0, 3 * c, n * 3 * c));
         let att = match kv {
             KvSource::Pass => {
                 assert_eq!(pos0, 0, "a pass without a cache starts at position 0");
+                let qkv = self.qkv.forward(b, &h, LinearOpts::default(), None);
+                let q = (&qkv, strides(0, 3 * c, n * 3 * c));
                 b.attention(q, (&qkv, strides(c, 3 * c, n * 3 * c)), (&qkv, strides(2 * c, 3 * c, n * 3 * c)), &spec, None)
             }
             KvSource::Cache { kv, block_size } => {
+                // Q into a pass tensor, K|V of the new rows straight into the cache at their positions.
                 let bs = block_size * 2 * c;
-                b.copy_into(&qkv, strides(c, 3 * c, n * 3 * c), kv, strides(pos0 * 2 * c, 2 * c, bs), batch, n, 2 * c);
-                b.attention(q, (kv, strides(0, 2 * c, bs)), (kv, strides(c, 2 * c, bs)), &spec, None)
+                let q = b.linear_split(&h, &self.qkv.w, self.qkv.b.as_ref(), LinearOpts::default(), c, kv, strides(pos0 * 2 * c, 2 * c, bs));
+                b.attention((&q, strides(0, c, n * c)), (kv, strides(0, 2 * c, bs)), (kv, strides(c, 2 * c, bs)), &spec, None)
             }
         };
         let x = self.proj.forward(b, &att, LinearOpts::default(), Some(x));
