@@ -1,5 +1,5 @@
 // Strided row copy: dst[..] = src[..] over (batch, rows, cols) with element offsets, row and
-// batch strides on both sides. Writes K/V into preallocated caches at a position, picks rows.
+// batch strides on both sides. Picks rows, writes into persistent states at a position.
 // Each invocation copies one contiguous run of up to COPY_RUN elements of one row, so there is
 // no per-element index arithmetic (integer division does not vectorise on CPUs) and no loop runs
 // anywhere near llvmpipe's 65535-iteration cap.

@@ -280,7 +280,7 @@ pub fn quick() -> Vec<Case> {
     ]
 }
 
-/// The copy-bandwidth probe: the same WGSL copy kernel the KV-cache appends use, 32 MiB.
+/// The copy-bandwidth probe: the engine's WGSL copy kernel (row selection, state writes), 32 MiB.
 pub fn copy_probe() -> Case {
     unary_case("copy", 8192, 1024, 8.0)
 }

@@ -1,4 +1,5 @@
-//! Strided block copy into an existing tensor (`shaders/copy.wgsl`): K/V cache appends.
+//! Strided block copy into an existing tensor (`shaders/copy.wgsl`): row selection, sampled ids into
+//! their state, inputs realigned for the wide kernels.
 
 use super::Strides;
 use crate::gpu::graph::Access;
