@@ -1,7 +1,8 @@
 // Included by the kernels that read a weight matrix (matmul, gemv, conv1d): the weight binding
 // (f32 rows, or W_F16: f16 pairs packed in u32, read as u64 words with W_U64; W_WIDE: 32-byte
 // words of either), the bias, and the output with an optional fused residual (RESIDUAL).
-// Bindings 2..5; the including kernel declares its params and input.
+// Bindings 2..5; the including kernel declares its params and input (linear_io also the split
+// output's binding after these).
 
 #ifdef W_WIDE
 // 32-byte words (vec4<u64>: 16 halves or 8 floats), for gemv_wide and the subgroup matmuls: llvmpipe
@@ -17,6 +18,7 @@ fn f4(a: u64, b: u64) -> vec4<f32> { return bitcast<vec4<f32>>(vec4<u32>(u32(a &
 struct WBlock { a: vec4<u64> }
 fn wblock(i: u32) -> WBlock { return WBlock(w[i]); }
 fn wquad(b: WBlock, q: u32) -> vec4<f32> { return h4(b.a[q]); }
+// Row-major quad i, for the shared helpers the wide kernels do not call (not valid with W_IL).
 fn w4(i: u32) -> vec4<f32> { return h4(w[i >> 2u][i & 3u]); }
 #else
 struct WBlock { a: vec4<u64>, b: vec4<u64> }
