@@ -63,8 +63,9 @@ impl GpuWeight {
 
 /// Pads each of `rows` rows of `cols` values to `stride` and encodes them for the device into
 /// `out` (`rows * stride` values), one row at a time through a small scratch row. With
-/// `interleaved`, `out` holds whole groups of [`INTERLEAVE_ROWS`] rows (padding rows zero) and
-/// each row's blocks go to their interleaved places.
+/// `interleaved`, `out` holds whole groups of [`INTERLEAVE_ROWS`] rows (padding rows zero), each
+/// assembled in a scratch group with its rows' blocks at their interleaved places and written out
+/// in one piece.
 pub fn write_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool, mut out: wgpu::WriteOnly<'_, [u8]>) {
     assert!(stride >= cols && stride % 4 == 0);
     assert_eq!(data.len(), rows * cols);
@@ -73,36 +74,41 @@ pub fn write_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: 
     assert!(!interleaved || stride % INTERLEAVE_BLOCK == 0);
     assert_eq!(out.len(), stored_rows * row_bytes);
     let block_bytes = INTERLEAVE_BLOCK * dtype.bytes();
+    let group_bytes = INTERLEAVE_ROWS * row_bytes;
+    let mut group = if interleaved { vec![0u8; group_bytes] } else { Vec::new() };
     // Row scratch, padding included (zero); `half`'s slice conversion uses F16C where present.
     let mut f32_row = vec![0f32; stride];
     let mut f16_row = vec![half::f16::ZERO; stride];
-    for r in 0..rows {
-        let src = &data[r * cols..(r + 1) * cols];
-        let bytes: &[u8] = match dtype {
-            WeightDType::F32 => {
-                f32_row[..cols].copy_from_slice(src);
-                bytemuck::cast_slice(&f32_row)
-            }
-            WeightDType::F16 => {
-                use half::slice::HalfFloatSliceExt;
-                f16_row[..cols].convert_from_f32_slice(src);
-                bytemuck::cast_slice(&f16_row)
+    for r in 0..stored_rows {
+        let bytes: &[u8] = if r >= rows {
+            // Padding rows of the last interleaved group: zero (staging memory is not).
+            f32_row.fill(0.0);
+            &bytemuck::cast_slice(&f32_row)[..row_bytes]
+        } else {
+            let src = &data[r * cols..(r + 1) * cols];
+            match dtype {
+                WeightDType::F32 => {
+                    f32_row[..cols].copy_from_slice(src);
+                    bytemuck::cast_slice(&f32_row)
+                }
+                WeightDType::F16 => {
+                    use half::slice::HalfFloatSliceExt;
+                    f16_row[..cols].convert_from_f32_slice(src);
+                    bytemuck::cast_slice(&f16_row)
+                }
             }
         };
-        if interleaved {
-            for (b, block) in bytes.chunks_exact(block_bytes).enumerate() {
-                let at = interleaved_block(r, b, stride) * block_bytes;
-                out.slice(at..at + block_bytes).copy_from_slice(block);
-            }
-        } else {
+        if !interleaved {
             out.slice(r * row_bytes..(r + 1) * row_bytes).copy_from_slice(bytes);
+            continue;
         }
-    }
-    // Padding rows of the last group: zero (staging memory is not), though kernels clamp to row n-1.
-    for r in rows..stored_rows {
-        for b in 0..stride / INTERLEAVE_BLOCK {
-            let at = interleaved_block(r, b, stride) * block_bytes;
-            out.slice(at..at + block_bytes).fill(0);
+        let g0 = (r / INTERLEAVE_ROWS) * INTERLEAVE_ROWS;
+        for (b, block) in bytes.chunks_exact(block_bytes).enumerate() {
+            let at = interleaved_block(r - g0, b, stride) * block_bytes;
+            group[at..at + block_bytes].copy_from_slice(block);
+        }
+        if r + 1 - g0 == INTERLEAVE_ROWS {
+            out.slice(g0 * row_bytes..g0 * row_bytes + group_bytes).copy_from_slice(&group);
         }
     }
 }
