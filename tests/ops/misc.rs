@@ -24,11 +24,11 @@ fn run<B: Backend>(b: &mut B, a: &Tensor, bb: &Tensor, c: &Tensor, map: &[u32], 
 }
 
 /// `copy_into` of `cols`-wide rows of `x` `[2, 3, cols]` at `offset` into a `[2, 5, stride]` state.
-fn strided_copy<B: Backend>(b: &mut B, x: &Tensor, cols: usize, offset: usize, stride: usize) -> (B::T, B::T) {
+fn strided_copy<B: Backend>(b: &mut B, x: &Tensor, cols: usize, offset: usize, stride: usize) -> B::T {
     let xt = b.input(x);
     let st = b.state("cache", &[2, 5, stride]).unwrap();
     b.copy_into(&xt, strides(0, cols, 3 * cols), &st, strides(offset, stride, 5 * stride), 2, 3, cols);
-    (xt, st)
+    st
 }
 
 #[test]
@@ -39,12 +39,12 @@ fn strided_copy_is_exact_at_every_alignment() {
     for (i, &(cols, offset, stride, unit)) in cases.iter().enumerate() {
         let x = Rng::new(20 + i as u64).tensor(&[2, 3, cols], 1.0);
         let mut c = cpu();
-        let (_, st) = strided_copy(&mut c, &x, cols, offset, stride);
+        let st = strided_copy(&mut c, &x, cols, offset, stride);
         let want = c.read(&[&st]).unwrap().remove(0);
         let _g = lock();
         let mut g = gpu_backend(WeightDType::F32);
         let unit = if unit == 8 && !g.gpu.int64 { 4 } else { unit };
-        let (_, st) = strided_copy(&mut g, &x, cols, offset, stride);
+        let st = strided_copy(&mut g, &x, cols, offset, stride);
         let plan = g.describe_plan(&[&st]);
         assert!(plan.contains(&format!("copy x{unit} ")), "copy of {cols} at {offset}/{stride} should move {unit}-element words:\n{plan}");
         let got = g.read(&[&st]).unwrap().remove(0);
