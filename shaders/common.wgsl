@@ -3,6 +3,10 @@
 
 const WG: u32 = 64u;
 
+// Texels (16 bytes) per row of a weight texture (GpuWeight's texture store; W_TEX).
+const W_TEX_ROW: u32 = 4096u;
+fn tex_coords(texel: u32) -> vec2<u32> { return vec2<u32>(texel % W_TEX_ROW, texel / W_TEX_ROW); }
+
 // Dispatches over 65535 groups are folded into 2-D; this rebuilds the linear invocation id.
 fn linear_id(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
     return (wid.y * nwg.x + wid.x) * WG + lid;

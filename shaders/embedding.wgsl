@@ -1,14 +1,26 @@
 // Embedding lookup: out[r, c] = table[ids[ids_offset + r], c], table stored like a weight matrix
-// (rows padded to 4, f32 or W_F16 packed pairs; W_IL: interleaved, see weight_io.wgsl).
+// (rows padded to 4, f32 or W_F16 packed pairs; W_IL: interleaved, see weight_io.wgsl; W_TEX: in a
+// texture).
 
 struct Params { rows: u32, c: u32, stride: u32, ids_offset: u32, n_ids: u32 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef W_TEX
+// The table's bytes in a texture (W_IL only; see weight_io.wgsl).
+@group(0) @binding(1) var table: texture_2d<u32>;
+fn tword(i: u32) -> u32 { return textureLoad(table, tex_coords(i / 4u), 0)[i % 4u]; }
+#ifdef W_F16
+fn tval(i: u32) -> f32 { let v = half2(tword(i / 2u)); return select(v.x, v.y, (i & 1u) == 1u); }
+#else
+fn tval(i: u32) -> f32 { return bitcast<f32>(tword(i)); }
+#endif
+#else
 #ifdef W_F16
 @group(0) @binding(1) var<storage, read> table: array<u32>;
 fn tval(i: u32) -> f32 { let v = half2(table[i / 2u]); return select(v.x, v.y, (i & 1u) == 1u); }
 #else
 @group(0) @binding(1) var<storage, read> table: array<f32>;
 fn tval(i: u32) -> f32 { return table[i]; }
+#endif
 #endif
 @group(0) @binding(2) var<storage, read> ids: array<u32>;
 @group(0) @binding(3) var<storage, read_write> out: array<f32>;

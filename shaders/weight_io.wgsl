@@ -10,9 +10,30 @@
 // the widest word is the cheapest per byte. Kernels read 16-value blocks (row strides are a multiple
 // of 16) and unpack them a quad at a time. unpack2x16float becomes one vector conversion per 8
 // lanes on llvmpipe's 256-bit path, cheaper here than half2's integer ops.
-@group(0) @binding(2) var<storage, read> w: array<vec4<u64>>;
 fn h4(v: u64) -> vec4<f32> { return vec4<f32>(unpack2x16float(u32(v & 0xfffffffflu)), unpack2x16float(u32(v >> 32u))); }
 fn f4(a: u64, b: u64) -> vec4<f32> { return bitcast<vec4<f32>>(vec4<u32>(u32(a & 0xfffffffflu), u32(a >> 32u), u32(b & 0xfffffffflu), u32(b >> 32u))); }
+#ifdef W_TEX
+// The same bytes in an rgba32uint texture (GpuWeight's texture store, interleaved only): 16-byte
+// texels in order, W_TEX_ROW to a texture row. llvmpipe fetches texels with one straight-line load
+// per lane, where a storage load is a loop over the lanes with a branch per lane and component:
+// 3-4x the bytes per second.
+@group(0) @binding(2) var w: texture_2d<u32>;
+fn texel(i: u32) -> vec4<u32> { return textureLoad(w, tex_coords(i), 0); }
+// Halves 0..3 (hi = false) or 4..7 of a texel.
+fn th4(v: vec4<u32>, hi: bool) -> vec4<f32> { let u = select(v.xy, v.zw, hi); return vec4<f32>(unpack2x16float(u.x), unpack2x16float(u.y)); }
+#ifdef W_F16
+struct WBlock { a: vec4<u32>, b: vec4<u32> }
+fn wblock(i: u32) -> WBlock { return WBlock(texel(2u * i), texel(2u * i + 1u)); }
+fn wquad(b: WBlock, q: u32) -> vec4<f32> { return th4(select(b.b, b.a, q < 2u), (q & 1u) != 0u); }
+fn w4(i: u32) -> vec4<f32> { return th4(texel(i >> 1u), (i & 1u) != 0u); }
+#else
+struct WBlock { a: vec4<u32>, b: vec4<u32>, c: vec4<u32>, d: vec4<u32> }
+fn wblock(i: u32) -> WBlock { let t = 4u * i; return WBlock(texel(t), texel(t + 1u), texel(t + 2u), texel(t + 3u)); }
+fn wquad(b: WBlock, q: u32) -> vec4<f32> { return bitcast<vec4<f32>>(select(select(b.d, b.c, q == 2u), select(b.b, b.a, q == 0u), q < 2u)); }
+fn w4(i: u32) -> vec4<f32> { return bitcast<vec4<f32>>(texel(i)); }
+#endif
+#else
+@group(0) @binding(2) var<storage, read> w: array<vec4<u64>>;
 #ifdef W_F16
 // 16-value block `i` of the weights as loaded, and its quad q (0..3, a constant).
 struct WBlock { a: vec4<u64> }
@@ -29,6 +50,7 @@ fn wquad(b: WBlock, q: u32) -> vec4<f32> {
     return f4(v.z, v.w);
 }
 fn w4(i: u32) -> vec4<f32> { let v = w[i >> 1u]; if ((i & 1u) == 0u) { return f4(v.x, v.y); } return f4(v.z, v.w); }
+#endif
 #endif
 #ifdef W_IL
 // Interleaved layout (GpuWeight::interleaved): rows in groups of 64, and within a group the blocks

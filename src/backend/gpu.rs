@@ -28,6 +28,8 @@ pub struct GpuBackend {
     /// Whether later [`Backend::matrix`] uploads use the interleaved layout where they can (see
     /// [`Gpu::interleave`]; also needs the graph's wide loads).
     pub interleave: bool,
+    /// Whether those interleaved uploads go into textures (see [`Gpu::textures`]).
+    pub textures: bool,
     /// Passes begun by `begin_read_ids`, oldest first, and the number of the next.
     in_flight: std::collections::VecDeque<(u64, crate::gpu::pass::Submitted)>,
     next_read: u64,
@@ -48,7 +50,7 @@ impl GpuBackend {
             Ok(v) => v != "0",
             Err(_) => gpu.coalesced,
         };
-        let interleave = gpu.interleave;
+        let (interleave, textures) = (gpu.interleave, gpu.textures);
         GpuBackend {
             gpu,
             dtype,
@@ -59,6 +61,7 @@ impl GpuBackend {
             last_dispatches: 0,
             pipelined,
             interleave,
+            textures,
             in_flight: Default::default(),
             next_read: 0,
         }
@@ -151,7 +154,11 @@ impl Backend for GpuBackend {
     fn matrix(&mut self, label: &str, t: &Tensor) -> Result<GpuWeight> {
         let (n, k) = dims2(label, t)?;
         let w = if self.interleave && self.graph.wide && k % 32 == 0 {
-            self.gpu.weight_interleaved(label, &t.data, n, k, self.dtype)?
+            if self.textures {
+                self.gpu.weight_texture(label, &t.data, n, k, self.dtype)?
+            } else {
+                self.gpu.weight_interleaved(label, &t.data, n, k, self.dtype)?
+            }
         } else {
             self.gpu.weight(label, &t.data, n, k, self.dtype)?
         };

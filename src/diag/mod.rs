@@ -111,6 +111,7 @@ fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, variant: Variant) -> Resul
     let mut backend = GpuBackend::new(gpu.clone(), case.dtype);
     backend.use_kernel_family(variant.family);
     backend.use_wide_loads(variant.wide);
+    backend.textures = variant.texture;
     let mut r = OnGpu(backend);
     let (out, _) = (case.run)(&mut r, 1)?; // warm-up: pipelines compiled, buffers pooled
     let (_, one) = (case.run)(&mut r, 1)?;
@@ -127,6 +128,8 @@ pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "co
 pub const COALESCED_OPS: &[&str] = &["gemv", "layernorm"];
 /// Ops with a subgroup variant that reads weights 32 bytes per load (`gemv_wide`, `W_WIDE`).
 pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "codebook"];
+/// Ops whose weights can be in a texture (see [`Gpu::textures`]).
+pub const TEXTURE_OPS: &[&str] = &["matmul", "gemv"];
 
 /// A kernel variant to run a case with: a family and, in the subgroup family, whether weights
 /// are read 32 bytes per load.
@@ -136,15 +139,19 @@ pub struct Variant {
     pub family: Family,
     /// 32-byte weight words (see [`Gpu::wide`]).
     pub wide: bool,
+    /// With `wide`, weight matrices in textures (see [`Gpu::textures`]).
+    pub texture: bool,
 }
 
 impl Variant {
     /// The portable kernels.
-    pub const PORTABLE: Variant = Variant { family: Family::Portable, wide: false };
+    pub const PORTABLE: Variant = Variant { family: Family::Portable, wide: false, texture: false };
 
     /// Its name in tables.
     pub fn label(self) -> &'static str {
-        if self.wide {
+        if self.texture {
+            "texture"
+        } else if self.wide {
             "wide"
         } else {
             self.family.label()
@@ -152,18 +159,21 @@ impl Variant {
     }
 }
 
-/// The kernel variants to run `case` with on `gpu`: portable, plus coalesced, subgroup and wide
-/// where they apply (coalesced runs on any device, so CPU devices check it too).
+/// The kernel variants to run `case` with on `gpu`: portable, plus coalesced, subgroup, wide and
+/// texture where they apply (coalesced runs on any device, so CPU devices check it too).
 pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
     let mut v = vec![Variant::PORTABLE];
     if COALESCED_OPS.contains(&case.op) {
-        v.push(Variant { family: Family::Coalesced, wide: false });
+        v.push(Variant { family: Family::Coalesced, wide: false, texture: false });
     }
     if gpu.subgroup8 && SUBGROUP_OPS.contains(&case.op) {
-        v.push(Variant { family: Family::Subgroup, wide: false });
+        v.push(Variant { family: Family::Subgroup, wide: false, texture: false });
     }
     if gpu.wide && WIDE_OPS.contains(&case.op) {
-        v.push(Variant { family: Family::Subgroup, wide: true });
+        v.push(Variant { family: Family::Subgroup, wide: true, texture: false });
+    }
+    if gpu.textures && TEXTURE_OPS.contains(&case.op) {
+        v.push(Variant { family: Family::Subgroup, wide: true, texture: true });
     }
     v
 }

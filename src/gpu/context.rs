@@ -3,7 +3,7 @@
 
 use super::pass::{PassCacheStats, Prepared};
 use super::shaders::{expand, Kernel};
-use super::weights::{write_rows, GpuWeight, WeightDType};
+use super::weights::{write_rows, GpuWeight, WeightDType, WeightStore};
 use crate::error::{Error, Result};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -37,6 +37,10 @@ pub struct Gpu {
     /// stored interleaved ([`GpuWeight::interleaved`]), so a GEMV subgroup streams one run of
     /// memory instead of 64 rows. `ATTT2M_INTERLEAVE=0` turns this off.
     pub interleave: bool,
+    /// Whether interleaved matrices go into textures ([`crate::gpu::WeightStore::Texture`]) on
+    /// CPU devices: llvmpipe fetches texels with one straight-line load per lane, 3-4x the bytes
+    /// per second of its storage loads. `ATTT2M_TEXTURES=0` turns this off.
+    pub textures: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU
     /// devices, whose invocations stream best one row each. `ATTT2M_COALESCED=0/1` overrides.
@@ -166,12 +170,15 @@ impl Gpu {
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
         let wide = subgroup8 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
         let interleave = wide && std::env::var("ATTT2M_INTERLEAVE").map(|v| v != "0").unwrap_or(true);
+        let textures = interleave
+            && info.device_type == wgpu::DeviceType::Cpu
+            && std::env::var("ATTT2M_TEXTURES").map(|v| v != "0").unwrap_or(true);
         let coalesced = match std::env::var("ATTT2M_COALESCED") {
             Ok(v) => v != "0",
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, coalesced, direct_upload,
+            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, textures, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
@@ -294,7 +301,7 @@ impl Gpu {
         let stride = cols.next_multiple_of(4);
         let len = (rows * stride * dtype.bytes()) as u64;
         let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, stride, dtype, false, out))?;
-        Ok(GpuWeight { buf, rows, cols, stride, dtype, interleaved: false })
+        Ok(GpuWeight { store: WeightStore::Buffer(buf), rows, cols, stride, dtype, interleaved: false })
     }
 
     /// Uploads a `[rows, cols]` weight matrix in the interleaved layout of the 32-byte-word
@@ -303,7 +310,56 @@ impl Gpu {
         assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
         let len = (rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) * cols * dtype.bytes()) as u64;
         let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, cols, dtype, true, out))?;
-        Ok(GpuWeight { buf, rows, cols, stride: cols, dtype, interleaved: true })
+        Ok(GpuWeight { store: WeightStore::Buffer(buf), rows, cols, stride: cols, dtype, interleaved: true })
+    }
+
+    /// [`Gpu::weight_interleaved`] into a texture ([`WeightStore::Texture`]): the bytes are
+    /// written into a buffer as for any weight, copied into the texture on the device, and the
+    /// buffer is dropped once the copy has run.
+    pub fn weight_texture(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
+        assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
+        let len = rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) * cols * dtype.bytes();
+        let width = super::weights::texture_row();
+        let row_bytes = width * 16;
+        let height = len.div_ceil(row_bytes);
+        if height > self.limits.max_texture_dimension_2d as usize {
+            return Err(Error::Gpu(format!(
+                "`{label}` needs a {width}x{height} texture; this adapter allows {} rows (max_texture_dimension_2d)",
+                self.limits.max_texture_dimension_2d
+            )));
+        }
+        let bytes = (height * row_bytes) as u64;
+        // A zero tail pads the last texture row (staging memory is not zero).
+        let src = self.filled_buffer(label, bytes, |mut out| {
+            out.slice(len..).fill(0);
+            write_rows(data, rows, cols, cols, dtype, true, out.into_slice(..len))
+        })?;
+        let size = wgpu::Extent3d { width: width as u32, height: height as u32, depth_or_array_layers: 1 };
+        let texture = self.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Uint,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        enc.copy_buffer_to_texture(
+            wgpu::TexelCopyBufferInfo {
+                buffer: &src,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row_bytes as u32), rows_per_image: Some(height as u32) },
+            },
+            texture.as_image_copy(),
+            size,
+        );
+        self.queue.submit([enc.finish()]);
+        drop(src);
+        // Frees the buffer now rather than holding every weight twice until the next wait.
+        self.wait()?;
+        let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
+        Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride: cols, dtype, interleaved: true })
     }
 
     /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).
@@ -437,6 +493,27 @@ fn give_pooled(pool: &Mutex<Vec<Arc<wgpu::Buffer>>>, bufs: impl IntoIterator<Ite
 mod tests {
     use super::*;
 
+    fn read_texture(gpu: &Gpu, texture: &wgpu::Texture) -> Vec<u8> {
+        let row = texture.width() as u64 * 16;
+        let buf = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: row * texture.height() as u64,
+            usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        enc.copy_texture_to_buffer(
+            texture.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buf,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row as u32), rows_per_image: Some(texture.height()) },
+            },
+            texture.size(),
+        );
+        gpu.queue.submit([enc.finish()]);
+        read_back(gpu, &buf)
+    }
+
     fn read_back(gpu: &Gpu, buf: &wgpu::Buffer) -> Vec<u8> {
         let staging = gpu.device.create_buffer(&wgpu::BufferDescriptor {
             label: None,
@@ -469,7 +546,7 @@ mod tests {
             gpu.direct_upload = direct;
             for dtype in [WeightDType::F32, WeightDType::F16] {
                 let w = gpu.weight("w", &data, rows, cols, dtype).unwrap();
-                let got = read_back(&gpu, &w.buf);
+                let got = read_back(&gpu, w.buffer("test"));
                 let mut want = Vec::new();
                 for r in 0..rows {
                     for c in 0..8 {
@@ -488,7 +565,7 @@ mod tests {
             let data: Vec<f32> = (0..rows * cols).map(|i| (i as f32 - 900.0) * 0.01).collect();
             for dtype in [WeightDType::F32, WeightDType::F16] {
                 let w = gpu.weight_interleaved("w", &data, rows, cols, dtype).unwrap();
-                let got = read_back(&gpu, &w.buf);
+                let got = read_back(&gpu, w.buffer("test"));
                 let bytes = dtype.bytes();
                 let mut want = vec![0u8; 128 * cols * bytes];
                 for r in 0..rows {
@@ -503,6 +580,14 @@ mod tests {
                     }
                 }
                 assert_eq!(got, want, "interleaved {dtype:?} weight, direct={direct}");
+                // The texture store: the same bytes in order, the last texture row zero-padded.
+                let t = gpu.weight_texture("w", &data, rows, cols, dtype).unwrap();
+                let WeightStore::Texture { texture, bytes: tex_bytes, .. } = &t.store else { panic!("a texture weight") };
+                let got = read_texture(&gpu, texture);
+                assert_eq!(got.len() as u64, *tex_bytes);
+                assert_eq!(texture.width() as usize, super::super::weights::texture_row());
+                want.resize(got.len(), 0);
+                assert_eq!(got, want, "interleaved {dtype:?} weight in a texture, direct={direct}");
             }
             let odd = gpu.upload_bytes("odd", &[1, 2, 3, 4, 5, 6, 7]).unwrap();
             assert_eq!(read_back(&gpu, &odd), vec![1, 2, 3, 4, 5, 6, 7, 0], "direct={direct}");

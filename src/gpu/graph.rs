@@ -16,6 +16,9 @@ pub enum BufRef {
     Temp(usize),
     /// A persistent device buffer (weights, KV caches, uploaded inputs kept across runs).
     Fixed(Arc<wgpu::Buffer>),
+    /// A weight matrix in a texture (see [`super::WeightStore::Texture`]); read-only, bound
+    /// as `texture_2d<u32>`. Texels of 16 bytes: `bytes` is texels x 16.
+    Texture(Arc<wgpu::TextureView>, u64),
 }
 
 /// A tensor on the device: a buffer and a row-major shape of 4-byte elements (f32 or u32).
@@ -185,6 +188,7 @@ impl Graph {
         let name = |b: &BufRef| match b {
             BufRef::Temp(i) => format!("{}@slot{}", self.temps[*i].name, a.slot_of[*i]),
             BufRef::Fixed(buf) => format!("fixed[{}B]", buf.size()),
+            BufRef::Texture(_, bytes) => format!("texture[{bytes}B]"),
         };
         for (i, d) in self.dispatches.iter().enumerate() {
             let binds: Vec<String> = d

@@ -12,7 +12,7 @@ pub use context::{Gpu, KernelFamily};
 pub use graph::{BufRef, GTensor, Graph};
 pub use pass::PassCacheStats;
 pub use shaders::Kernel;
-pub use weights::{GpuWeight, WeightDType};
+pub use weights::{texture_row, GpuWeight, WeightDType, WeightStore};
 
 /// Invocations per workgroup used by every 1-D kernel; shaders declare the same number as `WG`.
 pub const WG: u32 = 64;

@@ -23,9 +23,9 @@ struct Structure {
 /// A graph's device objects, ready to be reused by a pass of the same [`Structure`].
 pub(crate) struct Prepared {
     structure: Structure,
-    /// The persistent buffers the structure names by address, kept alive so that no other
-    /// buffer can take their address while this is cached.
-    _fixed: Vec<Arc<wgpu::Buffer>>,
+    /// The persistent buffers and textures the structure names by address, kept alive so that
+    /// no other can take their address while this is cached.
+    _fixed: Vec<BufRef>,
     /// Intermediate allocations (the buffer plan's slots) and each temp's slot.
     pub(super) slots: Vec<Arc<wgpu::Buffer>>,
     slot_of: Vec<usize>,
@@ -49,19 +49,20 @@ fn bind_word(b: &BufRef, acc: Access, temps: &[super::graph::TempBuf]) -> u64 {
     match b {
         // Buffers are at least 8-aligned, so the low bits are free for the tag and the access.
         BufRef::Fixed(buf) => Arc::as_ptr(buf) as usize as u64 | 1 | (w << 1),
+        BufRef::Texture(view, _) => Arc::as_ptr(view) as usize as u64 | 1 | (w << 1),
         BufRef::Temp(i) => ((*i as u64) << 34) | (temps[*i].bytes << 2) | (w << 1),
     }
 }
 
 impl Graph {
-    fn structure(&self, outputs: &[&GTensor]) -> (Structure, Vec<Arc<wgpu::Buffer>>) {
+    fn structure(&self, outputs: &[&GTensor]) -> (Structure, Vec<BufRef>) {
         let mut words = Vec::with_capacity(self.temps.len() + self.dispatches.len() * 6 + outputs.len() + 2);
         let mut fixed = Vec::new();
         words.push(self.temps.len() as u64);
         words.extend(self.temps.iter().map(|t| (t.bytes << 1) | t.init.is_some() as u64));
         let mut note = |b: &BufRef| {
-            if let BufRef::Fixed(buf) = b {
-                fixed.push(buf.clone());
+            if !matches!(b, BufRef::Temp(_)) {
+                fixed.push(b.clone());
             }
         };
         for d in &self.dispatches {
@@ -80,13 +81,18 @@ impl Graph {
     }
 
     /// Allocates and binds everything the pass needs.
-    fn prepare(&self, gpu: &Gpu, outputs: &[&GTensor], structure: Structure, fixed: Vec<Arc<wgpu::Buffer>>) -> Result<Prepared> {
+    fn prepare(&self, gpu: &Gpu, outputs: &[&GTensor], structure: Structure, fixed: Vec<BufRef>) -> Result<Prepared> {
         let plan = self.plan(outputs);
         let slots: Vec<Arc<wgpu::Buffer>> = plan.slot_bytes.iter().map(|&b| gpu.take_buffer(b)).collect::<Result<_>>()?;
-        let resolve = |b: &BufRef| -> (Arc<wgpu::Buffer>, u64) {
+        enum Resource {
+            Buffer(Arc<wgpu::Buffer>, u64),
+            Texture(Arc<wgpu::TextureView>),
+        }
+        let resolve = |b: &BufRef| -> Resource {
             match b {
-                BufRef::Temp(i) => (slots[plan.slot_of[*i]].clone(), self.temps[*i].bytes),
-                BufRef::Fixed(buf) => (buf.clone(), buf.size()),
+                BufRef::Temp(i) => Resource::Buffer(slots[plan.slot_of[*i]].clone(), self.temps[*i].bytes),
+                BufRef::Fixed(buf) => Resource::Buffer(buf.clone(), buf.size()),
+                BufRef::Texture(view, _) => Resource::Texture(view.clone()),
             }
         };
         let params = gpu.device.create_buffer(&wgpu::BufferDescriptor {
@@ -99,12 +105,13 @@ impl Graph {
         let mut pipelines = Vec::with_capacity(self.dispatches.len());
         for (i, d) in self.dispatches.iter().enumerate() {
             let pipeline = gpu.pipeline(&d.kernel)?;
-            let resolved: Vec<(Arc<wgpu::Buffer>, u64)> = d.bindings.iter().map(|(b, _)| resolve(b)).collect();
-            for ((_, size), (b, _)) in resolved.iter().zip(&d.bindings) {
+            let resolved: Vec<Resource> = d.bindings.iter().map(|(b, _)| resolve(b)).collect();
+            for (r, (b, _)) in resolved.iter().zip(&d.bindings) {
+                let Resource::Buffer(_, size) = r else { continue };
                 if *size > gpu.max_binding() {
                     let what = match b {
                         BufRef::Temp(i) => self.temps[*i].name.clone(),
-                        BufRef::Fixed(_) => "a weight".into(),
+                        _ => "a weight".into(),
                     };
                     return Err(Error::Gpu(format!(
                         "{}: binding `{what}` is {size} bytes, over the adapter's max storage binding of {} bytes",
@@ -121,15 +128,16 @@ impl Graph {
                     size: wgpu::BufferSize::new(PARAM_SLOT),
                 }),
             }];
-            for (j, (buf, size)) in resolved.iter().enumerate() {
-                entries.push(wgpu::BindGroupEntry {
-                    binding: j as u32 + 1,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            for (j, r) in resolved.iter().enumerate() {
+                let resource = match r {
+                    Resource::Buffer(buf, size) => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                         buffer: buf,
                         offset: 0,
                         size: wgpu::BufferSize::new((*size).next_multiple_of(4)),
                     }),
-                });
+                    Resource::Texture(view) => wgpu::BindingResource::TextureView(view),
+                };
+                entries.push(wgpu::BindGroupEntry { binding: j as u32 + 1, resource });
             }
             bind_groups.push(gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some(&d.label),
@@ -213,6 +221,7 @@ impl Graph {
             let buf = match &o.buf {
                 BufRef::Temp(i) => &p.slots[p.slot_of[*i]],
                 BufRef::Fixed(buf) => buf,
+                BufRef::Texture(..) => panic!("a weight texture is not a pass output"),
             };
             if let (Some(st), true) = (&staging, sz > 0) {
                 encoder.copy_buffer_to_buffer(buf, 0, st, off, sz);

@@ -30,8 +30,8 @@ pub const INTERLEAVE_BLOCK: usize = 16;
 /// A `[rows, cols]` weight matrix on the device, each row padded to `stride` (a multiple of 4).
 #[derive(Clone, Debug)]
 pub struct GpuWeight {
-    /// Device buffer.
-    pub buf: Arc<wgpu::Buffer>,
+    /// Where the values are.
+    pub store: WeightStore,
     /// Output features (PyTorch's `out_features`).
     pub rows: usize,
     /// Input features as the kernel sees them (conv: `k * cin_padded`).
@@ -48,6 +48,23 @@ pub struct GpuWeight {
     pub interleaved: bool,
 }
 
+/// Device memory holding a weight matrix.
+#[derive(Clone, Debug)]
+pub enum WeightStore {
+    /// A storage buffer.
+    Buffer(Arc<wgpu::Buffer>),
+    /// An `rgba32uint` texture holding the interleaved bytes in order, [`texture_row`] 16-byte
+    /// texels to a texture row (the last row zero-padded): on CPU devices (llvmpipe) texel
+    /// fetches stream 3-4x faster than storage loads. Only interleaved matrices, read by the
+    /// 32-byte-word kernels (`W_TEX`); `bytes` is the texture's size.
+    Texture { texture: Arc<wgpu::Texture>, view: Arc<wgpu::TextureView>, bytes: u64 },
+}
+
+/// Texels per row of a weight texture (`W_TEX_ROW` in `shaders/common.wgsl`).
+pub fn texture_row() -> usize {
+    crate::gpu::shaders::const_u32("common", "W_TEX_ROW") as usize
+}
+
 /// Index of 16-value block `block` of `row` in an interleaved matrix of `stride` values per row.
 pub fn interleaved_block(row: usize, block: usize, stride: usize) -> usize {
     let blocks = stride / INTERLEAVE_BLOCK;
@@ -57,7 +74,31 @@ pub fn interleaved_block(row: usize, block: usize, stride: usize) -> usize {
 impl GpuWeight {
     /// Bytes on the device.
     pub fn bytes(&self) -> u64 {
-        self.buf.size()
+        match &self.store {
+            WeightStore::Buffer(b) => b.size(),
+            WeightStore::Texture { bytes, .. } => *bytes,
+        }
+    }
+
+    /// Whether the matrix is in a texture.
+    pub fn is_texture(&self) -> bool {
+        matches!(self.store, WeightStore::Texture { .. })
+    }
+
+    /// The storage buffer, for the kernels that read nothing else (conv1d, codebook, embedding).
+    pub fn buffer(&self, what: &str) -> &Arc<wgpu::Buffer> {
+        match &self.store {
+            WeightStore::Buffer(b) => b,
+            WeightStore::Texture { .. } => panic!("{what} reads its weights from a storage buffer, not a texture"),
+        }
+    }
+
+    /// The binding the linear kernels take.
+    pub fn binding(&self) -> crate::gpu::BufRef {
+        match &self.store {
+            WeightStore::Buffer(b) => crate::gpu::BufRef::Fixed(b.clone()),
+            WeightStore::Texture { view, bytes, .. } => crate::gpu::BufRef::Texture(view.clone(), *bytes),
+        }
     }
 }
 

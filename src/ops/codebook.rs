@@ -23,7 +23,7 @@ pub fn nearest_code(g: &mut Graph, x: &GTensor, codebook: &GpuWeight) -> GTensor
     let xc = g.temp("x.c", &[rows, codes]);
     linear_into(g, x, rows, codebook, None, LinearOpts::default(), None, &xc, None, RowViews::default(), LinearKernel::Matmul);
     let xx = norms(g, &x.buf, rows, dim, dim);
-    let cc = norms(g, &BufRef::Fixed(codebook.buf.clone()), codes, dim, codebook.stride);
+    let cc = norms(g, &BufRef::Fixed(codebook.buffer("codebook").clone()), codes, dim, codebook.stride);
     let out = g.temp("codes", &[rows]);
     let k = Kernel { shader: "codebook", entry: "main", defines: &[] };
     g.dispatch(

@@ -39,7 +39,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         spec.stride as u32, spec.pad as u32, spec.dil as u32, spec.up as u32, cin4 as u32, (w.stride / 4) as u32,
         opts.act as u32, opts.x_relu as u32,
     ];
-    let wbuf = crate::gpu::BufRef::Fixed(w.buf.clone());
+    let wbuf = crate::gpu::BufRef::Fixed(w.buffer("conv1d").clone());
     let mut binds = vec![(&x.buf, Access::Read), (&wbuf, Access::Read), (&bias.buf, Access::Read)];
     if let Some(r) = residual {
         binds.push((&r.buf, Access::Read));

@@ -1,20 +1,22 @@
 //! Embedding lookup from a weight-layout table (`shaders/embedding.wgsl`).
 
 use crate::gpu::graph::Access;
-use crate::gpu::{groups_for, BufRef, GTensor, GpuWeight, Graph, Kernel, WeightDType};
+use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
 
 /// Rows `ids[ids_offset .. ids_offset + rows]` of `table`; returns `[rows, table.cols]`.
 pub fn embedding(g: &mut Graph, table: &GpuWeight, ids: &GTensor, ids_offset: usize, rows: usize) -> GTensor {
     let c = table.cols;
     let out = g.temp("embedding", &[rows, c]);
-    let defines: &'static [&'static str] = match (table.dtype == WeightDType::F16, table.interleaved) {
-        (false, false) => &[],
-        (true, false) => &["W_F16"],
-        (false, true) => &["W_IL"],
-        (true, true) => &["W_F16", "W_IL"],
+    let defines: &'static [&'static str] = match (table.dtype == WeightDType::F16, table.interleaved, table.is_texture()) {
+        (false, false, _) => &[],
+        (true, false, _) => &["W_F16"],
+        (false, true, false) => &["W_IL"],
+        (true, true, false) => &["W_F16", "W_IL"],
+        (false, true, true) => &["W_IL", "W_TEX"],
+        (true, true, true) => &["W_F16", "W_IL", "W_TEX"],
     };
     let k = Kernel { shader: "embedding", entry: "main", defines };
-    let tb = BufRef::Fixed(table.buf.clone());
+    let tb = table.binding();
     g.dispatch(
         format!("embedding {rows}x{c}"),
         k,

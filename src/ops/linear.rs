@@ -154,9 +154,10 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         views.split.map_or(1, |s| s.rows_per_batch) as u32,
         views.split.map_or(0, |s| s.at.batch_stride) as u32,
     ];
-    let wbuf = crate::gpu::BufRef::Fixed(w.buf.clone());
-    // Without a bias the weight buffer stands in for the (unread) bias binding.
-    let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| wbuf.clone());
+    let wbuf = w.binding();
+    // Without a bias the input stands in for the (unread) bias binding (the weights may be a
+    // texture).
+    let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| x.buf.clone());
     let mut binds: Vec<(&crate::gpu::BufRef, Access)> = vec![(&x.buf, Access::Read), (&wbuf, Access::Read), (&bias_ref, Access::Read)];
     if let Some(r) = residual {
         binds.push((&r.buf, Access::Read));

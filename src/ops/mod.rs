@@ -50,8 +50,9 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
 
 /// Variants of the kernels that read 32-byte weight words (`gemv_wide`, and `matmul_sg` /
 /// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by residual, f16 and interleaved weights,
-/// and (matmuls) 8-aligned input rows read as 32-byte words too.
-const WIDE_VARIANTS: [&[&str]; 16] = [
+/// and (matmuls) 8-aligned input rows read as 32-byte words too; then (16..) the same for
+/// interleaved weights in a texture (`W_TEX`).
+const WIDE_VARIANTS: [&[&str]; 24] = [
     &["W_WIDE", "X4"],
     &["W_WIDE", "X4", "RESIDUAL"],
     &["W_WIDE", "X4", "W_F16"],
@@ -68,12 +69,24 @@ const WIDE_VARIANTS: [&[&str]; 16] = [
     &["W_WIDE", "X4", "X8", "RESIDUAL", "W_IL"],
     &["W_WIDE", "X4", "X8", "W_F16", "W_IL"],
     &["W_WIDE", "X4", "X8", "W_F16", "RESIDUAL", "W_IL"],
+    &["W_WIDE", "X4", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "RESIDUAL", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "W_F16", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "W_F16", "RESIDUAL", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "RESIDUAL", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "W_F16", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "W_F16", "RESIDUAL", "W_IL", "W_TEX"],
 ];
 
 /// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual, with or
 /// without 32-byte input words (`x8`, matmuls only).
 pub(crate) fn wide_variant(w: &GpuWeight, residual: bool, x8: bool) -> &'static [&'static str] {
-    WIDE_VARIANTS[(residual as usize) | ((w.dtype == WeightDType::F16) as usize) << 1 | (w.interleaved as usize) << 2 | (x8 as usize) << 3]
+    let (r, f16) = (residual as usize, (w.dtype == WeightDType::F16) as usize);
+    if w.is_texture() {
+        return WIDE_VARIANTS[16 + (r | f16 << 1 | (x8 as usize) << 2)];
+    }
+    WIDE_VARIANTS[r | f16 << 1 | (w.interleaved as usize) << 2 | (x8 as usize) << 3]
 }
 
 /// Every kernel variant the engine can dispatch (validated by naga in `tests/shaders.rs`).
@@ -98,6 +111,15 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         for d in WIDE_VARIANTS.iter().take(n) {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
+        // Texture weights (interleaved): the GEMV's four, all eight for the matmuls.
+        let tex = match shader {
+            "gemv_wide" => 4,
+            "conv1d_sg" => 0,
+            _ => 8,
+        };
+        for d in WIDE_VARIANTS[16..].iter().take(tex) {
+            v.push(Kernel { shader, entry: "main", defines: d });
+        }
     }
     for (shader, entry, defines) in [
         ("layernorm", "main", &[][..]),
@@ -115,6 +137,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("embedding", "main", &["W_F16"]),
         ("embedding", "main", &["W_IL"]),
         ("embedding", "main", &["W_F16", "W_IL"]),
+        ("embedding", "main", &["W_IL", "W_TEX"]),
+        ("embedding", "main", &["W_F16", "W_IL", "W_TEX"]),
         ("upsample", "main", &[]),
         ("codebook", "main", &[]),
         ("codebook", "norms_main", &["CB_NORMS"]),

@@ -33,21 +33,22 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
 pub fn gpu_variants(dtype: WeightDType, coalesced: bool, wide_op: bool) -> Vec<(String, GpuBackend)> {
     let mut v = Vec::new();
     for family in KernelFamily::ALL.into_iter().filter(|&f| coalesced || f != KernelFamily::Coalesced) {
-        for (i64, wide, il) in [(false, false, false), (true, false, false), (true, true, false), (true, true, true)] {
+        for (i64, wide, il, tex) in [(false, false, false, false), (true, false, false, false), (true, true, false, false), (true, true, true, false), (true, true, true, true)] {
             let mut b = gpu_backend(dtype);
             let runs = match (i64, wide) {
                 (false, _) => true,
                 (true, false) => b.gpu.int64 && dtype == WeightDType::F16,
                 (true, true) => wide_op && family == KernelFamily::Subgroup && b.gpu.wide,
             };
-            if !runs || (family == KernelFamily::Subgroup && !b.gpu.subgroup8) {
+            if !runs || (family == KernelFamily::Subgroup && !b.gpu.subgroup8) || (tex && !b.gpu.textures) {
                 continue;
             }
             b.use_kernel_family(family);
             b.use_int64_loads(i64);
             b.use_wide_loads(wide);
             b.interleave = il;
-            v.push((format!("family={} int64={i64} wide={wide} interleaved={il}", family.label()), b));
+            b.textures = tex;
+            v.push((format!("family={} int64={i64} wide={wide} interleaved={il} texture={tex}", family.label()), b));
         }
     }
     v

@@ -155,7 +155,8 @@ fn split_output_into_a_cache() {
 
 #[test]
 fn lavapipe_takes_the_wide_gemv() {
-    // gemv_wide is what CI's device runs for decode steps; make sure it is not silently skipped.
+    // gemv_wide on texture weights is what CI's device runs for decode steps; make sure it is not
+    // silently skipped.
     let mut b = gpu_backend(WeightDType::F16);
     if b.gpu.info.name.contains("llvmpipe") && std::env::var_os("ATTT2M_WIDE").is_none() {
         assert!(b.gpu.wide, "llvmpipe should get the wide GEMV (8-lane subgroups and 64-bit integers)");
@@ -165,6 +166,11 @@ fn lavapipe_takes_the_wide_gemv() {
         let y = b.linear(&x, &w, None, LinearOpts::default(), None);
         let plan = b.describe_plan(&[&y]);
         assert!(plan.contains("gemv_wide 1x1024->64"), "decode GEMV did not take gemv_wide:\n{plan}");
+        // ... reading its weights from a texture, llvmpipe's fastest load path.
+        if std::env::var_os("ATTT2M_TEXTURES").is_none() && std::env::var_os("ATTT2M_INTERLEAVE").is_none() {
+            assert!(b.gpu.textures && w.is_texture(), "llvmpipe should keep interleaved weights in textures");
+            assert!(plan.contains("texture["), "the GEMV should bind the weight texture:\n{plan}");
+        }
     }
 }
 

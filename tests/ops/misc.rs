@@ -55,7 +55,8 @@ fn strided_copy_is_exact_at_every_alignment() {
 #[test]
 fn embedding_from_interleaved_tables() {
     // A table with whole 32-value rows is stored interleaved where the wide kernels run (70 rows:
-    // one full 64-row group and a padded one); lookups must read the same rows as row-major.
+    // one full 64-row group and a padded one), in a buffer or a texture; lookups must read the
+    // same rows as row-major.
     let table = Rng::new(7).tensor(&[70, 64], 1.0);
     let ids = [0u32, 63, 64, 69, 8, 9, 17, 3];
     for dtype in [WeightDType::F32, WeightDType::F16] {
@@ -65,15 +66,17 @@ fn embedding_from_interleaved_tables() {
         let e = c.embedding(&tw, &it, 0, ids.len());
         let want = c.read(&[&e]).unwrap().remove(0);
         let _g = lock();
-        for interleave in [false, true] {
+        for (interleave, texture) in [(false, false), (true, false), (true, true)] {
             let mut g = gpu_backend(dtype);
             g.interleave = interleave;
+            g.textures = texture;
             let tw = g.matrix("table", &table).unwrap();
             assert_eq!(tw.interleaved, interleave && g.gpu.wide, "layout of the table");
+            assert_eq!(tw.is_texture(), tw.interleaved && texture && g.gpu.textures, "store of the table");
             let it = g.input_ids(&ids);
             let e = g.embedding(&tw, &it, 0, ids.len());
             let got = g.read(&[&e]).unwrap().remove(0);
-            assert_eq!(got, want, "embedding {dtype:?} interleaved={}", tw.interleaved);
+            assert_eq!(got, want, "embedding {dtype:?} interleaved={} texture={}", tw.interleaved, tw.is_texture());
         }
     }
 }
