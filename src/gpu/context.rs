@@ -56,6 +56,9 @@ pub struct Gpu {
     /// The last pass's device objects, for the next pass of the same structure.
     prepared: Mutex<Option<Prepared>>,
     pass_stats: Mutex<PassCacheStats>,
+    /// The upload buffer of [`Gpu::weight_texture`], reused from one matrix to the next (its
+    /// memory is touched once, not once per matrix) and dropped when a pass runs.
+    texture_upload: Mutex<Option<wgpu::Buffer>>,
 }
 
 /// A family of kernel variants (see [`Gpu::subgroup8`] and [`Gpu::coalesced`] for which one a
@@ -183,6 +186,7 @@ impl Gpu {
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
+            texture_upload: Mutex::new(None),
             pass_stats: Mutex::new(PassCacheStats::default()),
         })
     }
@@ -314,8 +318,8 @@ impl Gpu {
     }
 
     /// [`Gpu::weight_interleaved`] into a texture ([`WeightStore::Texture`]): the bytes are
-    /// written into a buffer as for any weight, copied into the texture on the device, and the
-    /// buffer is dropped once the copy has run.
+    /// written into an upload buffer (kept for the next matrix) and copied into the texture on
+    /// the device.
     pub fn weight_texture(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
         assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
         let len = rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) * cols * dtype.bytes();
@@ -329,11 +333,35 @@ impl Gpu {
             )));
         }
         let bytes = (height * row_bytes) as u64;
-        // A zero tail pads the last texture row (staging memory is not zero).
-        let src = self.filled_buffer(label, bytes, |mut out| {
+        let mut upload = self.texture_upload.lock().unwrap();
+        if upload.as_ref().is_none_or(|b| b.size() < bytes) {
+            *upload = Some(self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("texture upload"),
+                size: bytes,
+                usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: true,
+            }));
+        } else {
+            // Mappable again once the previous matrix's copy has run.
+            let src = upload.as_ref().unwrap();
+            let (tx, rx) = std::sync::mpsc::channel();
+            src.slice(..bytes).map_async(wgpu::MapMode::Write, move |r| {
+                let _ = tx.send(r);
+            });
+            self.wait()?;
+            rx.recv()
+                .map_err(|_| Error::Gpu("upload mapping callback dropped".into()))?
+                .map_err(|e| Error::Gpu(format!("`{label}`: mapping the texture upload buffer: {e}")))?;
+        }
+        let src = upload.as_ref().unwrap();
+        {
+            let mut view = src.slice(..bytes).get_mapped_range_mut().map_err(|e| Error::Gpu(format!("`{label}`: mapping: {e:?}")))?;
+            let mut out = view.slice(..);
+            // A zero tail pads the last texture row (the buffer holds the previous matrix).
             out.slice(len..).fill(0);
-            write_rows(data, rows, cols, cols, dtype, true, out.into_slice(..len))
-        })?;
+            write_rows(data, rows, cols, cols, dtype, true, out.into_slice(..len));
+        }
+        src.unmap();
         let size = wgpu::Extent3d { width: width as u32, height: height as u32, depth_or_array_layers: 1 };
         let texture = self.device.create_texture(&wgpu::TextureDescriptor {
             label: Some(label),
@@ -355,9 +383,6 @@ impl Gpu {
             size,
         );
         self.queue.submit([enc.finish()]);
-        drop(src);
-        // Frees the buffer now rather than holding every weight twice until the next wait.
-        self.wait()?;
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
         Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride: cols, dtype, interleaved: true })
     }
@@ -417,6 +442,8 @@ impl Gpu {
     /// Takes the last pass's device objects out of the cache (another thread's pass meanwhile
     /// prepares its own).
     pub(crate) fn take_prepared(&self) -> Option<Prepared> {
+        // Uploads are over once passes run.
+        self.texture_upload.lock().unwrap().take();
         self.prepared.lock().unwrap().take()
     }
 

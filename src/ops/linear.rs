@@ -184,8 +184,11 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
         }
     };
-    // The wide matmuls read 8-aligned input rows as 32-byte words too.
-    let x8 = kernel == LinearKernel::MatmulSubgroup && views.x_offset % 8 == 0 && xs % 8 == 0;
+    // The wide matmuls read 8-aligned input rows as 32-byte words too, and so does the wide
+    // GEMV where k is whole 64-input chunks.
+    let x8 = views.x_offset % 8 == 0
+        && xs % 8 == 0
+        && (kernel == LinearKernel::MatmulSubgroup || (kernel == LinearKernel::GemvWide && k % 64 == 0));
     let defines = if wide { wide_variant(w, residual.is_some(), x8) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
     let kern = Kernel { shader, entry: "main", defines };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));

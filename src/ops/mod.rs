@@ -80,7 +80,7 @@ const WIDE_VARIANTS: [&[&str]; 24] = [
 ];
 
 /// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual, with or
-/// without 32-byte input words (`x8`, matmuls only).
+/// without 32-byte input words (`x8`).
 pub(crate) fn wide_variant(w: &GpuWeight, residual: bool, x8: bool) -> &'static [&'static str] {
     let (r, f16) = (residual as usize, (w.dtype == WeightDType::F16) as usize);
     if w.is_texture() {
@@ -102,21 +102,13 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         }
     }
     for shader in ["gemv_wide", "matmul_sg", "matmul_sg16", "conv1d_sg"] {
-        // The GEMV reads its input in vec4s: no X8 variants; conv weights are never interleaved.
-        let n = match shader {
-            "gemv_wide" => 8,
-            "conv1d_sg" => 4,
-            _ => 16,
-        };
+        // Conv weights are never interleaved, and its inputs are read in vec4s.
+        let n = if shader == "conv1d_sg" { 4 } else { 16 };
         for d in WIDE_VARIANTS.iter().take(n) {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
-        // Texture weights (interleaved): the GEMV's four, all eight for the matmuls.
-        let tex = match shader {
-            "gemv_wide" => 4,
-            "conv1d_sg" => 0,
-            _ => 8,
-        };
+        // Texture weights (interleaved).
+        let tex = if shader == "conv1d_sg" { 0 } else { 8 };
         for d in WIDE_VARIANTS[16..].iter().take(tex) {
             v.push(Kernel { shader, entry: "main", defines: d });
         }

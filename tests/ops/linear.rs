@@ -65,9 +65,9 @@ fn model_sizes() {
 
 #[test]
 fn decode_gemv_shapes() {
-    // One row (a decode step): k a multiple of 32 takes gemv_wide where it runs, including n of 1,
-    // primes and non-multiples of its 8 columns per lane and 64 per workgroup; k = 48 and 100 fall
-    // back to gemv_sg.
+    // One row (a decode step): k a multiple of 32 takes gemv_wide where it runs (a multiple of 64:
+    // its X8 form), including n of 1, primes and non-multiples of its 8 columns per lane and 64 per
+    // workgroup; k = 48 and 100 fall back to gemv_sg.
     let shapes = [(32, 1), (32, 9), (96, 13), (160, 67), (224, 130), (512, 61), (48, 5), (100, 33), (4096, 37)];
     let acts = [Act::None, Act::Relu, Act::Gelu, Act::QuickGelu];
     for (i, &(k, n)) in shapes.iter().enumerate() {
@@ -81,9 +81,9 @@ fn decode_gemv_shapes() {
 #[test]
 fn strided_input_views() {
     // linear_into with input views that are not 4-aligned (offset 3, row stride 70) or 4- but not
-    // 8-aligned (offset 4, row stride 68): the interleaved weights' kernels need aligned rows
-    // (the matmuls 8-aligned), so the launcher copies the input first; row-major weights take
-    // the unaligned loaders.
+    // 8-aligned (offset 4, row stride 68): the interleaved weights' kernels (in a buffer or a
+    // texture) need aligned rows (the matmuls 8-aligned; the GEMV takes its X4 form then), so the
+    // launcher copies the input first; row-major weights take the unaligned loaders.
     use attt2m::gpu::Graph;
     use attt2m::ops::linear::{linear_into, LinearKernel, RowViews};
     let (m, k, n) = (3, 64, 70);
@@ -95,12 +95,17 @@ fn strided_input_views() {
         let x = Tensor::new(vec![m, k], (0..m).flat_map(|r| xbig.data[offset + r * xs..offset + r * xs + k].to_vec()).collect()).unwrap();
         let want = run(&mut cpu(), &x, &w, None, LinearOpts::default(), None);
         let _g = lock();
-        for interleaved in [false, true] {
+        for (interleaved, texture) in [(false, false), (true, false), (true, true)] {
             for rows in [1, m] {
-                if interleaved && !gpu.wide {
+                if (interleaved && !gpu.wide) || (texture && !gpu.textures) {
                     continue;
                 }
-                let wt = if interleaved { gpu.weight_interleaved("w", &w.data, n, k, WeightDType::F16) } else { gpu.weight("w", &w.data, n, k, WeightDType::F16) }.unwrap();
+                let wt = match (interleaved, texture) {
+                    (false, _) => gpu.weight("w", &w.data, n, k, WeightDType::F16),
+                    (true, false) => gpu.weight_interleaved("w", &w.data, n, k, WeightDType::F16),
+                    (true, true) => gpu.weight_texture("w", &w.data, n, k, WeightDType::F16),
+                }
+                .unwrap();
                 let mut g = Graph::for_gpu(&gpu);
                 let xt = g.input_f32("x", &[xbig.numel()], &xbig.data);
                 let out = g.temp("y", &[rows, n]);
@@ -108,7 +113,7 @@ fn strided_input_views() {
                 linear_into(&mut g, &xt, rows, &wt, None, LinearOpts::default(), None, &out, None, views, LinearKernel::Auto);
                 let got = Tensor::new(vec![rows, n], g.run_f32(&gpu, &[&out]).unwrap().remove(0)).unwrap();
                 let want = Tensor::new(vec![rows, n], want.data[..rows * n].to_vec()).unwrap();
-                let what = format!("input at {offset}, stride {xs}, {rows} rows, interleaved={interleaved}");
+                let what = format!("input at {offset}, stride {xs}, {rows} rows, interleaved={interleaved}, texture={texture}");
                 assert_close(&what, &got, &want, 1e-5 * (k as f32).sqrt(), 1e-4);
             }
         }
