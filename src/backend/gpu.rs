@@ -28,7 +28,8 @@ pub struct GpuBackend {
     /// Whether later [`Backend::matrix`] uploads use the interleaved layout where they can (see
     /// [`Gpu::interleave`]; also needs the graph's wide loads).
     pub interleave: bool,
-    /// Whether those interleaved uploads go into textures (see [`Gpu::textures`]).
+    /// Whether those interleaved uploads, and conv weights with whole 16-channel blocks, go into
+    /// textures (see [`Gpu::textures`]).
     pub textures: bool,
     /// Passes begun by `begin_read_ids`, oldest first, and the number of the next.
     in_flight: std::collections::VecDeque<(u64, crate::gpu::pass::Submitted)>,
@@ -169,7 +170,8 @@ impl Backend for GpuBackend {
         if t.shape.len() != 3 {
             return Err(Error::Shape { name: label.into(), expected: "[cout, cin, k]".into(), got: format!("{:?}", t.shape) });
         }
-        let w = ops::conv1d::upload_conv_weight(&self.gpu, label, &t.data, t.shape[0], t.shape[1], t.shape[2], self.dtype)?;
+        let texture = self.textures && self.graph.wide;
+        let w = ops::conv1d::upload_conv_weight(&self.gpu, label, &t.data, t.shape[0], t.shape[1], t.shape[2], self.dtype, texture)?;
         self.persistent_bytes += w.bytes();
         Ok(w)
     }

@@ -129,7 +129,7 @@ pub const COALESCED_OPS: &[&str] = &["gemv", "layernorm"];
 /// Ops with a subgroup variant that reads weights 32 bytes per load (`gemv_wide`, `W_WIDE`).
 pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "codebook"];
 /// Ops whose weights can be in a texture (see [`Gpu::textures`]).
-pub const TEXTURE_OPS: &[&str] = &["matmul", "gemv"];
+pub const TEXTURE_OPS: &[&str] = &["matmul", "gemv", "conv1d"];
 
 /// A kernel variant to run a case with: a family and, in the subgroup family, whether weights
 /// are read 32 bytes per load.

@@ -322,7 +322,19 @@ impl Gpu {
     /// the device.
     pub fn weight_texture(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
         assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
-        let len = rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) * cols * dtype.bytes();
+        self.texture_rows(label, data, rows, cols, cols, dtype, true)
+    }
+
+    /// [`Gpu::weight`] into a texture, rows padded to a multiple of 16 values (conv weights; the
+    /// 32-byte-word conv reads whole 16-value blocks).
+    pub fn weight_texture_row_major(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
+        self.texture_rows(label, data, rows, cols, cols.next_multiple_of(super::weights::INTERLEAVE_BLOCK), dtype, false)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn texture_rows(&self, label: &str, data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool) -> Result<GpuWeight> {
+        let stored_rows = if interleaved { rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) } else { rows };
+        let len = stored_rows * stride * dtype.bytes();
         let width = super::weights::texture_row();
         let row_bytes = width * 16;
         let height = len.div_ceil(row_bytes);
@@ -359,7 +371,7 @@ impl Gpu {
             let mut out = view.slice(..);
             // A zero tail pads the last texture row (the buffer holds the previous matrix).
             out.slice(len..).fill(0);
-            write_rows(data, rows, cols, cols, dtype, true, out.into_slice(..len));
+            write_rows(data, rows, cols, stride, dtype, interleaved, out.into_slice(..len));
         }
         src.unmap();
         let size = wgpu::Extent3d { width: width as u32, height: height as u32, depth_or_array_layers: 1 };
@@ -384,7 +396,7 @@ impl Gpu {
         );
         self.queue.submit([enc.finish()]);
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
-        Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride: cols, dtype, interleaved: true })
+        Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride, dtype, interleaved })
     }
 
     /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).

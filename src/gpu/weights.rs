@@ -53,10 +53,11 @@ pub struct GpuWeight {
 pub enum WeightStore {
     /// A storage buffer.
     Buffer(Arc<wgpu::Buffer>),
-    /// An `rgba32uint` texture holding the interleaved bytes in order, [`texture_row`] 16-byte
+    /// An `rgba32uint` texture holding the buffer's bytes in order, [`texture_row`] 16-byte
     /// texels to a texture row (the last row zero-padded): on CPU devices (llvmpipe) texel
-    /// fetches stream 3-4x faster than storage loads. Only interleaved matrices, read by the
-    /// 32-byte-word kernels (`W_TEX`); `bytes` is the texture's size.
+    /// fetches stream 2-4x faster than storage loads. Interleaved matrices and row-major conv
+    /// weights whose rows are whole 16-value blocks, read only by the 32-byte-word kernels
+    /// (`W_TEX`); `bytes` is the texture's size.
     Texture { texture: Arc<wgpu::Texture>, view: Arc<wgpu::TextureView>, bytes: u64 },
 }
 

@@ -6,8 +6,11 @@ use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
 use crate::Result;
 
-/// Uploads PyTorch's `[cout, cin, k]` conv weight as `[cout, k, cin4]` (cin padded to 4).
-pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: usize, cin: usize, ksize: usize, dtype: WeightDType) -> Result<GpuWeight> {
+/// Uploads PyTorch's `[cout, cin, k]` conv weight as `[cout, k, cin4]` (cin padded to 4); into a
+/// texture with `texture` where cin % 16 == 0 (rows of whole 16-value blocks, which only the
+/// 32-byte-word subgroup kernel reads; see [`crate::gpu::Gpu::textures`]).
+#[allow(clippy::too_many_arguments)]
+pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: usize, cin: usize, ksize: usize, dtype: WeightDType, texture: bool) -> Result<GpuWeight> {
     assert_eq!(w.len(), cout * cin * ksize);
     let cin4 = cin.next_multiple_of(4);
     let mut perm = vec![0f32; cout * ksize * cin4];
@@ -18,7 +21,11 @@ pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: u
             }
         }
     }
-    let mut gw = gpu.weight(label, &perm, cout, ksize * cin4, dtype)?;
+    let mut gw = if texture && gpu.wide && cin % 16 == 0 {
+        gpu.weight_texture_row_major(label, &perm, cout, ksize * cin4, dtype)?
+    } else {
+        gpu.weight(label, &perm, cout, ksize * cin4, dtype)?
+    };
     gw.cols = ksize * cin4;
     Ok(gw)
 }
@@ -39,13 +46,16 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         spec.stride as u32, spec.pad as u32, spec.dil as u32, spec.up as u32, cin4 as u32, (w.stride / 4) as u32,
         opts.act as u32, opts.x_relu as u32,
     ];
-    let wbuf = crate::gpu::BufRef::Fixed(w.buffer("conv1d").clone());
+    let wbuf = w.binding();
     let mut binds = vec![(&x.buf, Access::Read), (&wbuf, Access::Read), (&bias.buf, Access::Read)];
     if let Some(r) = residual {
         binds.push((&r.buf, Access::Read));
     }
     binds.push((&out.buf, Access::Write));
-    let (shader, inv) = if g.subgroup8 {
+    // Texture weights are read by the 32-byte-word subgroup kernel only (it runs wherever they
+    // are made).
+    let texture = w.is_texture();
+    let (shader, inv) = if g.subgroup8 || texture {
         // One 8-lane subgroup per tile.
         let (tt, tn) = (const_u32("conv1d_sg", "CVS_TT") as usize, const_u32("conv1d_sg", "CVS_TN") as usize);
         ("conv1d_sg", batch * t_out.div_ceil(tt) * cout.div_ceil(tn) * 8)
@@ -55,7 +65,9 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     };
     // The subgroup kernel loads 4-aligned input rows in vec4s, and with cin % 16 == 0 reads the
     // weights in 32-byte words where the graph allows.
-    let defines = if !g.subgroup8 {
+    let defines = if texture {
+        wide_variant(w, residual.is_some(), false)
+    } else if !g.subgroup8 {
         weight_variant(w, residual.is_some(), false, g.int64)
     } else if g.wide && g.int64 && cin % 16 == 0 {
         wide_variant(w, residual.is_some(), false)

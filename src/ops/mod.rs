@@ -51,8 +51,8 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
 /// Variants of the kernels that read 32-byte weight words (`gemv_wide`, and `matmul_sg` /
 /// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by residual, f16 and interleaved weights,
 /// and (matmuls) 8-aligned input rows read as 32-byte words too; then (16..) the same for
-/// interleaved weights in a texture (`W_TEX`).
-const WIDE_VARIANTS: [&[&str]; 24] = [
+/// interleaved weights in a texture (`W_TEX`), and (24..) row-major conv weights in a texture.
+const WIDE_VARIANTS: [&[&str]; 28] = [
     &["W_WIDE", "X4"],
     &["W_WIDE", "X4", "RESIDUAL"],
     &["W_WIDE", "X4", "W_F16"],
@@ -77,14 +77,22 @@ const WIDE_VARIANTS: [&[&str]; 24] = [
     &["W_WIDE", "X4", "X8", "RESIDUAL", "W_IL", "W_TEX"],
     &["W_WIDE", "X4", "X8", "W_F16", "W_IL", "W_TEX"],
     &["W_WIDE", "X4", "X8", "W_F16", "RESIDUAL", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "W_TEX"],
+    &["W_WIDE", "X4", "RESIDUAL", "W_TEX"],
+    &["W_WIDE", "X4", "W_F16", "W_TEX"],
+    &["W_WIDE", "X4", "W_F16", "RESIDUAL", "W_TEX"],
 ];
 
 /// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual, with or
 /// without 32-byte input words (`x8`).
 pub(crate) fn wide_variant(w: &GpuWeight, residual: bool, x8: bool) -> &'static [&'static str] {
     let (r, f16) = (residual as usize, (w.dtype == WeightDType::F16) as usize);
-    if w.is_texture() {
+    if w.is_texture() && w.interleaved {
         return WIDE_VARIANTS[16 + (r | f16 << 1 | (x8 as usize) << 2)];
+    }
+    if w.is_texture() {
+        assert!(!x8, "row-major texture weights are read with vec4 inputs");
+        return WIDE_VARIANTS[24 + (r | f16 << 1)];
     }
     WIDE_VARIANTS[r | f16 << 1 | (w.interleaved as usize) << 2 | (x8 as usize) << 3]
 }
@@ -107,9 +115,9 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         for d in WIDE_VARIANTS.iter().take(n) {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
-        // Texture weights (interleaved).
-        let tex = if shader == "conv1d_sg" { 0 } else { 8 };
-        for d in WIDE_VARIANTS[16..].iter().take(tex) {
+        // Texture weights: interleaved for the linear kernels, row-major for the conv.
+        let tex = if shader == "conv1d_sg" { &WIDE_VARIANTS[24..] } else { &WIDE_VARIANTS[16..24] };
+        for d in tex {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
     }

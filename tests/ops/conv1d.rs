@@ -80,3 +80,32 @@ fn f16_weights() {
         }
     }
 }
+
+#[test]
+fn conv_weights_with_whole_blocks_go_to_textures() {
+    // Where weights live in textures (llvmpipe), a conv whose input channels are whole 16-value
+    // blocks keeps its weights in one and reads them with the 32-byte-word kernel; others stay
+    // in buffers. Both must match the reference (the shape sweeps above check the values).
+    let _g = lock();
+    let mut b = gpu_backend(WeightDType::F16);
+    if !b.gpu.textures {
+        assert!(!b.gpu.info.name.contains("llvmpipe") || std::env::var_os("ATTT2M_TEXTURES").is_some() || std::env::var_os("ATTT2M_WIDE").is_some() || std::env::var_os("ATTT2M_INTERLEAVE").is_some(), "llvmpipe should keep weights in textures");
+        return;
+    }
+    let mut rng = Rng::new(3);
+    for (cin, texture) in [(32, true), (12, false)] {
+        let w = rng.tensor(&[24, cin, 3], 0.2);
+        let w = Tensor { shape: w.shape.clone(), data: w.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let wt = b.conv_weight("w", &w).unwrap();
+        assert_eq!(wt.is_texture(), texture, "conv weight with {cin} input channels");
+        let (x, bias) = (rng.tensor(&[1, 9, cin], 1.0), rng.tensor(&[24], 0.1));
+        let (xt, bt) = (b.input(&x), b.constant("b", &bias).unwrap());
+        let y = b.conv1d(&xt, &wt, &bt, spec(3, 1, 1, 1, 1), ConvOpts::default(), None);
+        let plan = b.describe_plan(&[&y]);
+        assert_eq!(plan.contains("texture["), texture, "conv with {cin} input channels binds:\n{plan}");
+        let got = b.read(&[&y]).unwrap().remove(0);
+        let mut c = cpu();
+        let want = run(&mut c, &x, &w, &bias, spec(3, 1, 1, 1, 1), ConvOpts::default(), None);
+        assert_close(&format!("conv cin {cin}"), &got, &want, 1e-5 * ((cin * 3) as f32).sqrt(), 1e-4);
+    }
+}
