@@ -56,9 +56,11 @@ pub struct Gpu {
     /// The last pass's device objects, for the next pass of the same structure.
     prepared: Mutex<Option<Prepared>>,
     pass_stats: Mutex<PassCacheStats>,
-    /// The upload buffer of [`Gpu::weight_texture`], reused from one matrix to the next (its
-    /// memory is touched once, not once per matrix) and dropped when a pass runs.
-    texture_upload: Mutex<Option<wgpu::Buffer>>,
+    /// The two upload buffers of [`Gpu::weight_texture`], used in turn so that one matrix is
+    /// written while the previous one is copied into its texture, each with the submission of
+    /// its last copy; reused (their memory is touched once, not once per matrix) and dropped
+    /// when a pass runs.
+    texture_upload: Mutex<[Option<(wgpu::Buffer, wgpu::SubmissionIndex, u64)>; 2]>,
 }
 
 /// A family of kernel variants (see [`Gpu::subgroup8`] and [`Gpu::coalesced`] for which one a
@@ -186,7 +188,7 @@ impl Gpu {
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
-            texture_upload: Mutex::new(None),
+            texture_upload: Mutex::new([None, None]),
             pass_stats: Mutex::new(PassCacheStats::default()),
         })
     }
@@ -345,27 +347,35 @@ impl Gpu {
             )));
         }
         let bytes = (height * row_bytes) as u64;
-        let mut upload = self.texture_upload.lock().unwrap();
-        if upload.as_ref().is_none_or(|b| b.size() < bytes) {
-            *upload = Some(self.device.create_buffer(&wgpu::BufferDescriptor {
+        let mut uploads = self.texture_upload.lock().unwrap();
+        // The buffer whose copy was submitted longer ago.
+        let slot = match (&uploads[0], &uploads[1]) {
+            (Some((_, _, a)), Some((_, _, b))) => (a > b) as usize,
+            (Some(_), None) => 1,
+            _ => 0,
+        };
+        let src = match uploads[slot].take() {
+            Some((buf, done, _)) if buf.size() >= bytes => {
+                // Mappable again once that copy has run.
+                let (tx, rx) = std::sync::mpsc::channel();
+                buf.slice(..bytes).map_async(wgpu::MapMode::Write, move |r| {
+                    let _ = tx.send(r);
+                });
+                self.device
+                    .poll(wgpu::PollType::Wait { submission_index: Some(done), timeout: None })
+                    .map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+                rx.recv()
+                    .map_err(|_| Error::Gpu("upload mapping callback dropped".into()))?
+                    .map_err(|e| Error::Gpu(format!("`{label}`: mapping the texture upload buffer: {e}")))?;
+                buf
+            }
+            _ => self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("texture upload"),
                 size: bytes,
                 usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: true,
-            }));
-        } else {
-            // Mappable again once the previous matrix's copy has run.
-            let src = upload.as_ref().unwrap();
-            let (tx, rx) = std::sync::mpsc::channel();
-            src.slice(..bytes).map_async(wgpu::MapMode::Write, move |r| {
-                let _ = tx.send(r);
-            });
-            self.wait()?;
-            rx.recv()
-                .map_err(|_| Error::Gpu("upload mapping callback dropped".into()))?
-                .map_err(|e| Error::Gpu(format!("`{label}`: mapping the texture upload buffer: {e}")))?;
-        }
-        let src = upload.as_ref().unwrap();
+            }),
+        };
         {
             let mut view = src.slice(..bytes).get_mapped_range_mut().map_err(|e| Error::Gpu(format!("`{label}`: mapping: {e:?}")))?;
             let mut out = view.slice(..);
@@ -394,7 +404,9 @@ impl Gpu {
             texture.as_image_copy(),
             size,
         );
-        self.queue.submit([enc.finish()]);
+        let done = self.queue.submit([enc.finish()]);
+        let seq = uploads.iter().flatten().map(|u| u.2 + 1).max().unwrap_or(0);
+        uploads[slot] = Some((src, done, seq));
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
         Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride, dtype, interleaved })
     }
@@ -455,7 +467,7 @@ impl Gpu {
     /// prepares its own).
     pub(crate) fn take_prepared(&self) -> Option<Prepared> {
         // Uploads are over once passes run.
-        self.texture_upload.lock().unwrap().take();
+        *self.texture_upload.lock().unwrap() = [None, None];
         self.prepared.lock().unwrap().take()
     }
 
