@@ -13,10 +13,10 @@
 fn h4(v: u64) -> vec4<f32> { return vec4<f32>(unpack2x16float(u32(v & 0xfffffffflu)), unpack2x16float(u32(v >> 32u))); }
 fn f4(a: u64, b: u64) -> vec4<f32> { return bitcast<vec4<f32>>(vec4<u32>(u32(a & 0xfffffffflu), u32(a >> 32u), u32(b & 0xfffffffflu), u32(b >> 32u))); }
 #ifdef W_TEX
-// The same bytes in an rgba32uint texture (GpuWeight's texture store, interleaved only): 16-byte
-// texels in order, W_TEX_ROW to a texture row. llvmpipe fetches texels with one straight-line load
-// per lane, where a storage load is a loop over the lanes with a branch per lane and component:
-// 3-4x the bytes per second.
+// The same bytes in an rgba32uint texture (GpuWeight's texture store: interleaved matrices, or
+// row-major conv weights): 16-byte texels in order, W_TEX_ROW to a texture row. llvmpipe fetches
+// texels with one straight-line load per lane, where a storage load is a loop over the lanes with
+// a branch per lane and component: 2-4x the bytes per second.
 @group(0) @binding(2) var w: texture_2d<u32>;
 fn texel(i: u32) -> vec4<u32> { return textureLoad(w, tex_coords(i), 0); }
 // Halves 0..3 (hi = false) or 4..7 of a texel.

@@ -37,9 +37,10 @@ pub struct Gpu {
     /// stored interleaved ([`GpuWeight::interleaved`]), so a GEMV subgroup streams one run of
     /// memory instead of 64 rows. `ATTT2M_INTERLEAVE=0` turns this off.
     pub interleave: bool,
-    /// Whether interleaved matrices go into textures ([`crate::gpu::WeightStore::Texture`]) on
-    /// CPU devices: llvmpipe fetches texels with one straight-line load per lane, 3-4x the bytes
-    /// per second of its storage loads. `ATTT2M_TEXTURES=0` turns this off.
+    /// Whether interleaved matrices, and conv weights with whole 16-channel blocks, go into
+    /// textures ([`crate::gpu::WeightStore::Texture`]) on CPU devices: llvmpipe fetches texels
+    /// with one straight-line load per lane, 2-4x the bytes per second of its storage loads.
+    /// `ATTT2M_TEXTURES=0` turns this off.
     pub textures: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU
