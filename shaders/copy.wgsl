@@ -11,6 +11,12 @@ struct Params {
     src_off: u32, src_rs: u32, src_bs: u32, dst_off: u32, dst_rs: u32, dst_bs: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef COPY_TEX
+// Into a texture, 16-byte texels in order (a matmul's input operand where its weights are
+// textures too; see linear_io.wgsl): vec4 units, destination offsets and strides in texels.
+@group(0) @binding(1) var<storage, read> src: array<vec4<f32>>;
+@group(0) @binding(2) var dst: texture_storage_2d<rgba32uint, write>;
+#else
 #ifdef COPY_WIDE
 // 8-aligned rows, where shaders have 64-bit integers: 32-byte words (offsets, strides and cols in
 // 8-element units), the cheapest per byte on llvmpipe, whose loads and stores run per lane.
@@ -24,6 +30,7 @@ struct Params {
 #else
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+#endif
 #endif
 #endif
 
@@ -40,6 +47,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let d = p.dst_off + b * p.dst_bs + r * p.dst_rs;
     let c1 = min(c0 + COPY_RUN, p.cols);
     for (var c = c0; c < c1; c++) {
+#ifdef COPY_TEX
+        textureStore(dst, tex_coords(d + c), bitcast<vec4<u32>>(src[s + c]));
+#else
         dst[d + c] = src[s + c];
+#endif
     }
 }

@@ -13,6 +13,12 @@ struct Params {
     split: u32, out2_offset: u32, out2_stride: u32, out2_rows: u32, out2_bstride: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef X_TEX
+// With X8, for the subgroup matmuls on texture weights: the input rows copied into a texture
+// first (contiguous, x_offset 0), as llvmpipe fetches texels far faster than it loads storage
+// (every input is read once per 16 output columns).
+@group(0) @binding(1) var xt: texture_2d<u32>;
+#else
 #ifdef X8
 @group(0) @binding(1) var<storage, read> x: array<vec4<u64>>;
 #else
@@ -20,6 +26,7 @@ struct Params {
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
 #else
 @group(0) @binding(1) var<storage, read> x: array<f32>;
+#endif
 #endif
 #endif
 #include weight_io
@@ -34,8 +41,13 @@ struct Params {
 // Inputs k0..k0+8 of row `row` (k0 % 8 == 0) from one 32-byte word.
 struct X8 { lo: vec4<f32>, hi: vec4<f32> }
 fn x8(row: u32, k0: u32) -> X8 {
+#ifdef X_TEX
+    let t = (p.x_offset + row * p.x_stride + k0) / 4u;
+    var r = X8(bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t), 0)), bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t + 1u), 0)));
+#else
     let v = x[(p.x_offset + row * p.x_stride + k0) / 8u];
     var r = X8(f4(v.x, v.y), f4(v.z, v.w));
+#endif
     if (p.x_relu != 0u) { r = X8(max(r.lo, vec4<f32>(0.0)), max(r.hi, vec4<f32>(0.0))); }
     return r;
 }

@@ -17,7 +17,8 @@ pub struct GpuBackend {
     generation: u64,
     /// Bytes of weights and states uploaded through this backend.
     pub persistent_bytes: u64,
-    /// Peak intermediate bytes of the largest pass run so far (from the buffer plan).
+    /// Peak intermediate bytes of the largest pass run so far (from the buffer plan, plus the
+    /// matmuls' input texture).
     pub peak_intermediate_bytes: u64,
     /// Dispatches in the last pass.
     pub last_dispatches: usize,
@@ -109,7 +110,10 @@ impl GpuBackend {
         let graph = std::mem::replace(&mut self.graph, next);
         self.generation += 1;
         self.last_dispatches = graph.len();
-        self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes());
+        // The matmuls' input texture counts as an intermediate (whole texture rows).
+        let row = crate::gpu::texture_row() as u64 * 16;
+        let input_texture = graph.input_texture_bytes.div_ceil(row) * row;
+        self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes() + input_texture);
         graph.submit(&self.gpu, &refs)
     }
 

@@ -62,6 +62,8 @@ pub struct Gpu {
     /// its last copy; reused (their memory is touched once, not once per matrix) and dropped
     /// when a pass runs.
     texture_upload: Mutex<[Option<(wgpu::Buffer, wgpu::SubmissionIndex, u64)>; 2]>,
+    /// The input texture of [`Gpu::input_texture`] and its size.
+    input_texture: Mutex<Option<(Arc<wgpu::TextureView>, u64)>>,
 }
 
 /// A family of kernel variants (see [`Gpu::subgroup8`] and [`Gpu::coalesced`] for which one a
@@ -190,6 +192,7 @@ impl Gpu {
             staging: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
             texture_upload: Mutex::new([None, None]),
+            input_texture: Mutex::new(None),
             pass_stats: Mutex::new(PassCacheStats::default()),
         })
     }
@@ -410,6 +413,40 @@ impl Gpu {
         uploads[slot] = Some((src, done, seq));
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
         Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride, dtype, interleaved })
+    }
+
+    /// A texture of at least `bytes` (16-byte `rgba32uint` texels, [`super::weights::texture_row`]
+    /// to a row) that the matmuls on texture weights copy their input rows into and read them
+    /// from ([`super::BufRef::InputTexture`]); one per device, grown when a pass needs more. The
+    /// matmuls of a pass take turns with it (wgpu orders each copy after the previous read).
+    pub(crate) fn input_texture(&self, bytes: u64) -> Result<Arc<wgpu::TextureView>> {
+        let mut cur = self.input_texture.lock().unwrap();
+        if let Some((view, have)) = cur.as_ref() {
+            if *have >= bytes {
+                return Ok(view.clone());
+            }
+        }
+        let width = super::weights::texture_row() as u64;
+        let height = bytes.div_ceil(width * 16);
+        if height > self.limits.max_texture_dimension_2d as u64 {
+            return Err(Error::Gpu(format!(
+                "a matmul input of {bytes} bytes needs a {width}x{height} texture; this adapter allows {} rows; use a smaller batch",
+                self.limits.max_texture_dimension_2d
+            )));
+        }
+        let texture = self.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("matmul input"),
+            size: wgpu::Extent3d { width: width as u32, height: height as u32, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Uint,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+            view_formats: &[],
+        });
+        let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
+        *cur = Some((view.clone(), height * width * 16));
+        Ok(view)
     }
 
     /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).

@@ -19,6 +19,10 @@ pub enum BufRef {
     /// A weight matrix in a texture (see [`super::WeightStore::Texture`]); read-only, bound
     /// as `texture_2d<u32>`. Texels of 16 bytes: `bytes` is texels x 16.
     Texture(Arc<wgpu::TextureView>, u64),
+    /// The device's input texture (see [`crate::gpu::Gpu::input_texture`]), of at least the
+    /// graph's `input_texture_bytes`: the matmuls on texture weights copy their input rows into
+    /// it (written as a storage texture) and read them from it.
+    InputTexture,
 }
 
 /// A tensor on the device: a buffer and a row-major shape of 4-byte elements (f32 or u32).
@@ -73,6 +77,11 @@ pub struct Graph {
     pub coalesced: bool,
     /// Launchers may pick the GEMV that reads 32-byte weight words (see [`crate::gpu::Gpu::wide`]).
     pub wide: bool,
+    /// Matmuls on texture weights read their input from a texture too (see
+    /// [`crate::gpu::Gpu::textures`]).
+    pub texture_inputs: bool,
+    /// Bytes of the input texture the recorded matmuls need (0: none).
+    pub(crate) input_texture_bytes: u64,
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
@@ -81,12 +90,12 @@ pub(super) const PARAM_SLOT: u64 = 256;
 impl Graph {
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { subgroup8: self.subgroup8, int64: self.int64, coalesced: self.coalesced, wide: self.wide, ..Self::default() }
+        Graph { subgroup8: self.subgroup8, int64: self.int64, coalesced: self.coalesced, wide: self.wide, texture_inputs: self.texture_inputs, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, ..Self::default() }
+        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, texture_inputs: gpu.textures, ..Self::default() }
     }
 
     /// Number of dispatches recorded.
@@ -189,6 +198,7 @@ impl Graph {
             BufRef::Temp(i) => format!("{}@slot{}", self.temps[*i].name, a.slot_of[*i]),
             BufRef::Fixed(buf) => format!("fixed[{}B]", buf.size()),
             BufRef::Texture(_, bytes) => format!("texture[{bytes}B]"),
+            BufRef::InputTexture => format!("input texture[{}B]", self.input_texture_bytes),
         };
         for (i, d) in self.dispatches.iter().enumerate() {
             let binds: Vec<String> = d

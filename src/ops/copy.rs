@@ -1,10 +1,10 @@
 //! Strided block copy into an existing tensor (`shaders/copy.wgsl`): row selection, sampled ids into
-//! their state, inputs realigned for the wide kernels.
+//! their state, inputs realigned for the wide kernels, matmul inputs into the input texture.
 
 use super::Strides;
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
-use crate::gpu::{groups_for, GTensor, Graph, Kernel};
+use crate::gpu::{groups_for, BufRef, GTensor, Graph, Kernel};
 
 /// Copies `batch x rows x cols` elements of `src` (at `ss`) into `dst` (at `ds`), in place.
 #[allow(clippy::too_many_arguments)]
@@ -27,4 +27,16 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
     ];
     let k = Kernel { shader: "copy", entry: "main", defines };
     g.dispatch(format!("copy x{unit} {batch}x{rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
+}
+
+/// Copies `rows x cols` elements of `src` (at `ss`; 4-aligned) into the device's input texture,
+/// contiguous from texel 0 (see [`BufRef::InputTexture`]), and makes the graph's input texture
+/// large enough for them.
+pub fn copy_to_input_texture(g: &mut Graph, src: &GTensor, ss: Strides, rows: usize, cols: usize) {
+    assert!([cols, ss.offset, ss.row_stride].iter().all(|v| v % 4 == 0), "the input texture takes 4-aligned rows");
+    g.input_texture_bytes = g.input_texture_bytes.max((rows * cols * 4) as u64);
+    let c4 = cols / 4;
+    let params = [1, rows as u32, c4 as u32, (ss.offset / 4) as u32, (ss.row_stride / 4) as u32, 0, 0, c4 as u32, 0];
+    let k = Kernel { shader: "copy", entry: "main", defines: &["COPY_TEX"] };
+    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture, Access::Write)], groups_for(rows * c4.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
 }

@@ -2,7 +2,7 @@
 //! (`shaders/gemv.wgsl`, `gemv_sg.wgsl` / `gemv_wide.wgsl` with 8-lane subgroups, or
 //! `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a decode step.
 
-use super::{weight_variant, wide_variant, LinearOpts, Strides};
+use super::{weight_variant, wide_variant_x, LinearOpts, Strides};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
@@ -136,6 +136,22 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     let (n, k) = (w.rows, w.cols);
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
+    // The wide matmuls read 8-aligned input rows as 32-byte words too, and so does the wide
+    // GEMV where k is whole 64-input chunks.
+    let x8 = views.x_offset % 8 == 0
+        && xs % 8 == 0
+        && (kernel == LinearKernel::MatmulSubgroup || (kernel == LinearKernel::GemvWide && k % 64 == 0));
+    // A matmul on texture weights reads its input from the device's input texture, copied there
+    // first: every input is read once per 16 output columns, and texel fetches are what llvmpipe
+    // does fast.
+    let x_tex = g.texture_inputs && wide && kernel == LinearKernel::MatmulSubgroup && w.is_texture() && w.interleaved && x8;
+    let (x_offset, xs_read) = if x_tex {
+        let from = Strides { offset: views.x_offset, row_stride: xs, batch_stride: 0 };
+        super::copy::copy_to_input_texture(g, x, from, m, k);
+        (0, k)
+    } else {
+        (views.x_offset, xs)
+    };
     let params = [
         m as u32,
         n as u32,
@@ -144,8 +160,8 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         opts.act as u32,
         bias.is_some() as u32,
         opts.x_relu as u32,
-        views.x_offset as u32,
-        xs as u32,
+        x_offset as u32,
+        xs_read as u32,
         views.out_offset as u32,
         if views.out_stride == 0 { n } else { views.out_stride } as u32,
         views.split.map_or(n, |s| s.from) as u32,
@@ -158,7 +174,8 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     // Without a bias the input stands in for the (unread) bias binding (the weights may be a
     // texture).
     let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| x.buf.clone());
-    let mut binds: Vec<(&crate::gpu::BufRef, Access)> = vec![(&x.buf, Access::Read), (&wbuf, Access::Read), (&bias_ref, Access::Read)];
+    let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture } else { &x.buf };
+    let mut binds: Vec<(&crate::gpu::BufRef, Access)> = vec![(x_ref, Access::Read), (&wbuf, Access::Read), (&bias_ref, Access::Read)];
     if let Some(r) = residual {
         binds.push((&r.buf, Access::Read));
     }
@@ -184,12 +201,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
         }
     };
-    // The wide matmuls read 8-aligned input rows as 32-byte words too, and so does the wide
-    // GEMV where k is whole 64-input chunks.
-    let x8 = views.x_offset % 8 == 0
-        && xs % 8 == 0
-        && (kernel == LinearKernel::MatmulSubgroup || (kernel == LinearKernel::GemvWide && k % 64 == 0));
-    let defines = if wide { wide_variant(w, residual.is_some(), x8) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
+    let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
     let kern = Kernel { shader, entry: "main", defines };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
 }

@@ -51,8 +51,9 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
 /// Variants of the kernels that read 32-byte weight words (`gemv_wide`, and `matmul_sg` /
 /// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by residual, f16 and interleaved weights,
 /// and (matmuls) 8-aligned input rows read as 32-byte words too; then (16..) the same for
-/// interleaved weights in a texture (`W_TEX`), and (24..) row-major conv weights in a texture.
-const WIDE_VARIANTS: [&[&str]; 28] = [
+/// interleaved weights in a texture (`W_TEX`), (24..) row-major conv weights in a texture, and
+/// (28..) the matmuls on texture weights with their input copied into a texture (`X_TEX`).
+const WIDE_VARIANTS: [&[&str]; 32] = [
     &["W_WIDE", "X4"],
     &["W_WIDE", "X4", "RESIDUAL"],
     &["W_WIDE", "X4", "W_F16"],
@@ -81,12 +82,26 @@ const WIDE_VARIANTS: [&[&str]; 28] = [
     &["W_WIDE", "X4", "RESIDUAL", "W_TEX"],
     &["W_WIDE", "X4", "W_F16", "W_TEX"],
     &["W_WIDE", "X4", "W_F16", "RESIDUAL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "X_TEX", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "X_TEX", "RESIDUAL", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "X_TEX", "W_F16", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X8", "X_TEX", "W_F16", "RESIDUAL", "W_IL", "W_TEX"],
 ];
 
 /// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual, with or
 /// without 32-byte input words (`x8`).
 pub(crate) fn wide_variant(w: &GpuWeight, residual: bool, x8: bool) -> &'static [&'static str] {
+    wide_variant_x(w, residual, x8, false)
+}
+
+/// [`wide_variant`], with the input read from a texture (`x_tex`, matmuls on interleaved texture
+/// weights only).
+pub(crate) fn wide_variant_x(w: &GpuWeight, residual: bool, x8: bool, x_tex: bool) -> &'static [&'static str] {
     let (r, f16) = (residual as usize, (w.dtype == WeightDType::F16) as usize);
+    if x_tex {
+        assert!(x8 && w.is_texture() && w.interleaved, "texture inputs go with interleaved texture weights");
+        return WIDE_VARIANTS[28 + (r | f16 << 1)];
+    }
     if w.is_texture() && w.interleaved {
         return WIDE_VARIANTS[16 + (r | f16 << 1 | (x8 as usize) << 2)];
     }
@@ -116,7 +131,12 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
         // Texture weights: interleaved for the linear kernels, row-major for the conv.
-        let tex = if shader == "conv1d_sg" { &WIDE_VARIANTS[24..] } else { &WIDE_VARIANTS[16..24] };
+        let tex: Vec<&&[&str]> = match shader {
+            "conv1d_sg" => WIDE_VARIANTS[24..28].iter().collect(),
+            "gemv_wide" => WIDE_VARIANTS[16..24].iter().collect(),
+            // The matmuls also with their input in a texture.
+            _ => WIDE_VARIANTS[16..24].iter().chain(&WIDE_VARIANTS[28..]).collect(),
+        };
         for d in tex {
             v.push(Kernel { shader, entry: "main", defines: d });
         }
@@ -146,6 +166,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("copy", "main", &[]),
         ("copy", "main", &["COPY_VEC4"]),
         ("copy", "main", &["COPY_WIDE"]),
+        ("copy", "main", &["COPY_TEX"]),
     ] {
         v.push(Kernel { shader, entry, defines });
     }

@@ -190,3 +190,41 @@ fn lavapipe_takes_the_subgroup_path() {
         assert!(!b.gpu.coalesced || std::env::var_os("ATTT2M_COALESCED").is_some(), "llvmpipe should not default to the coalesced family");
     }
 }
+
+/// Three chained linears in one pass: `x [m, 64] -> 96 (ReLU) -> 40`, then `x -> 32` again, so
+/// that matmuls of different input sizes take turns with the device's input texture.
+fn chain<B: Backend>(b: &mut B, x: &Tensor, w1: &Tensor, w2: &Tensor, w3: &Tensor) -> (Tensor, Tensor) {
+    let (w1t, w2t, w3t) = (b.matrix("w1", w1).unwrap(), b.matrix("w2", w2).unwrap(), b.matrix("w3", w3).unwrap());
+    let xt = b.input(x);
+    let h = b.linear(&xt, &w1t, None, LinearOpts { act: Act::Relu, x_relu: false }, None);
+    let y = b.linear(&h, &w2t, None, LinearOpts::default(), None);
+    let z = b.linear(&xt, &w3t, None, LinearOpts::default(), None);
+    let mut r = b.read(&[&y, &z]).unwrap();
+    let z = r.pop().unwrap();
+    (r.pop().unwrap(), z)
+}
+
+#[test]
+fn matmuls_share_the_input_texture() {
+    // Where weights are textures (llvmpipe), a matmul copies its input rows into the device's
+    // input texture and reads them from there; every matmul of a pass uses the same texture.
+    let mut rng = Rng::new(21);
+    let (w1, w2, w3) = (round_f16(&rng.tensor(&[96, 64], 0.1)), round_f16(&rng.tensor(&[40, 96], 0.1)), round_f16(&rng.tensor(&[32, 64], 0.1)));
+    for m in [2, 5, 37] {
+        let x = rng.tensor(&[m, 64], 1.0);
+        let (want_y, want_z) = chain(&mut cpu(), &x, &w1, &w2, &w3);
+        let _g = lock();
+        let mut b = gpu_backend(WeightDType::F16);
+        if b.gpu.textures {
+            // The plan, recorded separately: three copies into the input texture.
+            let mut p = gpu_backend(WeightDType::F16);
+            let (w1t, xt) = (p.matrix("w1", &w1).unwrap(), p.input(&x));
+            let h = p.linear(&xt, &w1t, None, LinearOpts::default(), None);
+            let plan = p.describe_plan(&[&h]);
+            assert!(plan.contains("copy to texture") && plan.contains("input texture["), "matmul on texture weights:\n{plan}");
+        }
+        let (y, z) = chain(&mut b, &x, &w1, &w2, &w3);
+        assert_close(&format!("chained linears, {m} rows"), &y, &want_y, 1e-4, 1e-4);
+        assert_close(&format!("second input, {m} rows"), &z, &want_z, 1e-4, 1e-4);
+    }
+}
