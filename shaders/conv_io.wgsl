@@ -8,11 +8,18 @@ struct Params {
     act: u32, x_relu: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef X_TEX
+// With X4, for conv1d_sg on texture weights: the input copied into a texture first (contiguous),
+// as llvmpipe fetches texels far faster than it loads storage (every input quad is read once per
+// tap and 16 output channels).
+@group(0) @binding(1) var xt: texture_2d<u32>;
+#else
 #ifdef X4
 // cin % 4 == 0: every input quad is one aligned vec4 load (conv1d_sg).
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
 #else
 @group(0) @binding(1) var<storage, read> x: array<f32>;
+#endif
 #endif
 #include weight_io
 
@@ -26,6 +33,9 @@ fn src_row(t: u32, j: u32) -> i32 {
 fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
     if (row < 0) { return vec4<f32>(0.0); }
     let base = (b * p.t_in + u32(row)) * p.cin;
+#ifdef X_TEX
+    var v = bitcast<vec4<f32>>(textureLoad(xt, tex_coords((base + c0) / 4u), 0));
+#else
 #ifdef X4
     var v = x[(base + c0) / 4u];
 #else
@@ -36,6 +46,7 @@ fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
         v = vec4<f32>(0.0);
         for (var i = 0u; i < 4u; i++) { if (c0 + i < p.cin) { v[i] = x[base + c0 + i]; } }
     }
+#endif
 #endif
     if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
     return v;

@@ -1,6 +1,6 @@
 //! 1-D temporal convolution (`shaders/conv1d.wgsl`).
 
-use super::{weight_variant, wide_variant, ConvOpts, ConvSpec};
+use super::{weight_variant, wide_variant, wide_variant_x, ConvOpts, ConvSpec, Strides};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
@@ -47,14 +47,21 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         opts.act as u32, opts.x_relu as u32,
     ];
     let wbuf = w.binding();
-    let mut binds = vec![(&x.buf, Access::Read), (&wbuf, Access::Read), (&bias.buf, Access::Read)];
+    let texture = w.is_texture();
+    // On texture weights the input is read from the device's input texture, copied there first:
+    // each input quad is read once per tap and 16 output channels.
+    let x_tex = texture && g.texture_inputs;
+    if x_tex {
+        super::copy::copy_to_input_texture(g, x, Strides { offset: 0, row_stride: cin, batch_stride: 0 }, batch * t_in, cin);
+    }
+    let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture } else { &x.buf };
+    let mut binds = vec![(x_ref, Access::Read), (&wbuf, Access::Read), (&bias.buf, Access::Read)];
     if let Some(r) = residual {
         binds.push((&r.buf, Access::Read));
     }
     binds.push((&out.buf, Access::Write));
     // Texture weights are read by the 32-byte-word subgroup kernel only (it runs wherever they
     // are made).
-    let texture = w.is_texture();
     let (shader, inv) = if g.subgroup8 || texture {
         // One 8-lane subgroup per tile.
         let (tt, tn) = (const_u32("conv1d_sg", "CVS_TT") as usize, const_u32("conv1d_sg", "CVS_TN") as usize);
@@ -66,7 +73,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     // The subgroup kernel loads 4-aligned input rows in vec4s, and with cin % 16 == 0 reads the
     // weights in 32-byte words where the graph allows.
     let defines = if texture {
-        wide_variant(w, residual.is_some(), false)
+        wide_variant_x(w, residual.is_some(), false, x_tex)
     } else if !g.subgroup8 {
         weight_variant(w, residual.is_some(), false, g.int64)
     } else if g.wide && g.int64 && cin % 16 == 0 {

@@ -52,8 +52,9 @@ pub(crate) fn weight_variant(w: &GpuWeight, residual: bool, x4: bool, u64: bool)
 /// `matmul_sg16` with `W_WIDE`; 4-aligned input rows), by residual, f16 and interleaved weights,
 /// and (matmuls) 8-aligned input rows read as 32-byte words too; then (16..) the same for
 /// interleaved weights in a texture (`W_TEX`), (24..) row-major conv weights in a texture, and
-/// (28..) the matmuls on texture weights with their input copied into a texture (`X_TEX`).
-const WIDE_VARIANTS: [&[&str]; 32] = [
+/// (28..) the matmuls on texture weights with their input copied into a texture (`X_TEX`), and
+/// (32..) the conv likewise.
+const WIDE_VARIANTS: [&[&str]; 36] = [
     &["W_WIDE", "X4"],
     &["W_WIDE", "X4", "RESIDUAL"],
     &["W_WIDE", "X4", "W_F16"],
@@ -86,6 +87,10 @@ const WIDE_VARIANTS: [&[&str]; 32] = [
     &["W_WIDE", "X4", "X8", "X_TEX", "RESIDUAL", "W_IL", "W_TEX"],
     &["W_WIDE", "X4", "X8", "X_TEX", "W_F16", "W_IL", "W_TEX"],
     &["W_WIDE", "X4", "X8", "X_TEX", "W_F16", "RESIDUAL", "W_IL", "W_TEX"],
+    &["W_WIDE", "X4", "X_TEX", "W_TEX"],
+    &["W_WIDE", "X4", "X_TEX", "RESIDUAL", "W_TEX"],
+    &["W_WIDE", "X4", "X_TEX", "W_F16", "W_TEX"],
+    &["W_WIDE", "X4", "X_TEX", "W_F16", "RESIDUAL", "W_TEX"],
 ];
 
 /// Defines of a 32-byte-word kernel for weights `w`, with or without a fused residual, with or
@@ -94,13 +99,13 @@ pub(crate) fn wide_variant(w: &GpuWeight, residual: bool, x8: bool) -> &'static 
     wide_variant_x(w, residual, x8, false)
 }
 
-/// [`wide_variant`], with the input read from a texture (`x_tex`, matmuls on interleaved texture
-/// weights only).
+/// [`wide_variant`], with the input read from a texture (`x_tex`: matmuls on interleaved texture
+/// weights, with 32-byte input words; the conv on row-major texture weights).
 pub(crate) fn wide_variant_x(w: &GpuWeight, residual: bool, x8: bool, x_tex: bool) -> &'static [&'static str] {
     let (r, f16) = (residual as usize, (w.dtype == WeightDType::F16) as usize);
     if x_tex {
-        assert!(x8 && w.is_texture() && w.interleaved, "texture inputs go with interleaved texture weights");
-        return WIDE_VARIANTS[28 + (r | f16 << 1)];
+        assert!(w.is_texture() && x8 == w.interleaved, "texture inputs go with texture weights (interleaved: 32-byte input words)");
+        return WIDE_VARIANTS[if w.interleaved { 28 } else { 32 } + (r | f16 << 1)];
     }
     if w.is_texture() && w.interleaved {
         return WIDE_VARIANTS[16 + (r | f16 << 1 | (x8 as usize) << 2)];
@@ -132,10 +137,10 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         }
         // Texture weights: interleaved for the linear kernels, row-major for the conv.
         let tex: Vec<&&[&str]> = match shader {
-            "conv1d_sg" => WIDE_VARIANTS[24..28].iter().collect(),
+            "conv1d_sg" => WIDE_VARIANTS[24..28].iter().chain(&WIDE_VARIANTS[32..]).collect(),
             "gemv_wide" => WIDE_VARIANTS[16..24].iter().collect(),
             // The matmuls also with their input in a texture.
-            _ => WIDE_VARIANTS[16..24].iter().chain(&WIDE_VARIANTS[28..]).collect(),
+            _ => WIDE_VARIANTS[16..24].iter().chain(&WIDE_VARIANTS[28..32]).collect(),
         };
         for d in tex {
             v.push(Kernel { shader, entry: "main", defines: d });

@@ -84,8 +84,8 @@ fn f16_weights() {
 #[test]
 fn conv_weights_with_whole_blocks_go_to_textures() {
     // Where weights live in textures (llvmpipe), a conv whose input channels are whole 16-value
-    // blocks keeps its weights in one and reads them with the 32-byte-word kernel; others stay
-    // in buffers. Both must match the reference (the shape sweeps above check the values).
+    // blocks keeps its weights in one and reads them with the 32-byte-word kernel, its input
+    // copied into the input texture; others stay in buffers. Both must match the reference (the shape sweeps above check the values).
     let _g = lock();
     let mut b = gpu_backend(WeightDType::F16);
     if !b.gpu.textures {
@@ -103,6 +103,8 @@ fn conv_weights_with_whole_blocks_go_to_textures() {
         let y = b.conv1d(&xt, &wt, &bt, spec(3, 1, 1, 1, 1), ConvOpts::default(), None);
         let plan = b.describe_plan(&[&y]);
         assert_eq!(plan.contains("texture["), texture, "conv with {cin} input channels binds:\n{plan}");
+        // ... and reads its input from the input texture.
+        assert_eq!(plan.contains("copy to texture") && plan.contains("input texture["), texture, "conv with {cin} input channels:\n{plan}");
         let got = b.read(&[&y]).unwrap().remove(0);
         let mut c = cpu();
         let want = run(&mut c, &x, &w, &bias, spec(3, 1, 1, 1, 1), ConvOpts::default(), None);
