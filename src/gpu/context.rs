@@ -416,9 +416,9 @@ impl Gpu {
     }
 
     /// A texture of at least `bytes` (16-byte `rgba32uint` texels, [`super::weights::texture_row`]
-    /// to a row) that the matmuls on texture weights copy their input rows into and read them
-    /// from ([`super::BufRef::InputTexture`]); one per device, grown when a pass needs more. The
-    /// matmuls of a pass take turns with it (wgpu orders each copy after the previous read).
+    /// to a row) that the matmuls and convs on texture weights copy their input rows into and read
+    /// them from ([`super::BufRef::InputTexture`]); one per device, grown when a pass needs more.
+    /// They take turns with it within a pass (wgpu orders each copy after the previous reads).
     pub(crate) fn input_texture(&self, bytes: u64) -> Result<Arc<wgpu::TextureView>> {
         let mut cur = self.input_texture.lock().unwrap();
         if let Some((view, have)) = cur.as_ref() {

@@ -20,8 +20,8 @@ pub enum BufRef {
     /// as `texture_2d<u32>`. Texels of 16 bytes: `bytes` is texels x 16.
     Texture(Arc<wgpu::TextureView>, u64),
     /// The device's input texture (see [`crate::gpu::Gpu::input_texture`]), of at least the
-    /// graph's `input_texture_bytes`: the matmuls on texture weights copy their input rows into
-    /// it (written as a storage texture) and read them from it.
+    /// graph's `input_texture_bytes`: the matmuls and convs on texture weights copy their input
+    /// rows into it (written as a storage texture) and read them from it.
     InputTexture,
 }
 
@@ -77,7 +77,7 @@ pub struct Graph {
     pub coalesced: bool,
     /// Launchers may pick the GEMV that reads 32-byte weight words (see [`crate::gpu::Gpu::wide`]).
     pub wide: bool,
-    /// Matmuls on texture weights read their input from a texture too (see
+    /// Matmuls and convs on texture weights read their input from a texture too (see
     /// [`crate::gpu::Gpu::textures`]).
     pub texture_inputs: bool,
     /// Bytes of the input texture the recorded matmuls need (0: none).

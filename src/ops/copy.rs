@@ -1,5 +1,5 @@
 //! Strided block copy into an existing tensor (`shaders/copy.wgsl`): row selection, sampled ids into
-//! their state, inputs realigned for the wide kernels, matmul inputs into the input texture.
+//! their state, inputs realigned for the wide kernels, matmul and conv inputs into the input texture.
 
 use super::Strides;
 use crate::gpu::graph::Access;
