@@ -19,7 +19,7 @@ pub enum BufRef {
     /// A weight matrix in a texture (see [`super::WeightStore::Texture`]); read-only, bound
     /// as `texture_2d<u32>`. Texels of 16 bytes: `bytes` is texels x 16.
     Texture(Arc<wgpu::TextureView>, u64),
-    /// The device's input texture (see [`crate::gpu::Gpu::input_texture`]), of at least the
+    /// The device's input texture (`Gpu::input_texture`), of at least the
     /// graph's `input_texture_bytes`: the matmuls and convs on texture weights copy their input
     /// rows into it (written as a storage texture) and read them from it.
     InputTexture,
