@@ -18,7 +18,7 @@ pub struct GpuBackend {
     /// Bytes of weights and states uploaded through this backend.
     pub persistent_bytes: u64,
     /// Peak intermediate bytes of the largest pass run so far (from the buffer plan, plus the
-    /// matmuls' input texture).
+    /// input texture of the matmuls and convs on texture weights).
     pub peak_intermediate_bytes: u64,
     /// Dispatches in the last pass.
     pub last_dispatches: usize,
@@ -110,9 +110,8 @@ impl GpuBackend {
         let graph = std::mem::replace(&mut self.graph, next);
         self.generation += 1;
         self.last_dispatches = graph.len();
-        // The matmuls' input texture counts as an intermediate (whole texture rows).
-        let row = crate::gpu::texture_row() as u64 * 16;
-        let input_texture = graph.input_texture_bytes.div_ceil(row) * row;
+        // The matmuls' and convs' input texture counts as an intermediate (whole texture rows).
+        let input_texture = crate::gpu::weights::texture_rows_for(graph.input_texture_bytes) * crate::gpu::texture_row() as u64 * 16;
         self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes() + input_texture);
         graph.submit(&self.gpu, &refs)
     }

@@ -57,13 +57,20 @@ pub struct Gpu {
     /// The last pass's device objects, for the next pass of the same structure.
     prepared: Mutex<Option<Prepared>>,
     pass_stats: Mutex<PassCacheStats>,
-    /// The two upload buffers of [`Gpu::weight_texture`], used in turn so that one matrix is
-    /// written while the previous one is copied into its texture, each with the submission of
-    /// its last copy; reused (their memory is touched once, not once per matrix) and dropped
-    /// when a pass runs.
-    texture_upload: Mutex<[Option<(wgpu::Buffer, wgpu::SubmissionIndex, u64)>; 2]>,
+    /// The upload buffers of [`Gpu::weight_texture`]; dropped when a pass runs.
+    texture_upload: Mutex<TextureUploads>,
     /// The input texture of [`Gpu::input_texture`] and its size.
     input_texture: Mutex<Option<(Arc<wgpu::TextureView>, u64)>>,
+}
+
+/// Two upload buffers used in turn, so that one matrix is written while the previous one is
+/// copied into its texture: reused (their memory is touched once, not once per matrix), each with
+/// the submission of its last copy.
+#[derive(Default)]
+struct TextureUploads {
+    bufs: [Option<(wgpu::Buffer, wgpu::SubmissionIndex)>; 2],
+    /// The one whose copy was submitted longer ago.
+    next: usize,
 }
 
 /// A family of kernel variants (see [`Gpu::subgroup8`] and [`Gpu::coalesced`] for which one a
@@ -191,7 +198,7 @@ impl Gpu {
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
-            texture_upload: Mutex::new([None, None]),
+            texture_upload: Mutex::new(TextureUploads::default()),
             input_texture: Mutex::new(None),
             pass_stats: Mutex::new(PassCacheStats::default()),
         })
@@ -341,25 +348,14 @@ impl Gpu {
     fn texture_rows(&self, label: &str, data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool) -> Result<GpuWeight> {
         let stored_rows = if interleaved { rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) } else { rows };
         let len = stored_rows * stride * dtype.bytes();
-        let width = super::weights::texture_row();
-        let row_bytes = width * 16;
-        let height = len.div_ceil(row_bytes);
-        if height > self.limits.max_texture_dimension_2d as usize {
-            return Err(Error::Gpu(format!(
-                "`{label}` needs a {width}x{height} texture; this adapter allows {} rows (max_texture_dimension_2d)",
-                self.limits.max_texture_dimension_2d
-            )));
-        }
-        let bytes = (height * row_bytes) as u64;
+        let texture = self.rgba32_texture(label, len as u64, wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::COPY_SRC)?;
+        let row_bytes = texture.width() as u64 * 16;
+        let bytes = row_bytes * texture.height() as u64;
         let mut uploads = self.texture_upload.lock().unwrap();
-        // The buffer whose copy was submitted longer ago.
-        let slot = match (&uploads[0], &uploads[1]) {
-            (Some((_, _, a)), Some((_, _, b))) => (a > b) as usize,
-            (Some(_), None) => 1,
-            _ => 0,
-        };
-        let src = match uploads[slot].take() {
-            Some((buf, done, _)) if buf.size() >= bytes => {
+        let slot = uploads.next;
+        uploads.next = 1 - slot;
+        let src = match uploads.bufs[slot].take() {
+            Some((buf, done)) if buf.size() >= bytes => {
                 // Mappable again once that copy has run.
                 let (tx, rx) = std::sync::mpsc::channel();
                 buf.slice(..bytes).map_async(wgpu::MapMode::Write, move |r| {
@@ -388,29 +384,17 @@ impl Gpu {
             write_rows(data, rows, cols, stride, dtype, interleaved, out.into_slice(..len));
         }
         src.unmap();
-        let size = wgpu::Extent3d { width: width as u32, height: height as u32, depth_or_array_layers: 1 };
-        let texture = self.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some(label),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba32Uint,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
         enc.copy_buffer_to_texture(
             wgpu::TexelCopyBufferInfo {
                 buffer: &src,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row_bytes as u32), rows_per_image: Some(height as u32) },
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row_bytes as u32), rows_per_image: Some(texture.height()) },
             },
             texture.as_image_copy(),
-            size,
+            texture.size(),
         );
         let done = self.queue.submit([enc.finish()]);
-        let seq = uploads.iter().flatten().map(|u| u.2 + 1).max().unwrap_or(0);
-        uploads[slot] = Some((src, done, seq));
+        uploads.bufs[slot] = Some((src, done));
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
         Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride, dtype, interleaved })
     }
@@ -426,27 +410,33 @@ impl Gpu {
                 return Ok(view.clone());
             }
         }
-        let width = super::weights::texture_row() as u64;
-        let height = bytes.div_ceil(width * 16);
+        let texture = self.rgba32_texture("matmul and conv input (use a smaller batch)", bytes, wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING)?;
+        let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
+        *cur = Some((view.clone(), texture.width() as u64 * 16 * texture.height() as u64));
+        Ok(view)
+    }
+
+    /// An `rgba32uint` texture of whole [`super::weights::texture_row`]-texel rows holding at
+    /// least `bytes`, or an error naming `what` where the adapter allows too few rows.
+    fn rgba32_texture(&self, what: &str, bytes: u64, usage: wgpu::TextureUsages) -> Result<wgpu::Texture> {
+        let width = super::weights::texture_row() as u32;
+        let height = super::weights::texture_rows_for(bytes);
         if height > self.limits.max_texture_dimension_2d as u64 {
             return Err(Error::Gpu(format!(
-                "a matmul input of {bytes} bytes needs a {width}x{height} texture; this adapter allows {} rows; use a smaller batch",
+                "`{what}` needs a {width}x{height} texture for {bytes} bytes; this adapter allows {} rows (max_texture_dimension_2d)",
                 self.limits.max_texture_dimension_2d
             )));
         }
-        let texture = self.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("matmul input"),
-            size: wgpu::Extent3d { width: width as u32, height: height as u32, depth_or_array_layers: 1 },
+        Ok(self.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(what),
+            size: wgpu::Extent3d { width, height: height as u32, depth_or_array_layers: 1 },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
             format: wgpu::TextureFormat::Rgba32Uint,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+            usage,
             view_formats: &[],
-        });
-        let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
-        *cur = Some((view.clone(), height * width * 16));
-        Ok(view)
+        }))
     }
 
     /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).
@@ -505,7 +495,7 @@ impl Gpu {
     /// prepares its own).
     pub(crate) fn take_prepared(&self) -> Option<Prepared> {
         // Uploads are over once passes run.
-        *self.texture_upload.lock().unwrap() = [None, None];
+        *self.texture_upload.lock().unwrap() = TextureUploads::default();
         self.prepared.lock().unwrap().take()
     }
 

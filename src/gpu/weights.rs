@@ -66,6 +66,11 @@ pub fn texture_row() -> usize {
     crate::gpu::shaders::const_u32("common", "W_TEX_ROW") as usize
 }
 
+/// Texture rows (of [`texture_row`] 16-byte texels) that hold `bytes`.
+pub fn texture_rows_for(bytes: u64) -> u64 {
+    bytes.div_ceil(texture_row() as u64 * 16)
+}
+
 /// Index of 16-value block `block` of `row` in an interleaved matrix of `stride` values per row.
 pub fn interleaved_block(row: usize, block: usize, stride: usize) -> usize {
     let blocks = stride / INTERLEAVE_BLOCK;
@@ -86,7 +91,7 @@ impl GpuWeight {
         matches!(self.store, WeightStore::Texture { .. })
     }
 
-    /// The storage buffer, for the kernels that read nothing else (conv1d, codebook, embedding).
+    /// The storage buffer, for the kernels that read nothing else (the codebook search).
     pub fn buffer(&self, what: &str) -> &Arc<wgpu::Buffer> {
         match &self.store {
             WeightStore::Buffer(b) => b,
@@ -94,7 +99,7 @@ impl GpuWeight {
         }
     }
 
-    /// The binding the linear kernels take.
+    /// The binding of the kernels that read a buffer or a texture (linear, conv1d, embedding).
     pub fn binding(&self) -> crate::gpu::BufRef {
         match &self.store {
             WeightStore::Buffer(b) => crate::gpu::BufRef::Fixed(b.clone()),
