@@ -10,9 +10,9 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef X_TEX
 // With X4, for conv1d_sg on texture weights: the input copied into a texture first (contiguous),
-// as llvmpipe fetches texels far faster than it loads storage (every input quad is read once per
+// as llvmpipe loads texels far faster than storage buffers (every input quad is read once per
 // tap and 16 output channels).
-@group(0) @binding(1) var xt: texture_2d<u32>;
+@group(0) @binding(1) var xt: texture_storage_2d<rgba32uint, read>;
 #else
 #ifdef X4
 // cin % 4 == 0: every input quad is one aligned vec4 load (conv1d_sg).
@@ -34,7 +34,7 @@ fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
     if (row < 0) { return vec4<f32>(0.0); }
     let base = (b * p.t_in + u32(row)) * p.cin;
 #ifdef X_TEX
-    var v = bitcast<vec4<f32>>(textureLoad(xt, tex_coords((base + c0) / 4u), 0));
+    var v = bitcast<vec4<f32>>(textureLoad(xt, tex_coords((base + c0) / 4u)));
 #else
 #ifdef X4
     var v = x[(base + c0) / 4u];

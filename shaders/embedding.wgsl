@@ -6,8 +6,8 @@ struct Params { rows: u32, c: u32, stride: u32, ids_offset: u32, n_ids: u32 }
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef W_TEX
 // The table's bytes in a texture (W_IL only; see weight_io.wgsl).
-@group(0) @binding(1) var table: texture_2d<u32>;
-fn tword(i: u32) -> u32 { return textureLoad(table, tex_coords(i / 4u), 0)[i % 4u]; }
+@group(0) @binding(1) var table: texture_storage_2d<rgba32uint, read>;
+fn tword(i: u32) -> u32 { return textureLoad(table, tex_coords(i / 4u))[i % 4u]; }
 #ifdef W_F16
 fn tval(i: u32) -> f32 { let v = half2(tword(i / 2u)); return select(v.x, v.y, (i & 1u) == 1u); }
 #else

@@ -15,9 +15,9 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef X_TEX
 // With X8, for the subgroup matmuls on texture weights: the input rows copied into a texture
-// first (contiguous, x_offset 0), as llvmpipe fetches texels far faster than it loads storage
+// first (contiguous, x_offset 0), as llvmpipe loads texels far faster than storage buffers
 // (every input is read once per 16 output columns).
-@group(0) @binding(1) var xt: texture_2d<u32>;
+@group(0) @binding(1) var xt: texture_storage_2d<rgba32uint, read>;
 #else
 #ifdef X8
 @group(0) @binding(1) var<storage, read> x: array<vec4<u64>>;
@@ -43,7 +43,7 @@ struct X8 { lo: vec4<f32>, hi: vec4<f32> }
 fn x8(row: u32, k0: u32) -> X8 {
 #ifdef X_TEX
     let t = (p.x_offset + row * p.x_stride + k0) / 4u;
-    var r = X8(bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t), 0)), bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t + 1u), 0)));
+    var r = X8(bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t))), bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t + 1u))));
 #else
     let v = x[(p.x_offset + row * p.x_stride + k0) / 8u];
     var r = X8(f4(v.x, v.y), f4(v.z, v.w));

@@ -14,11 +14,12 @@ fn h4(v: u64) -> vec4<f32> { return vec4<f32>(unpack2x16float(u32(v & 0xffffffff
 fn f4(a: u64, b: u64) -> vec4<f32> { return bitcast<vec4<f32>>(vec4<u32>(u32(a & 0xfffffffflu), u32(a >> 32u), u32(b & 0xfffffffflu), u32(b >> 32u))); }
 #ifdef W_TEX
 // The same bytes in an rgba32uint texture (GpuWeight's texture store: interleaved matrices, or
-// row-major conv weights): 16-byte texels in order, W_TEX_ROW to a texture row. llvmpipe fetches
-// texels with one straight-line load per lane, where a storage load is a loop over the lanes with
-// a branch per lane and component: 2-4x the bytes per second.
-@group(0) @binding(2) var w: texture_2d<u32>;
-fn texel(i: u32) -> vec4<u32> { return textureLoad(w, tex_coords(i), 0); }
+// row-major conv weights): 16-byte texels in order, W_TEX_ROW to a texture row, bound as a
+// read-only storage texture. llvmpipe loads a texel with one straight-line load per lane, where a
+// storage-buffer load is a loop over the lanes with a branch per lane and component; a sampled
+// texture's textureLoad goes through its mip-level code and streams half as fast.
+@group(0) @binding(2) var w: texture_storage_2d<rgba32uint, read>;
+fn texel(i: u32) -> vec4<u32> { return textureLoad(w, tex_coords(i)); }
 // Halves 0..3 (hi = false) or 4..7 of a texel.
 fn th4(v: vec4<u32>, hi: bool) -> vec4<f32> { let u = select(v.xy, v.zw, hi); return vec4<f32>(unpack2x16float(u.x), unpack2x16float(u.y)); }
 #ifdef W_F16

@@ -38,8 +38,9 @@ pub struct Gpu {
     /// memory instead of 64 rows. `ATTT2M_INTERLEAVE=0` turns this off.
     pub interleave: bool,
     /// Whether interleaved matrices, and conv weights with whole 16-channel blocks, go into
-    /// textures ([`crate::gpu::WeightStore::Texture`]) on CPU devices: llvmpipe fetches texels
-    /// with one straight-line load per lane, 2-4x the bytes per second of its storage loads.
+    /// textures ([`crate::gpu::WeightStore::Texture`]) on CPU devices, read as read-only storage
+    /// textures: llvmpipe loads a texel with one straight-line load per lane, 4-8x the bytes
+    /// per second of its storage-buffer loads.
     /// `ATTT2M_TEXTURES=0` turns this off.
     pub textures: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
@@ -348,7 +349,7 @@ impl Gpu {
     fn texture_rows(&self, label: &str, data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool) -> Result<GpuWeight> {
         let stored_rows = if interleaved { rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) } else { rows };
         let len = stored_rows * stride * dtype.bytes();
-        let texture = self.rgba32_texture(label, len as u64, wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::COPY_SRC)?;
+        let texture = self.rgba32_texture(label, len as u64, wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::COPY_SRC)?;
         let row_bytes = texture.width() as u64 * 16;
         let bytes = row_bytes * texture.height() as u64;
         let mut uploads = self.texture_upload.lock().unwrap();
@@ -410,7 +411,7 @@ impl Gpu {
                 return Ok(view.clone());
             }
         }
-        let texture = self.rgba32_texture("matmul and conv input (use a smaller batch)", bytes, wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING)?;
+        let texture = self.rgba32_texture("matmul and conv input (use a smaller batch)", bytes, wgpu::TextureUsages::STORAGE_BINDING)?;
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
         *cur = Some((view.clone(), texture.width() as u64 * 16 * texture.height() as u64));
         Ok(view)

@@ -17,7 +17,7 @@ pub enum BufRef {
     /// A persistent device buffer (weights, KV caches, uploaded inputs kept across runs).
     Fixed(Arc<wgpu::Buffer>),
     /// A weight matrix in a texture (see [`super::WeightStore::Texture`]); read-only, bound
-    /// as `texture_2d<u32>`. Texels of 16 bytes: `bytes` is texels x 16.
+    /// as a read-only `texture_storage_2d<rgba32uint, read>`. Texels of 16 bytes: `bytes` is texels x 16.
     Texture(Arc<wgpu::TextureView>, u64),
     /// The device's input texture (`Gpu::input_texture`), of at least the
     /// graph's `input_texture_bytes`: the matmuls and convs on texture weights copy their input

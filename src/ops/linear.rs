@@ -142,7 +142,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         && xs % 8 == 0
         && (kernel == LinearKernel::MatmulSubgroup || (kernel == LinearKernel::GemvWide && k % 64 == 0));
     // A matmul on texture weights reads its input from the device's input texture, copied there
-    // first: every input is read once per 16 output columns, and texel fetches are what llvmpipe
+    // first: every input is read once per 16 output columns, and texture loads are what llvmpipe
     // does fast.
     let x_tex = g.texture_inputs && wide && kernel == LinearKernel::MatmulSubgroup && w.is_texture() && w.interleaved && x8;
     let (x_offset, xs_read) = if x_tex {
