@@ -12,9 +12,14 @@ struct Params {
 }
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef COPY_TEX
-// Into a texture, 16-byte texels in order (a matmul's input operand where its weights are
-// textures too; see linear_io.wgsl): vec4 units, destination offsets and strides in texels.
-@group(0) @binding(1) var<storage, read> src: array<vec4<f32>>;
+// Into a texture, 16-byte texels in order (a matmul's or conv's input operand where its weights
+// are textures too; see linear_io.wgsl): 8-aligned rows read as 32-byte words, two texels each
+// (the widest per-lane load); all offsets and strides in 8-element units.
+@group(0) @binding(1) var<storage, read> src: array<vec4<u64>>;
+fn texel_pair(v: vec4<u64>, hi: bool) -> vec4<u32> {
+    let a = select(v.xy, v.zw, hi);
+    return vec4<u32>(u32(a.x & 0xfffffffflu), u32(a.x >> 32u), u32(a.y & 0xfffffffflu), u32(a.y >> 32u));
+}
 @group(0) @binding(2) var dst: texture_storage_2d<rgba32uint, write>;
 #else
 #ifdef COPY_WIDE
@@ -48,7 +53,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let c1 = min(c0 + COPY_RUN, p.cols);
     for (var c = c0; c < c1; c++) {
 #ifdef COPY_TEX
-        textureStore(dst, tex_coords(d + c), bitcast<vec4<u32>>(src[s + c]));
+        let v = src[s + c];
+        textureStore(dst, tex_coords(2u * (d + c)), texel_pair(v, false));
+        textureStore(dst, tex_coords(2u * (d + c) + 1u), texel_pair(v, true));
 #else
         dst[d + c] = src[s + c];
 #endif

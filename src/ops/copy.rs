@@ -29,14 +29,16 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
     g.dispatch(format!("copy x{unit} {batch}x{rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
 }
 
-/// Copies `rows x cols` elements of `src` (at `ss`; 4-aligned) into the device's input texture,
+/// Copies `rows x cols` elements of `src` (at `ss`; 8-aligned) into the device's input texture,
 /// contiguous from texel 0 (see [`BufRef::InputTexture`]), and makes the graph's input texture
 /// large enough for them.
 pub fn copy_to_input_texture(g: &mut Graph, src: &GTensor, ss: Strides, rows: usize, cols: usize) {
-    assert!([cols, ss.offset, ss.row_stride].iter().all(|v| v % 4 == 0), "the input texture takes 4-aligned rows");
+    assert!([cols, ss.offset, ss.row_stride].iter().all(|v| v % 8 == 0), "the input texture takes 8-aligned rows");
+    assert!(g.int64, "the input texture is written from 32-byte words (64-bit integers)");
     g.input_texture_bytes = g.input_texture_bytes.max((rows * cols * 4) as u64);
-    let c4 = cols / 4;
-    let params = [1, rows as u32, c4 as u32, (ss.offset / 4) as u32, (ss.row_stride / 4) as u32, 0, 0, c4 as u32, 0];
+    // 32-byte source words, two texels each (textures go with 64-bit integers; see Gpu::textures).
+    let cu = cols / 8;
+    let params = [1, rows as u32, cu as u32, (ss.offset / 8) as u32, (ss.row_stride / 8) as u32, 0, 0, cu as u32, 0];
     let k = Kernel { shader: "copy", entry: "main", defines: &["COPY_TEX"] };
-    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture, Access::Write)], groups_for(rows * c4.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
+    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture, Access::Write)], groups_for(rows * cu.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
 }
