@@ -37,6 +37,25 @@ fn activate(v: f32, act: u32) -> f32 {
     }
 }
 
+// The epilogue's activation, fixed per pipeline by an ACT_* define (Act::define): llvmpipe runs
+// every branch of a switch under a lane mask, so choosing at run time would compute erf and exp
+// for every output.
+fn act_fixed(v: f32) -> f32 {
+#ifdef ACT_RELU
+    return max(v, 0.0);
+#else
+#ifdef ACT_GELU
+    return 0.5 * v * (1.0 + erf_f32(v * 0.70710678118654752));
+#else
+#ifdef ACT_QUICK_GELU
+    return v / (1.0 + exp(-1.702 * v));
+#else
+    return v;
+#endif
+#endif
+#endif
+}
+
 // Two f16 values packed in a u32 (low half first) to f32, with integer ops: llvmpipe lowers
 // unpack2x16float to slow scalar code. Normals and zero/subnormals are exact; weights hold no
 // inf or NaN.

@@ -5,7 +5,7 @@
 struct Params {
     batch: u32, t_in: u32, t_out: u32, cin: u32, cout: u32, ksize: u32,
     stride: u32, pad: u32, dil: u32, up: u32, cin4: u32, w_stride4: u32,
-    act: u32, x_relu: u32,
+    x_relu: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef X_TEX
@@ -54,7 +54,8 @@ fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
 
 fn store(b: u32, t: u32, co: u32, acc: f32) {
     if (t >= p.t_out || co >= p.cout) { return; }
-    var v = activate(acc + bias[co], p.act);
+    // The activation is fixed per pipeline (ACT_* defines; see act_fixed).
+    var v = act_fixed(acc + bias[co]);
     let o = (b * p.t_out + t) * p.cout + co;
 #ifdef RESIDUAL
     v += res[o];

@@ -6,7 +6,7 @@
 
 struct Params {
     m: u32, n: u32, k: u32, w_stride4: u32,
-    act: u32, has_bias: u32, x_relu: u32,
+    x_relu: u32,
     x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
     // Columns split.. go to out2 (a KV cache): row r at out2_offset + (r / out2_rows) *
     // out2_bstride + (r % out2_rows) * out2_stride. split == n: no second destination.
@@ -113,15 +113,27 @@ fn store8(row: u32, col: u32, lo: vec4<f32>, hi: vec4<f32>) {
     store(row, col + 4u, hi.x); store(row, col + 5u, hi.y); store(row, col + 6u, hi.z); store(row, col + 7u, hi.w);
 }
 
+// The epilogue is fixed per pipeline (BIAS, ACT_*, SPLIT defines): llvmpipe runs both sides of
+// every branch under a lane mask, so run-time flags would cost every output a bias load, all the
+// activations and the second destination's index math.
 fn store(row: u32, col: u32, acc: f32) {
     if (row >= p.m || col >= p.n) { return; }
     var v = acc;
-    if (p.has_bias != 0u) { v += bias[col]; }
-    v = activate(v, p.act);
+#ifdef BIAS
+    v += bias[col];
+#else
+    // Keeps the (unread) binding in the layout.
+    _ = arrayLength(&bias);
+#endif
+    v = act_fixed(v);
+#ifdef SPLIT
     if (col >= p.split) {
         out2[p.out2_offset + (row / p.out2_rows) * p.out2_bstride + (row % p.out2_rows) * p.out2_stride + col - p.split] = v;
         return;
     }
+#else
+    _ = arrayLength(&out2);
+#endif
     let o = p.out_offset + row * p.out_stride + col;
 #ifdef RESIDUAL
     v += res[o];

@@ -12,6 +12,21 @@ pub struct Kernel {
     pub defines: &'static [&'static str],
 }
 
+/// `base` and then `extra` as one static define list. Each distinct combination is built once and
+/// kept (the variants the engine dispatches are a small, fixed set), so kernels stay `Copy` keys
+/// of the pipeline cache.
+pub fn with_defines(base: &'static [&'static str], extra: &[&'static str]) -> &'static [&'static str] {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    if extra.is_empty() {
+        return base;
+    }
+    static LISTS: OnceLock<Mutex<HashMap<Vec<&'static str>, &'static [&'static str]>>> = OnceLock::new();
+    let key: Vec<&'static str> = base.iter().chain(extra).copied().collect();
+    let mut lists = LISTS.get_or_init(Default::default).lock().unwrap();
+    lists.entry(key.clone()).or_insert_with(|| Box::leak(key.into_boxed_slice()))
+}
+
 /// Every shader file, by stem. `tests/shaders.rs` validates each with naga.
 pub const SOURCES: &[(&str, &str)] = &[
     ("common", include_str!("../../shaders/common.wgsl")),

@@ -2,7 +2,7 @@
 
 use super::{weight_variant, wide_variant, wide_variant_x, ConvOpts, ConvSpec, Strides};
 use crate::gpu::graph::Access;
-use crate::gpu::shaders::const_u32;
+use crate::gpu::shaders::{const_u32, with_defines};
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
 use crate::Result;
 
@@ -44,7 +44,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     let params = [
         batch as u32, t_in as u32, t_out as u32, cin as u32, cout as u32, spec.ksize as u32,
         spec.stride as u32, spec.pad as u32, spec.dil as u32, spec.up as u32, cin4 as u32, (w.stride / 4) as u32,
-        opts.act as u32, opts.x_relu as u32,
+        opts.x_relu as u32,
     ];
     let wbuf = w.binding();
     let texture = w.is_texture();
@@ -81,7 +81,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     } else {
         weight_variant(w, residual.is_some(), cin % 4 == 0, g.int64)
     };
-    let kern = Kernel { shader, entry: "main", defines };
+    let kern = Kernel { shader, entry: "main", defines: with_defines(defines, opts.act.define().as_slice()) };
     g.dispatch(format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
     out
 }

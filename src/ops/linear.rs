@@ -4,7 +4,7 @@
 
 use super::{weight_variant, wide_variant_x, LinearOpts, Strides};
 use crate::gpu::graph::Access;
-use crate::gpu::shaders::const_u32;
+use crate::gpu::shaders::{const_u32, with_defines};
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
 
 /// Which kernel computes a linear layer.
@@ -157,8 +157,6 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         n as u32,
         k as u32,
         (w.stride / 4) as u32,
-        opts.act as u32,
-        bias.is_some() as u32,
         opts.x_relu as u32,
         x_offset as u32,
         xs_read as u32,
@@ -202,7 +200,10 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         }
     };
     let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
-    let kern = Kernel { shader, entry: "main", defines };
+    // The epilogue is compiled in: bias, activation and the split output are defines.
+    let epilogue: Vec<&'static str> =
+        [bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT")].into_iter().flatten().collect();
+    let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &epilogue) };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
 }
 

@@ -14,6 +14,19 @@ pub enum Act {
     QuickGelu = 3,
 }
 
+impl Act {
+    /// The define that fixes this activation in a kernel's epilogue (`act_fixed` in
+    /// `common.wgsl`); none for the identity.
+    pub fn define(self) -> Option<&'static str> {
+        match self {
+            Act::None => None,
+            Act::Relu => Some("ACT_RELU"),
+            Act::Gelu => Some("ACT_GELU"),
+            Act::QuickGelu => Some("ACT_QUICK_GELU"),
+        }
+    }
+}
+
 /// Options of a linear layer beyond its operands.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct LinearOpts {
