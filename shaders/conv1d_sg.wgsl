@@ -56,5 +56,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         }
     }
 #endif
-    for (var r = 0u; r < 8u; r++) { store(b, t0 + r, c0, a[r].x); store(b, t0 + r, c1, a[r].y); }
+    let bb = vec2<f32>(bias_of(c0), bias_of(c1));
+    for (var r = 0u; r < 8u; r++) { store_biased(b, t0 + r, c0, a[r].x + bb.x); store_biased(b, t0 + r, c1, a[r].y + bb.y); }
 }

@@ -52,10 +52,17 @@ fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
     return v;
 }
 
-fn store(b: u32, t: u32, co: u32, acc: f32) {
+fn store(b: u32, t: u32, co: u32, acc: f32) { store_biased(b, t, co, acc + bias_of(co)); }
+
+// Channel co's bias (clamped to the last channel): the tile kernel loads it once per channel, as
+// each load is a lane loop on llvmpipe.
+fn bias_of(co: u32) -> f32 { return bias[min(co, p.cout - 1u)]; }
+
+// store() of an output whose bias is already added.
+fn store_biased(b: u32, t: u32, co: u32, biased: f32) {
     if (t >= p.t_out || co >= p.cout) { return; }
     // The activation is fixed per pipeline (ACT_* defines; see act_fixed).
-    var v = act_fixed(acc + bias[co]);
+    var v = act_fixed(biased);
     let o = (b * p.t_out + t) * p.cout + co;
 #ifdef RESIDUAL
     v += res[o];

@@ -116,16 +116,24 @@ fn store8(row: u32, col: u32, lo: vec4<f32>, hi: vec4<f32>) {
 // The epilogue is fixed per pipeline (BIAS, ACT_*, SPLIT defines): llvmpipe runs both sides of
 // every branch under a lane mask, so run-time flags would cost every output a bias load, all the
 // activations and the second destination's index math.
-fn store(row: u32, col: u32, acc: f32) {
-    if (row >= p.m || col >= p.n) { return; }
-    var v = acc;
+fn store(row: u32, col: u32, acc: f32) { store_biased(row, col, acc + bias_of(col)); }
+
+// Column col's bias (clamped to the last column; 0 without BIAS). The tile kernels load it once
+// per column rather than once per output: each load is a lane loop on llvmpipe.
+fn bias_of(col: u32) -> f32 {
 #ifdef BIAS
-    v += bias[col];
+    return bias[min(col, p.n - 1u)];
 #else
     // Keeps the (unread) binding in the layout.
     _ = arrayLength(&bias);
+    return 0.0;
 #endif
-    v = act_fixed(v);
+}
+
+// store() of an output whose bias is already added.
+fn store_biased(row: u32, col: u32, biased: f32) {
+    if (row >= p.m || col >= p.n) { return; }
+    var v = act_fixed(biased);
 #ifdef SPLIT
     if (col >= p.split) {
         out2[p.out2_offset + (row / p.out2_rows) * p.out2_bstride + (row % p.out2_rows) * p.out2_stride + col - p.split] = v;

@@ -66,8 +66,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         ah = rows8_acc(ah, xh, w0, w1);
     }
 #endif
+    let bb = vec2<f32>(bias_of(c0), bias_of(c1));
     for (var r = 0u; r < 8u; r++) {
-        store(m0 + r, c0, a[r].x); store(m0 + r, c1, a[r].y);
-        store(m0 + 8u + r, c0, ah[r].x); store(m0 + 8u + r, c1, ah[r].y);
+        store_biased(m0 + r, c0, a[r].x + bb.x); store_biased(m0 + r, c1, a[r].y + bb.y);
+        store_biased(m0 + 8u + r, c0, ah[r].x + bb.x); store_biased(m0 + 8u + r, c1, ah[r].y + bb.y);
     }
 }
