@@ -56,6 +56,15 @@ fn act_fixed(v: f32) -> f32 {
 #endif
 }
 
+// The input's fused ReLU (X_RELU), fixed per pipeline like act_fixed.
+fn x_act(v: vec4<f32>) -> vec4<f32> {
+#ifdef X_RELU
+    return max(v, vec4<f32>(0.0));
+#else
+    return v;
+#endif
+}
+
 // Two f16 values packed in a u32 (low half first) to f32, with integer ops: llvmpipe lowers
 // unpack2x16float to slow scalar code. Normals and zero/subnormals are exact; weights hold no
 // inf or NaN.

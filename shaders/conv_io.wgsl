@@ -5,7 +5,6 @@
 struct Params {
     batch: u32, t_in: u32, t_out: u32, cin: u32, cout: u32, ksize: u32,
     stride: u32, pad: u32, dil: u32, up: u32, cin4: u32, w_stride4: u32,
-    x_relu: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef X_TEX
@@ -48,7 +47,7 @@ fn xload(b: u32, row: i32, c0: u32) -> vec4<f32> {
     }
 #endif
 #endif
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    v = x_act(v);
     return v;
 }
 

@@ -6,7 +6,6 @@
 
 struct Params {
     m: u32, n: u32, k: u32, w_stride4: u32,
-    x_relu: u32,
     x_offset: u32, x_stride: u32, out_offset: u32, out_stride: u32,
     // Columns split.. go to out2 (a KV cache): row r at out2_offset + (r / out2_rows) *
     // out2_bstride + (r % out2_rows) * out2_stride. split == n: no second destination.
@@ -48,7 +47,7 @@ fn x8(row: u32, k0: u32) -> X8 {
     let v = x[(p.x_offset + row * p.x_stride + k0) / 8u];
     var r = X8(f4(v.x, v.y), f4(v.z, v.w));
 #endif
-    if (p.x_relu != 0u) { r = X8(max(r.lo, vec4<f32>(0.0)), max(r.hi, vec4<f32>(0.0))); }
+    r = X8(x_act(r.lo), x_act(r.hi));
     return r;
 }
 fn x4(row: u32, k0: u32) -> vec4<f32> {
@@ -62,7 +61,7 @@ fn x4_any(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
 #ifdef X4
 fn x4(row: u32, k0: u32) -> vec4<f32> {
     var v = x[(p.x_offset + row * p.x_stride + k0) / 4u];
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    v = x_act(v);
     return v;
 }
 fn x4_tail(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
@@ -71,7 +70,7 @@ fn x4_any(row: u32, k0: u32) -> vec4<f32> { return x4(row, k0); }
 fn x4(row: u32, k0: u32) -> vec4<f32> {
     let b = p.x_offset + row * p.x_stride + k0;
     var v = vec4<f32>(x[b], x[b + 1u], x[b + 2u], x[b + 3u]);
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    v = x_act(v);
     return v;
 }
 
@@ -82,7 +81,7 @@ fn x4_tail(row: u32, k0: u32) -> vec4<f32> {
     for (var i = 0u; i < 4u; i++) {
         if (k0 + i < p.k) { v[i] = x[b + k0 + i]; }
     }
-    if (p.x_relu != 0u) { v = max(v, vec4<f32>(0.0)); }
+    v = x_act(v);
     return v;
 }
 

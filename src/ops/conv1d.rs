@@ -44,7 +44,6 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     let params = [
         batch as u32, t_in as u32, t_out as u32, cin as u32, cout as u32, spec.ksize as u32,
         spec.stride as u32, spec.pad as u32, spec.dil as u32, spec.up as u32, cin4 as u32, (w.stride / 4) as u32,
-        opts.x_relu as u32,
     ];
     let wbuf = w.binding();
     let texture = w.is_texture();
@@ -81,7 +80,9 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     } else {
         weight_variant(w, residual.is_some(), cin % 4 == 0, g.int64)
     };
-    let kern = Kernel { shader, entry: "main", defines: with_defines(defines, opts.act.define().as_slice()) };
+    // The input ReLU and the activation are compiled in (defines).
+    let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), opts.act.define()].into_iter().flatten().collect();
+    let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
     g.dispatch(format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
     out
 }

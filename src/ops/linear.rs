@@ -157,7 +157,6 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         n as u32,
         k as u32,
         (w.stride / 4) as u32,
-        opts.x_relu as u32,
         x_offset as u32,
         xs_read as u32,
         views.out_offset as u32,
@@ -200,10 +199,13 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         }
     };
     let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
-    // The epilogue is compiled in: bias, activation and the split output are defines.
-    let epilogue: Vec<&'static str> =
-        [bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT")].into_iter().flatten().collect();
-    let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &epilogue) };
+    // The input ReLU and the epilogue are compiled in: the input ReLU, bias, activation and the
+    // split output are defines.
+    let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT")]
+        .into_iter()
+        .flatten()
+        .collect();
+    let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
 }
 

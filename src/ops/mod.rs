@@ -175,15 +175,15 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     ] {
         v.push(Kernel { shader, entry, defines });
     }
-    // The compiled-in epilogues (bias, activation, split output), each activation in every
-    // linear and conv shader.
+    // The compiled-in input ReLU and epilogues (bias, activation, split output), each activation
+    // in every linear and conv shader.
     let epilogues: Vec<Kernel> = v
         .iter()
         .filter(|k| k.shader.starts_with("matmul") || k.shader.starts_with("gemv") || k.shader.starts_with("conv1d"))
         .enumerate()
         .map(|(i, k)| {
             let act = ["ACT_RELU", "ACT_GELU", "ACT_QUICK_GELU"][i % 3];
-            let extra: &[&str] = if k.shader.starts_with("conv1d") { &[act] } else { &["BIAS", act, "SPLIT"] };
+            let extra: &[&str] = if k.shader.starts_with("conv1d") { &["X_RELU", act] } else { &["X_RELU", "BIAS", act, "SPLIT"] };
             Kernel { defines: crate::gpu::shaders::with_defines(k.defines, extra), ..*k }
         })
         .collect();
