@@ -2,8 +2,9 @@
 // A subgroup takes 8 query rows of one (batch, head); lane l owns query l and keeps its q row and
 // output accumulator in registers. Each key and value row is loaded once per subgroup, one quad per
 // lane per 32 dims, and broadcast to all lanes: an eighth of the per-lane loads of attention.wgsl,
-// which reloads every key for every query. Same params, masks and online softmax as attention.wgsl;
-// all offsets and strides are multiples of 4 (vec4 views).
+// which reloads every key for every query. Same params, masks and online softmax as attention.wgsl,
+// but the additive mask (mask_mode 2) is compiled in (ATT_MASK_ADD): llvmpipe would run its
+// masked load for every key otherwise. All offsets and strides are multiples of 4 (vec4 views).
 
 struct Params {
     batch: u32, q_len: u32, kv_len: u32, heads: u32, hd: u32, scale: f32, mask_mode: u32, q_pos0: u32,
@@ -66,6 +67,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let qc = scaled(row8(qb + 8u), p.scale);
     var ac = array<vec4<f32>, 8>();
 #endif
+#ifndef ATT_MASK_ADD
+    // Keeps the (unread) mask binding in the layout.
+    _ = arrayLength(&mask);
+#endif
     let my_keys = visible_keys(i);
     // Causal visibility grows with the query index: the block's last row sees the most keys.
     let n_keys = visible_keys(min(i0 + 7u, p.q_len - 1u));
@@ -77,7 +82,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #ifdef ATT_HD64
         s += dot8(qc, bc8(k[kb + 8u]));
 #endif
-        if (p.mask_mode == 2u) { s += mask[i * p.kv_len + j]; }
+#ifdef ATT_MASK_ADD
+        s += mask[i * p.kv_len + j];
+#endif
         let seen = j < my_keys;
         let m_new = select(m, max(m, s), seen);
         let corr = exp(m - m_new);

@@ -33,7 +33,13 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let vec4_views = [qs, ks, vs].iter().all(|s| s.offset % 4 == 0 && s.row_stride % 4 == 0 && s.batch_stride % 4 == 0);
     let (kern, invocations) = if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
         // One 8-lane subgroup per 8 query rows.
-        let defines: &'static [&'static str] = if spec.head_dim == 64 { &["ATT_HD64"] } else { &[] };
+        // The additive mask is compiled in (llvmpipe runs both sides of a branch).
+        let defines: &'static [&'static str] = match (spec.head_dim == 64, spec.mask == MaskKind::Additive) {
+            (false, false) => &[],
+            (true, false) => &["ATT_HD64"],
+            (false, true) => &["ATT_MASK_ADD"],
+            (true, true) => &["ATT_HD64", "ATT_MASK_ADD"],
+        };
         (Kernel { shader: "attention_sg", entry: "main", defines }, spec.batch * spec.heads * spec.q_len.div_ceil(8) * 8)
     } else {
         (Kernel { shader: "attention", entry: "main", defines: &[] }, spec.batch * spec.heads * spec.q_len)
