@@ -23,16 +23,17 @@ fn erf_f32(x: f32) -> f32 {
     return select(-e, e, x >= 0.0);
 }
 
-const ACT_NONE: u32 = 0u;
-const ACT_RELU: u32 = 1u;
-const ACT_GELU: u32 = 2u;
-const ACT_QUICK_GELU: u32 = 3u;
+fn relu(v: f32) -> f32 { return max(v, 0.0); }
+fn gelu(v: f32) -> f32 { return 0.5 * v * (1.0 + erf_f32(v * 0.70710678118654752)); }
+fn quick_gelu(v: f32) -> f32 { return v / (1.0 + exp(-1.702 * v)); }
 
+// By a run-time code, `Act as u32`: 0 none, 1 ReLU, 2 GELU, 3 QuickGELU (the standalone activation
+// kernel).
 fn activate(v: f32, act: u32) -> f32 {
     switch act {
-        case 1u: { return max(v, 0.0); }
-        case 2u: { return 0.5 * v * (1.0 + erf_f32(v * 0.70710678118654752)); }
-        case 3u: { return v / (1.0 + exp(-1.702 * v)); }
+        case 1u: { return relu(v); }
+        case 2u: { return gelu(v); }
+        case 3u: { return quick_gelu(v); }
         default: { return v; }
     }
 }
@@ -42,13 +43,13 @@ fn activate(v: f32, act: u32) -> f32 {
 // for every output.
 fn act_fixed(v: f32) -> f32 {
 #ifdef ACT_RELU
-    return max(v, 0.0);
+    return relu(v);
 #else
 #ifdef ACT_GELU
-    return 0.5 * v * (1.0 + erf_f32(v * 0.70710678118654752));
+    return gelu(v);
 #else
 #ifdef ACT_QUICK_GELU
-    return v / (1.0 + exp(-1.702 * v));
+    return quick_gelu(v);
 #else
     return v;
 #endif

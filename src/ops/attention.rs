@@ -3,7 +3,7 @@
 
 use super::{AttnSpec, MaskKind, Strides};
 use crate::gpu::graph::Access;
-use crate::gpu::shaders::const_u32;
+use crate::gpu::shaders::{const_u32, with_defines};
 use crate::gpu::{groups_for, GTensor, Graph, Kernel};
 
 fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
@@ -34,12 +34,8 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let (kern, invocations) = if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
         // One 8-lane subgroup per 8 query rows.
         // The additive mask is compiled in (llvmpipe runs both sides of a branch).
-        let defines: &'static [&'static str] = match (spec.head_dim == 64, spec.mask == MaskKind::Additive) {
-            (false, false) => &[],
-            (true, false) => &["ATT_HD64"],
-            (false, true) => &["ATT_MASK_ADD"],
-            (true, true) => &["ATT_HD64", "ATT_MASK_ADD"],
-        };
+        let head: &'static [&'static str] = if spec.head_dim == 64 { &["ATT_HD64"] } else { &[] };
+        let defines = with_defines(head, (spec.mask == MaskKind::Additive).then_some("ATT_MASK_ADD").as_slice());
         (Kernel { shader: "attention_sg", entry: "main", defines }, spec.batch * spec.heads * spec.q_len.div_ceil(8) * 8)
     } else {
         (Kernel { shader: "attention", entry: "main", defines: &[] }, spec.batch * spec.heads * spec.q_len)

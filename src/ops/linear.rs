@@ -199,8 +199,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         }
     };
     let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
-    // The input ReLU and the epilogue are compiled in: the input ReLU, bias, activation and the
-    // split output are defines.
+    // The input ReLU and the epilogue (bias, activation, split output) are compiled in.
     let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT")]
         .into_iter()
         .flatten()
