@@ -2,14 +2,35 @@
 // quads l, l + 8, ... and the subgroup sums with subgroupAdd. Where layernorm.wgsl has one
 // invocation walk its row element by element (a per-lane load loop per element, the other lanes
 // idle), each load here serves four elements on all eight lanes. Same two passes (mean, then biased
-// variance, eps inside the sqrt) and params; channels, offset and stride are multiples of 4.
+// variance, eps inside the sqrt) and params; channels, offset and stride are multiples of 4 (of 8
+// with LN_X8).
 
 struct Params { rows: u32, c: u32, eps: f32, x_offset: u32, x_stride: u32 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef LN_X8
+// Channels a multiple of 8, with 64-bit integers: everything in 32-byte words (8 floats), half the
+// loads and stores of the vec4 form, each of which is a lane loop on llvmpipe.
+@group(0) @binding(1) var<storage, read> x: array<vec4<u64>>;
+@group(0) @binding(2) var<storage, read> gamma: array<vec4<u64>>;
+@group(0) @binding(3) var<storage, read> beta: array<vec4<u64>>;
+@group(0) @binding(4) var<storage, read_write> out: array<vec4<u64>>;
+struct F8 { lo: vec4<f32>, hi: vec4<f32> }
+fn f8(v: vec4<u64>) -> F8 {
+    let a = vec4<u32>(u32(v.x & 0xfffffffflu), u32(v.x >> 32u), u32(v.y & 0xfffffffflu), u32(v.y >> 32u));
+    let b = vec4<u32>(u32(v.z & 0xfffffffflu), u32(v.z >> 32u), u32(v.w & 0xfffffffflu), u32(v.w >> 32u));
+    return F8(bitcast<vec4<f32>>(a), bitcast<vec4<f32>>(b));
+}
+fn word(lo: vec4<f32>, hi: vec4<f32>) -> vec4<u64> {
+    let a = vec4<u64>(bitcast<vec4<u32>>(lo));
+    let b = vec4<u64>(bitcast<vec4<u32>>(hi));
+    return vec4<u64>(a.x | (a.y << 32u), a.z | (a.w << 32u), b.x | (b.y << 32u), b.z | (b.w << 32u));
+}
+#else
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> gamma: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> beta: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> out: array<vec4<f32>>;
+#endif
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -17,6 +38,25 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     // A whole subgroup shares its row, so it leaves (or stays) together.
     let row = linear_id(wid, nwg, lid) / 8u;
     if (row >= p.rows) { return; }
+#ifdef LN_X8
+    let c8 = p.c / 8u;
+    let base = (p.x_offset + row * p.x_stride) / 8u;
+    var s = vec4<f32>(0.0);
+    for (var i = lane; i < c8; i += 8u) { let v = f8(x[base + i]); s += v.lo + v.hi; }
+    let mean = subgroupAdd(s.x + s.y + s.z + s.w) / f32(p.c);
+    var v = vec4<f32>(0.0);
+    for (var i = lane; i < c8; i += 8u) {
+        let w = f8(x[base + i]);
+        let d = w.lo - mean; let e = w.hi - mean;
+        v += d * d + e * e;
+    }
+    let inv = 1.0 / sqrt(subgroupAdd(v.x + v.y + v.z + v.w) / f32(p.c) + p.eps);
+    let ob = row * c8;
+    for (var i = lane; i < c8; i += 8u) {
+        let w = f8(x[base + i]); let g = f8(gamma[i]); let b = f8(beta[i]);
+        out[ob + i] = word((w.lo - mean) * inv * g.lo + b.lo, (w.hi - mean) * inv * g.hi + b.hi);
+    }
+#else
     let c4 = p.c / 4u;
     let base = (p.x_offset + row * p.x_stride) / 4u;
     var s = vec4<f32>(0.0);
@@ -29,4 +69,5 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     for (var i = lane; i < c4; i += 8u) {
         out[ob + i] = (x[base + i] - mean) * inv * gamma[i] + beta[i];
     }
+#endif
 }

@@ -19,7 +19,9 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     } else {
         ("layernorm", rows)
     };
-    let k = Kernel { shader, entry: "main", defines: &[] };
+    // With 64-bit integers and 8-aligned rows, the subgroup variant reads and writes 32-byte words.
+    let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.int64 && c % 8 == 0 { &["LN_X8"] } else { &[] };
+    let k = Kernel { shader, entry: "main", defines };
     g.dispatch(
         format!("{shader} {rows}x{c}"),
         k,

@@ -148,6 +148,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     }
     for (shader, entry, defines) in [
         ("layernorm", "main", &[][..]),
+        ("layernorm_sg", "main", &["LN_X8"]),
         ("layernorm_coop", "main", &[]),
         ("layernorm_sg", "main", &[]),
         ("activation", "main", &[]),

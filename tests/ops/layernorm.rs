@@ -1,5 +1,6 @@
-//! LayerNorm: one invocation per row, one subgroup per row (8-lane subgroups) and one workgroup per
-//! row (coalesced family). Tolerance: atol 1e-5 + rtol 1e-5.
+//! LayerNorm: one invocation per row, one subgroup per row (8-lane subgroups; in 32-byte words where
+//! rows are 8-aligned and shaders have 64-bit integers) and one workgroup per row (coalesced
+//! family). Tolerance: atol 1e-5 + rtol 1e-5.
 
 use crate::harness::*;
 use attt2m::backend::Backend;
@@ -25,7 +26,8 @@ fn shapes() {
         let bt = rng.tensor(&[c], 1.0);
         let want = run(&mut cpu(), &x, &g, &bt);
         let _l = lock();
-        for (variant, mut b) in gpu_variants(WeightDType::F32, true, false) {
+        // With the 32-byte-word variants too (LN_X8, where rows are 8-aligned).
+        for (variant, mut b) in gpu_variants(WeightDType::F32, true, true) {
             let got = run(&mut b, &x, &g, &bt);
             assert_close(&format!("layernorm {rows}x{c} {variant}"), &got, &want, 1e-5, 1e-5);
         }
