@@ -11,9 +11,31 @@ struct Params {
     q_off: u32, q_rs: u32, q_bs: u32, k_off: u32, k_rs: u32, k_bs: u32, v_off: u32, v_rs: u32, v_bs: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#ifdef ATT_X8
+// Head dim 64 with 8-aligned views and 64-bit integers: q, k and v in 32-byte words, so a lane
+// loads its key's and value's dims 8l..8l+8 in one load (half the lane loops of two quads). qa and
+// aa then hold a row's even quads, qc and ac its odd ones.
+@group(0) @binding(1) var<storage, read> q: array<vec4<u64>>;
+@group(0) @binding(2) var<storage, read> k: array<vec4<u64>>;
+@group(0) @binding(3) var<storage, read> v: array<vec4<u64>>;
+struct Pair { lo: vec4<f32>, hi: vec4<f32> }
+fn pair(w: vec4<u64>) -> Pair {
+    return Pair(bitcast<vec4<f32>>(vec4<u32>(u32(w.x & 0xfffffffflu), u32(w.x >> 32u), u32(w.y & 0xfffffffflu), u32(w.y >> 32u))),
+                bitcast<vec4<f32>>(vec4<u32>(u32(w.z & 0xfffffffflu), u32(w.z >> 32u), u32(w.w & 0xfffffffflu), u32(w.w >> 32u))));
+}
+// The even (quads 2r) and odd (2r + 1) quads of the q row whose word 0 is base8, r = 0..7.
+struct QRow { even: array<vec4<f32>, 8>, odd: array<vec4<f32>, 8> }
+fn qrow(base8: u32) -> QRow {
+    let w0 = pair(q[base8]); let w1 = pair(q[base8 + 1u]); let w2 = pair(q[base8 + 2u]); let w3 = pair(q[base8 + 3u]);
+    let w4 = pair(q[base8 + 4u]); let w5 = pair(q[base8 + 5u]); let w6 = pair(q[base8 + 6u]); let w7 = pair(q[base8 + 7u]);
+    return QRow(array<vec4<f32>, 8>(w0.lo, w1.lo, w2.lo, w3.lo, w4.lo, w5.lo, w6.lo, w7.lo),
+                array<vec4<f32>, 8>(w0.hi, w1.hi, w2.hi, w3.hi, w4.hi, w5.hi, w6.hi, w7.hi));
+}
+#else
 @group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
+#endif
 @group(0) @binding(4) var<storage, read> mask: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<vec4<f32>>;
 
@@ -40,10 +62,12 @@ fn update8(a: array<vec4<f32>, 8>, corr: f32, e: f32, b: array<vec4<f32>, 8>) ->
         a[7] * corr + e * b[7]);
 }
 
+#ifndef ATT_X8
 fn row8(base4: u32) -> array<vec4<f32>, 8> {
     return array<vec4<f32>, 8>(q[base4], q[base4 + 1u], q[base4 + 2u], q[base4 + 3u], q[base4 + 4u],
         q[base4 + 5u], q[base4 + 6u], q[base4 + 7u]);
 }
+#endif
 
 fn scaled(a: array<vec4<f32>, 8>, s: f32) -> array<vec4<f32>, 8> {
     return array<vec4<f32>, 8>(a[0] * s, a[1] * s, a[2] * s, a[3] * s, a[4] * s, a[5] * s, a[6] * s, a[7] * s);
@@ -60,12 +84,21 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let h = (sg / qblocks) % p.heads;
     let b = sg / (qblocks * p.heads);
     let i = min(i0 + lane, p.q_len - 1u);
+#ifdef ATT_X8
+    let qb = (p.q_off + b * p.q_bs + i * p.q_rs + h * p.hd) / 8u;
+    let qr = qrow(qb);
+    let qa = scaled(qr.even, p.scale);
+    let qc = scaled(qr.odd, p.scale);
+    var aa = array<vec4<f32>, 8>();
+    var ac = array<vec4<f32>, 8>();
+#else
     let qb = (p.q_off + b * p.q_bs + i * p.q_rs + h * p.hd) / 4u;
     let qa = scaled(row8(qb), p.scale);
     var aa = array<vec4<f32>, 8>();
 #ifdef ATT_HD64
     let qc = scaled(row8(qb + 8u), p.scale);
     var ac = array<vec4<f32>, 8>();
+#endif
 #endif
 #ifndef ATT_MASK_ADD
     // Keeps the (unread) mask binding in the layout.
@@ -77,10 +110,15 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var m = -3.4e38;
     var l = 0.0;
     for (var j = 0u; j < n_keys; j++) {
+#ifdef ATT_X8
+        let kw = pair(k[(p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 8u + lane]);
+        var s = dot8(qa, bc8(kw.lo)) + dot8(qc, bc8(kw.hi));
+#else
         let kb = (p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 4u + lane;
         var s = dot8(qa, bc8(k[kb]));
 #ifdef ATT_HD64
         s += dot8(qc, bc8(k[kb + 8u]));
+#endif
 #endif
 #ifdef ATT_MASK_ADD
         s += mask[i * p.kv_len + j];
@@ -90,18 +128,28 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let corr = exp(m - m_new);
         let e = select(0.0, exp(s - m_new), seen);
         l = l * corr + e;
+#ifdef ATT_X8
+        let vw = pair(v[(p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 8u + lane]);
+        aa = update8(aa, corr, e, bc8(vw.lo));
+        ac = update8(ac, corr, e, bc8(vw.hi));
+#else
         let vb = (p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 4u + lane;
         aa = update8(aa, corr, e, bc8(v[vb]));
 #ifdef ATT_HD64
         ac = update8(ac, corr, e, bc8(v[vb + 8u]));
+#endif
 #endif
         m = m_new;
     }
     if (i0 + lane >= p.q_len) { return; }
     let inv = 1.0 / l;
     let ob = ((b * p.q_len + i) * p.heads * p.hd + h * p.hd) / 4u;
+#ifdef ATT_X8
+    for (var d = 0u; d < 8u; d++) { out[ob + 2u * d] = aa[d] * inv; out[ob + 2u * d + 1u] = ac[d] * inv; }
+#else
     for (var d = 0u; d < 8u; d++) { out[ob + d] = aa[d] * inv; }
 #ifdef ATT_HD64
     for (var d = 0u; d < 8u; d++) { out[ob + 8u + d] = ac[d] * inv; }
+#endif
 #endif
 }

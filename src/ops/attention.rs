@@ -33,8 +33,14 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let vec4_views = [qs, ks, vs].iter().all(|s| s.offset % 4 == 0 && s.row_stride % 4 == 0 && s.batch_stride % 4 == 0);
     let (kern, invocations) = if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
         // One 8-lane subgroup per 8 query rows.
-        // The additive mask is compiled in (llvmpipe runs both sides of a branch).
-        let head: &'static [&'static str] = if spec.head_dim == 64 { &["ATT_HD64"] } else { &[] };
+        // The additive mask is compiled in (llvmpipe runs both sides of a branch). Head dim 64 on
+        // 8-aligned views reads 32-byte words where shaders have 64-bit integers.
+        let x8 = g.int64 && [qs, ks, vs].iter().all(|s| s.offset % 8 == 0 && s.row_stride % 8 == 0 && s.batch_stride % 8 == 0);
+        let head: &'static [&'static str] = match (spec.head_dim == 64, x8) {
+            (true, true) => &["ATT_HD64", "ATT_X8"],
+            (true, false) => &["ATT_HD64"],
+            _ => &[],
+        };
         let defines = with_defines(head, (spec.mask == MaskKind::Additive).then_some("ATT_MASK_ADD").as_slice());
         (Kernel { shader: "attention_sg", entry: "main", defines }, spec.batch * spec.heads * spec.q_len.div_ceil(8) * 8)
     } else {

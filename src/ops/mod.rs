@@ -159,6 +159,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("attention_sg", "main", &["ATT_HD64"]),
         ("attention_sg", "main", &["ATT_MASK_ADD"]),
         ("attention_sg", "main", &["ATT_HD64", "ATT_MASK_ADD"]),
+        ("attention_sg", "main", &["ATT_HD64", "ATT_X8"]),
+        ("attention_sg", "main", &["ATT_HD64", "ATT_X8", "ATT_MASK_ADD"]),
         ("elementwise", "main", &[]),
         ("gather", "main", &[]),
         ("embedding", "main", &[]),
