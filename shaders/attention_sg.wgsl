@@ -18,16 +18,12 @@ struct Params {
 @group(0) @binding(1) var<storage, read> q: array<vec4<u64>>;
 @group(0) @binding(2) var<storage, read> k: array<vec4<u64>>;
 @group(0) @binding(3) var<storage, read> v: array<vec4<u64>>;
-struct Pair { lo: vec4<f32>, hi: vec4<f32> }
-fn pair(w: vec4<u64>) -> Pair {
-    return Pair(bitcast<vec4<f32>>(vec4<u32>(u32(w.x & 0xfffffffflu), u32(w.x >> 32u), u32(w.y & 0xfffffffflu), u32(w.y >> 32u))),
-                bitcast<vec4<f32>>(vec4<u32>(u32(w.z & 0xfffffffflu), u32(w.z >> 32u), u32(w.w & 0xfffffffflu), u32(w.w >> 32u))));
-}
+#include words
 // The even (quads 2r) and odd (2r + 1) quads of the q row whose word 0 is base8, r = 0..7.
 struct QRow { even: array<vec4<f32>, 8>, odd: array<vec4<f32>, 8> }
 fn qrow(base8: u32) -> QRow {
-    let w0 = pair(q[base8]); let w1 = pair(q[base8 + 1u]); let w2 = pair(q[base8 + 2u]); let w3 = pair(q[base8 + 3u]);
-    let w4 = pair(q[base8 + 4u]); let w5 = pair(q[base8 + 5u]); let w6 = pair(q[base8 + 6u]); let w7 = pair(q[base8 + 7u]);
+    let w0 = f8(q[base8]); let w1 = f8(q[base8 + 1u]); let w2 = f8(q[base8 + 2u]); let w3 = f8(q[base8 + 3u]);
+    let w4 = f8(q[base8 + 4u]); let w5 = f8(q[base8 + 5u]); let w6 = f8(q[base8 + 6u]); let w7 = f8(q[base8 + 7u]);
     return QRow(array<vec4<f32>, 8>(w0.lo, w1.lo, w2.lo, w3.lo, w4.lo, w5.lo, w6.lo, w7.lo),
                 array<vec4<f32>, 8>(w0.hi, w1.hi, w2.hi, w3.hi, w4.hi, w5.hi, w6.hi, w7.hi));
 }
@@ -111,7 +107,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var l = 0.0;
     for (var j = 0u; j < n_keys; j++) {
 #ifdef ATT_X8
-        let kw = pair(k[(p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 8u + lane]);
+        let kw = f8(k[(p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 8u + lane]);
         var s = dot8(qa, bc8(kw.lo)) + dot8(qc, bc8(kw.hi));
 #else
         let kb = (p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 4u + lane;
@@ -129,7 +125,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let e = select(0.0, exp(s - m_new), seen);
         l = l * corr + e;
 #ifdef ATT_X8
-        let vw = pair(v[(p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 8u + lane]);
+        let vw = f8(v[(p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 8u + lane]);
         aa = update8(aa, corr, e, bc8(vw.lo));
         ac = update8(ac, corr, e, bc8(vw.hi));
 #else

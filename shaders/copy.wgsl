@@ -16,10 +16,7 @@ struct Params {
 // are textures too; see linear_io.wgsl): 8-aligned rows read as 32-byte words, two texels each
 // (the widest per-lane load); all offsets and strides in 8-element units.
 @group(0) @binding(1) var<storage, read> src: array<vec4<u64>>;
-fn texel_pair(v: vec4<u64>, hi: bool) -> vec4<u32> {
-    let a = select(v.xy, v.zw, hi);
-    return vec4<u32>(u32(a.x & 0xfffffffflu), u32(a.x >> 32u), u32(a.y & 0xfffffffflu), u32(a.y >> 32u));
-}
+#include words
 @group(0) @binding(2) var dst: texture_storage_2d<rgba32uint, write>;
 #else
 #ifdef COPY_WIDE
@@ -54,8 +51,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     for (var c = c0; c < c1; c++) {
 #ifdef COPY_TEX
         let v = src[s + c];
-        textureStore(dst, tex_coords(2u * (d + c)), texel_pair(v, false));
-        textureStore(dst, tex_coords(2u * (d + c) + 1u), texel_pair(v, true));
+        textureStore(dst, tex_coords(2u * (d + c)), u4(v.x, v.y));
+        textureStore(dst, tex_coords(2u * (d + c) + 1u), u4(v.z, v.w));
 #else
         dst[d + c] = src[s + c];
 #endif

@@ -14,17 +14,7 @@ struct Params { rows: u32, c: u32, eps: f32, x_offset: u32, x_stride: u32 }
 @group(0) @binding(2) var<storage, read> gamma: array<vec4<u64>>;
 @group(0) @binding(3) var<storage, read> beta: array<vec4<u64>>;
 @group(0) @binding(4) var<storage, read_write> out: array<vec4<u64>>;
-struct F8 { lo: vec4<f32>, hi: vec4<f32> }
-fn f8(v: vec4<u64>) -> F8 {
-    let a = vec4<u32>(u32(v.x & 0xfffffffflu), u32(v.x >> 32u), u32(v.y & 0xfffffffflu), u32(v.y >> 32u));
-    let b = vec4<u32>(u32(v.z & 0xfffffffflu), u32(v.z >> 32u), u32(v.w & 0xfffffffflu), u32(v.w >> 32u));
-    return F8(bitcast<vec4<f32>>(a), bitcast<vec4<f32>>(b));
-}
-fn word(lo: vec4<f32>, hi: vec4<f32>) -> vec4<u64> {
-    let a = vec4<u64>(bitcast<vec4<u32>>(lo));
-    let b = vec4<u64>(bitcast<vec4<u32>>(hi));
-    return vec4<u64>(a.x | (a.y << 32u), a.z | (a.w << 32u), b.x | (b.y << 32u), b.z | (b.w << 32u));
-}
+#include words
 #else
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> gamma: array<vec4<f32>>;

@@ -45,7 +45,8 @@ fn x8(row: u32, k0: u32) -> X8 {
     var r = X8(bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t))), bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t + 1u))));
 #else
     let v = x[(p.x_offset + row * p.x_stride + k0) / 8u];
-    var r = X8(f4(v.x, v.y), f4(v.z, v.w));
+    let h = f8(v);
+    var r = X8(h.lo, h.hi);
 #endif
     r = X8(x_act(r.lo), x_act(r.hi));
     return r;

@@ -11,7 +11,7 @@
 // of 16) and unpack them a quad at a time. unpack2x16float becomes one vector conversion per 8
 // lanes on llvmpipe's 256-bit path, cheaper here than half2's integer ops.
 fn h4(v: u64) -> vec4<f32> { return vec4<f32>(unpack2x16float(u32(v & 0xfffffffflu)), unpack2x16float(u32(v >> 32u))); }
-fn f4(a: u64, b: u64) -> vec4<f32> { return bitcast<vec4<f32>>(vec4<u32>(u32(a & 0xfffffffflu), u32(a >> 32u), u32(b & 0xfffffffflu), u32(b >> 32u))); }
+#include words
 #ifdef W_TEX
 // The same bytes in an rgba32uint texture (GpuWeight's texture store: interleaved matrices, or
 // row-major conv weights): 16-byte texels in order, W_TEX_ROW to a texture row, bound as a
