@@ -37,19 +37,16 @@ struct Params {
 #endif
 
 #ifdef X8
-// Inputs k0..k0+8 of row `row` (k0 % 8 == 0) from one 32-byte word.
-struct X8 { lo: vec4<f32>, hi: vec4<f32> }
-fn x8(row: u32, k0: u32) -> X8 {
+// Inputs k0..k0+8 of row `row` (k0 % 8 == 0) from one 32-byte word (F8: words.wgsl, included
+// with W_WIDE by weight_io).
+fn x8(row: u32, k0: u32) -> F8 {
 #ifdef X_TEX
     let t = (p.x_offset + row * p.x_stride + k0) / 4u;
-    var r = X8(bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t))), bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t + 1u))));
+    let r = F8(bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t))), bitcast<vec4<f32>>(textureLoad(xt, tex_coords(t + 1u))));
 #else
-    let v = x[(p.x_offset + row * p.x_stride + k0) / 8u];
-    let h = f8(v);
-    var r = X8(h.lo, h.hi);
+    let r = f8(x[(p.x_offset + row * p.x_stride + k0) / 8u]);
 #endif
-    r = X8(x_act(r.lo), x_act(r.hi));
-    return r;
+    return F8(x_act(r.lo), x_act(r.hi));
 }
 fn x4(row: u32, k0: u32) -> vec4<f32> {
     let h = x8(row, k0 & ~7u);
