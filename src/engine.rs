@@ -14,7 +14,7 @@ use crate::io::motion::joints::{denormalize, Motion};
 use crate::io::tokenizer::ClipTokenizer;
 use crate::io::weights::WeightStore;
 use crate::model::clip::ClipText;
-use crate::model::sampler::{generate, SampleOptions};
+use crate::model::sampler::{generate_timed, SampleOptions};
 use crate::model::transformer::Transformer;
 use crate::model::vqvae::VqVae;
 use crate::{Error, Result, Tensor};
@@ -80,6 +80,9 @@ pub struct PhaseTimes {
     pub sample: Duration,
     /// Sampling steps run (the longest sequence's length, plus the END step).
     pub steps: usize,
+    /// When each sampling step's ids reached the host, from the start of sampling (the first
+    /// includes the prefill); differences give the cost of a step at each sequence length.
+    pub step_done: Vec<Duration>,
     /// VQ decoder.
     pub decode: Duration,
     /// De-normalization and joint recovery.
@@ -209,7 +212,7 @@ impl<B: Backend> Engine<B> {
             }
         }
         let t = Instant::now();
-        let codes = generate(&mut self.backend, &self.transformer, &conds, &opts.sampling)?;
+        let codes = generate_timed(&mut self.backend, &self.transformer, &conds, &opts.sampling, &mut times.step_done)?;
         times.sample = t.elapsed();
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
 

@@ -8,12 +8,13 @@ mod harness;
 use attt2m::backend::Backend;
 use attt2m::gpu::{KernelFamily, WeightDType};
 use attt2m::io::weights::WeightStore;
-use attt2m::model::sampler::{generate, SampleOptions};
+use attt2m::model::sampler::{generate, generate_timed, SampleOptions};
 use attt2m::model::transformer::synthetic::{synthetic_transformer, transformer_shapes};
 use attt2m::model::transformer::{config::sinusoidal_table, Conditioning, Transformer};
 use attt2m::{Rng, Tensor};
 use harness::*;
 use std::path::Path;
+use std::time::Duration;
 
 const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/official");
 
@@ -219,10 +220,16 @@ fn pipelined_decode_gives_the_same_codes_gpu() {
     // END at step 3 of 50: the step already in flight is drained, and the backend stays usable.
     let te = Transformer::load(&mut b, &end_always_weights(&f)).unwrap();
     let end_opts = SampleOptions { greedy: true, min_tokens: 3, ..Default::default() };
-    for _ in 0..2 {
-        let ids = generate(&mut b, &te, &[(f.word.clone(), f.sentence.clone())], &end_opts).unwrap().remove(0);
+    for pipelined in [true, false] {
+        b.pipelined = pipelined;
+        let mut step_done = vec![Duration::ZERO; 9];
+        let ids = generate_timed(&mut b, &te, &[(f.word.clone(), f.sentence.clone())], &end_opts, &mut step_done).unwrap().remove(0);
         assert_eq!(ids.len(), 3, "{ids:?}");
+        // One time per step that reached the host: three codes and END.
+        assert_eq!(step_done.len(), 4, "pipelined {pipelined}: {step_done:?}");
+        assert!(step_done.windows(2).all(|w| w[0] <= w[1]) && step_done[0] > Duration::ZERO, "{step_done:?}");
     }
+    b.pipelined = true;
     batch_matches_single(&mut b, &f);
     let t = Transformer::load(&mut b, &f.weights).unwrap();
     let conds = vec![(f.word.clone(), f.sentence.clone()); 3];

@@ -25,7 +25,7 @@ fn linear<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, act: Act
     repeat(b, reps, |b| b.linear(&xt, &wt, Some(&bt), LinearOpts { act, x_relu: false }, None))
 }
 
-fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act: Act) -> Case {
+pub fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act: Act) -> Case {
     let x = rand(1, &[m, k], 1.0);
     let w = f16_round(rand(2, &[n, k], 1.0 / (k as f32).sqrt()), dtype);
     let bias = rand(3, &[n], 0.1);

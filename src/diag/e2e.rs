@@ -30,6 +30,14 @@ pub struct E2e {
     pub steps: usize,
     /// Mean time of one sampling step (one code for every sequence), ms.
     pub step_ms: f64,
+    /// Each step's time after the first (which includes the prefill), ms: entry i is the step
+    /// that extends every sequence from i + 1 to i + 2 codes (the END step last).
+    pub step_ms_each: Vec<f64>,
+    /// Mean of the first and of the last ten of `step_ms_each`: how a step's cost grows with
+    /// the sequence length.
+    pub step_ms_first10: f64,
+    /// See `step_ms_first10`.
+    pub step_ms_last10: f64,
     /// Codes per second over the batch.
     pub codes_per_s: f64,
     /// VQ decode, ms.
@@ -72,7 +80,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
             "decode steps {} (ATTT2M_PIPELINE)",
             if engine.backend.pipelined { "pipelined: the next step is in flight while the host reads the last one's ids" } else { "one at a time: each step's ids are read before the next is submitted" }
         );
-        println!("{:>5} {:>4} {:>8} {:>9} {:>9} {:>6} {:>10} {:>9} {:>10} {:>9} {:>9} {:>12} {:>11} {:>12}", "batch", "w", "load s", "token ms", "CLIP ms", "steps", "ms/step", "codes/s", "decode ms", "joints ms", "total s", "weights MiB", "states MiB", "interm. MiB");
+        println!("{:>5} {:>4} {:>8} {:>9} {:>9} {:>6} {:>10} {:>9} {:>9} {:>9} {:>10} {:>9} {:>9} {:>12} {:>11} {:>12}", "batch", "w", "load s", "token ms", "CLIP ms", "steps", "ms/step", "first 10", "last 10", "codes/s", "decode ms", "joints ms", "total s", "weights MiB", "states MiB", "interm. MiB");
     }
     let mut out = Vec::new();
     let prompts = ["a person walks in a circle clockwise", "a man jumps forward twice", "someone waves with the right hand", "a person sits down slowly"];
@@ -83,6 +91,9 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
         let g = engine.generate(&texts, &GenerateOptions { sampling, samples: 1 })?;
         let tm = &g.times;
         let step_ms = tm.sample.as_secs_f64() * 1e3 / tm.steps.max(1) as f64;
+        let step_ms_each: Vec<f64> = tm.step_done.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e3).collect();
+        let mean = |v: &[f64]| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+        let tail = step_ms_each.len().saturating_sub(10);
         let total: f64 = [tm.tokenize, tm.clip, tm.sample, tm.decode, tm.joints].iter().map(|d| d.as_secs_f64()).sum();
         let r = E2e {
             batch,
@@ -92,6 +103,9 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
             clip_ms: tm.clip.as_secs_f64() * 1e3,
             steps: tm.steps,
             step_ms,
+            step_ms_first10: mean(&step_ms_each[..step_ms_each.len().min(10)]),
+            step_ms_last10: mean(&step_ms_each[tail..]),
+            step_ms_each,
             codes_per_s: (batch * codes) as f64 / tm.sample.as_secs_f64(),
             decode_ms: tm.decode.as_secs_f64() * 1e3,
             joints_ms: tm.joints.as_secs_f64() * 1e3,
@@ -104,8 +118,8 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
         if print {
             let mib = |b: u64| b as f64 / (1 << 20) as f64;
             println!(
-                "{:>5} {:>4} {:>8.2} {:>9.1} {:>9.1} {:>6} {:>10.1} {:>9.2} {:>10.1} {:>9.1} {:>9.2} {:>12.1} {:>11.1} {:>12.1}",
-                r.batch, r.dtype, r.load_s, r.tokenize_ms, r.clip_ms, r.steps, r.step_ms, r.codes_per_s, r.decode_ms, r.joints_ms, r.total_s,
+                "{:>5} {:>4} {:>8.2} {:>9.1} {:>9.1} {:>6} {:>10.1} {:>9.1} {:>9.1} {:>9.2} {:>10.1} {:>9.1} {:>9.2} {:>12.1} {:>11.1} {:>12.1}",
+                r.batch, r.dtype, r.load_s, r.tokenize_ms, r.clip_ms, r.steps, r.step_ms, r.step_ms_first10, r.step_ms_last10, r.codes_per_s, r.decode_ms, r.joints_ms, r.total_s,
                 mib(r.weight_bytes), mib(r.state_bytes), mib(r.peak_intermediate_bytes)
             );
         }

@@ -8,6 +8,7 @@ use crate::backend::Backend;
 use crate::model::transformer::{Conditioning, Transformer};
 use crate::ops::SampleSpec;
 use crate::{Error, Result, Tensor};
+use std::time::{Duration, Instant};
 
 /// How codes are drawn.
 #[derive(Clone, Debug, PartialEq)]
@@ -58,6 +59,14 @@ pub fn stack_conditions<B: Backend>(t: &Transformer<B>, conds: &[(Tensor, Tensor
 /// stops at END or at the cap; finished sequences keep riding along in the batch with their
 /// output frozen, so a sequence gets the same greedy codes alone or in any batch.
 pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions) -> Result<Vec<Vec<u32>>> {
+    generate_timed(b, t, conds, opts, &mut Vec::new())
+}
+
+/// [`generate`], recording when each step's ids reached the host (from the call's start, so the
+/// first entry includes the prefill): the cost of a step at each sequence length.
+pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions, step_done: &mut Vec<Duration>) -> Result<Vec<Vec<u32>>> {
+    let start = Instant::now();
+    step_done.clear();
     let cfg = t.config;
     if conds.is_empty() {
         return Ok(Vec::new());
@@ -102,6 +111,7 @@ pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Ten
                 None
             };
             let ids = b.finish_read_ids(pending)?;
+            step_done.push(start.elapsed());
             if codes.take(&ids) {
                 if let Some(n) = next {
                     b.finish_read_ids(n)?;
@@ -115,6 +125,7 @@ pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Ten
     for step in 0u32.. {
         let ids = b.sample(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec_at(step));
         let ids = b.read_ids(&ids)?;
+        step_done.push(start.elapsed());
         if codes.take(&ids) {
             break;
         }
