@@ -52,6 +52,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("softmax", include_str!("../../shaders/softmax.wgsl")),
     ("attention", include_str!("../../shaders/attention.wgsl")),
     ("attention_sg", include_str!("../../shaders/attention_sg.wgsl")),
+    ("attention_dec", include_str!("../../shaders/attention_dec.wgsl")),
     ("elementwise", include_str!("../../shaders/elementwise.wgsl")),
     ("gather", include_str!("../../shaders/gather.wgsl")),
     ("embedding", include_str!("../../shaders/embedding.wgsl")),

@@ -31,12 +31,16 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| q.buf.clone());
     assert!(spec.mask != MaskKind::Additive || mask.is_some(), "additive mask missing");
     let vec4_views = [qs, ks, vs].iter().all(|s| s.offset % 4 == 0 && s.row_stride % 4 == 0 && s.batch_stride % 4 == 0);
-    let (kern, invocations) = if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
+    let x8_views = g.int64 && [qs, ks, vs].iter().all(|s| s.offset % 8 == 0 && s.row_stride % 8 == 0 && s.batch_stride % 8 == 0);
+    let decode = spec.q_len <= const_u32("attention_dec", "ATT_DEC_MAX_Q") as usize && spec.mask != MaskKind::Additive;
+    let (kern, invocations) = if g.subgroup8 && x8_views && spec.head_dim == 64 && decode {
+        // One 8-lane subgroup per query row, lanes over the head dim.
+        (Kernel { shader: "attention_dec", entry: "main", defines: &[] }, spec.batch * spec.heads * spec.q_len * 8)
+    } else if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
         // One 8-lane subgroup per 8 query rows.
         // The additive mask is compiled in (llvmpipe runs both sides of a branch). Head dim 64 on
         // 8-aligned views reads 32-byte words where shaders have 64-bit integers.
-        let x8 = g.int64 && [qs, ks, vs].iter().all(|s| s.offset % 8 == 0 && s.row_stride % 8 == 0 && s.batch_stride % 8 == 0);
-        let head: &'static [&'static str] = match (spec.head_dim == 64, x8) {
+        let head: &'static [&'static str] = match (spec.head_dim == 64, x8_views) {
             (true, true) => &["ATT_HD64", "ATT_X8"],
             (true, false) => &["ATT_HD64"],
             _ => &[],

@@ -161,6 +161,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("attention_sg", "main", &["ATT_HD64", "ATT_MASK_ADD"]),
         ("attention_sg", "main", &["ATT_HD64", "ATT_X8"]),
         ("attention_sg", "main", &["ATT_HD64", "ATT_X8", "ATT_MASK_ADD"]),
+        ("attention_dec", "main", &[]),
         ("elementwise", "main", &[]),
         ("gather", "main", &[]),
         ("embedding", "main", &[]),

@@ -1,4 +1,5 @@
-//! Attention (per-query kernel and, on 8-lane subgroups, the subgroup kernel): body-part (additive mask, packed QKV view), motion-word cross-attention and causal
+//! Attention (per-query kernel and, on 8-lane subgroups, the subgroup kernel, or for one query
+//! row of head dim 64 the decode kernel): body-part (additive mask, packed QKV view), motion-word cross-attention and causal
 //! self-attention over a KV cache at an offset. Tolerance: atol 1e-5 + rtol 1e-4.
 
 use crate::harness::*;
@@ -59,7 +60,8 @@ fn body_part_attention_packed_qkv() {
 #[test]
 fn cross_attention_tril_word_mask() {
     // Motion queries (k codes) against 77 word positions: code i sees words 0..=i.
-    for (batch, q_len, heads, hd) in [(1, 1, 1, 4), (2, 5, 16, 64), (1, 50, 16, 64), (3, 13, 3, 12)] {
+    // (One query row of head dim 64 runs the decode kernel on lavapipe.)
+    for (batch, q_len, heads, hd) in [(1, 1, 1, 4), (2, 5, 16, 64), (1, 50, 16, 64), (3, 13, 3, 12), (3, 1, 16, 64), (2, 2, 5, 64)] {
         let c = heads * hd;
         let mut rng = Rng::new((batch * 100 + q_len) as u64);
         let q = rng.tensor(&[batch, q_len, c], 1.0);
@@ -72,7 +74,7 @@ fn cross_attention_tril_word_mask() {
 #[test]
 fn causal_self_attention_over_cache_offset() {
     // A decode step: 1 (or 3) new queries at position `pos` against a [batch, 51, c] cache.
-    for (batch, q_len, pos, heads, hd) in [(1, 1, 0, 16, 64), (4, 1, 17, 16, 64), (2, 3, 7, 5, 8), (1, 51, 0, 2, 16), (2, 11, 5, 3, 64), (1, 9, 0, 2, 32)] {
+    for (batch, q_len, pos, heads, hd) in [(1, 1, 0, 16, 64), (4, 1, 17, 16, 64), (8, 1, 49, 16, 64), (3, 2, 30, 7, 64), (2, 3, 7, 5, 8), (1, 51, 0, 2, 16), (2, 11, 5, 3, 64), (1, 9, 0, 2, 32)] {
         let (c, tmax) = (heads * hd, 51);
         let mut rng = Rng::new((pos * 31 + batch) as u64);
         let q = rng.tensor(&[batch, q_len, c], 1.0);
