@@ -14,11 +14,10 @@ struct Params {
 }
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> q: array<vec4<u64>>;
-@group(0) @binding(2) var<storage, read> k: array<vec4<u64>>;
-@group(0) @binding(3) var<storage, read> v: array<vec4<u64>>;
 @group(0) @binding(4) var<storage, read> mask: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<vec4<f32>>;
 #include words
+#include kv_io
 
 // The sum over the subgroup's 8 lanes, on every lane: xor shuffles with constant masks are
 // register permutes on llvmpipe, where subgroupAdd is a loop over the lanes.
@@ -51,13 +50,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let kb = (p.k_off + b * p.k_bs + h * p.hd) / 8u + lane;
     let vb = (p.v_off + b * p.v_bs + h * p.hd) / 8u + lane;
     for (var j = 0u; j < n_keys; j++) {
-        let kw = f8(k[kb + j * (p.k_rs / 8u)]);
+        let kw = k8(kb + j * (p.k_rs / 8u));
         let s = lanes_sum(dot(qa, kw.lo) + dot(qc, kw.hi));
         let m_new = max(m, s);
         let corr = exp(m - m_new);
         let e = exp(s - m_new);
         l = l * corr + e;
-        let vw = f8(v[vb + j * (p.v_rs / 8u)]);
+        let vw = v8(vb + j * (p.v_rs / 8u));
         aa = aa * corr + e * vw.lo;
         ac = ac * corr + e * vw.hi;
         m = m_new;

@@ -16,9 +16,8 @@ struct Params {
 // loads its key's and value's dims 8l..8l+8 in one load (half the lane loops of two quads). qa and
 // aa then hold a row's even quads, qc and ac its odd ones.
 @group(0) @binding(1) var<storage, read> q: array<vec4<u64>>;
-@group(0) @binding(2) var<storage, read> k: array<vec4<u64>>;
-@group(0) @binding(3) var<storage, read> v: array<vec4<u64>>;
 #include words
+#include kv_io
 // The even (quads 2r) and odd (2r + 1) quads of the q row whose word 0 is base8, r = 0..7.
 struct QRow { even: array<vec4<f32>, 8>, odd: array<vec4<f32>, 8> }
 fn qrow(base8: u32) -> QRow {
@@ -107,7 +106,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var l = 0.0;
     for (var j = 0u; j < n_keys; j++) {
 #ifdef ATT_X8
-        let kw = f8(k[(p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 8u + lane]);
+        let kw = k8((p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 8u + lane);
         var s = dot8(qa, bc8(kw.lo)) + dot8(qc, bc8(kw.hi));
 #else
         let kb = (p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 4u + lane;
@@ -125,7 +124,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let e = select(0.0, exp(s - m_new), seen);
         l = l * corr + e;
 #ifdef ATT_X8
-        let vw = f8(v[(p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 8u + lane]);
+        let vw = v8((p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 8u + lane);
         aa = update8(aa, corr, e, bc8(vw.lo));
         ac = update8(ac, corr, e, bc8(vw.hi));
 #else

@@ -128,6 +128,11 @@ impl GpuBackend {
         self.graph.plan(&outs).peak_bytes()
     }
 
+    /// Whether `t` lives in a texture (a KV cache from [`Backend::kv_cache`] on CPU devices).
+    pub fn in_texture(&self, t: &GpuTensor) -> bool {
+        matches!(t.t.buf, BufRef::Texture(..))
+    }
+
     fn fixed(&mut self, buf: Arc<wgpu::Buffer>, shape: Vec<usize>) -> GpuTensor {
         self.persistent_bytes += buf.size();
         GpuTensor { t: GTensor { buf: BufRef::Fixed(buf), shape }, generation: None }
@@ -192,6 +197,16 @@ impl Backend for GpuBackend {
         let buf = self.gpu.zeros(label, shape.iter().product())?;
         Ok(self.fixed(buf, shape.to_vec()))
     }
+    fn kv_cache(&mut self, label: &str, shape: &[usize], head_dim: usize) -> Result<GpuTensor> {
+        // In a texture where the attention kernels read one (see ops::attention).
+        let g = &self.graph;
+        if !(self.textures && self.gpu.kv_textures && g.subgroup8 && g.int64 && head_dim == 64 && shape.last().is_some_and(|c| c % 8 == 0)) {
+            return self.state(label, shape);
+        }
+        let (view, bytes) = self.gpu.state_texture(label, shape.iter().product())?;
+        self.persistent_bytes += bytes;
+        Ok(GpuTensor { t: GTensor { buf: BufRef::Texture(view, bytes), shape: shape.to_vec() }, generation: None })
+    }
     fn input(&mut self, t: &Tensor) -> GpuTensor {
         let g = self.graph.input_f32("input", &t.shape, &t.data);
         self.wrap(g)
@@ -215,7 +230,16 @@ impl Backend for GpuBackend {
     }
     fn linear_split(&mut self, x: &GpuTensor, w: &GpuWeight, b: Option<&GpuTensor>, opts: LinearOpts, split: usize, dst: &GpuTensor, at: Strides) -> GpuTensor {
         let (x, b, d) = (self.get(x).clone(), b.map(|b| self.get(b).clone()), self.get(dst).clone());
-        let out = ops::linear::linear_split(&mut self.graph, &x, w, b.as_ref(), opts, split, &d, at);
+        if !matches!(d.buf, BufRef::Texture(..)) {
+            let out = ops::linear::linear_split(&mut self.graph, &x, w, b.as_ref(), opts, split, &d, at);
+            return self.wrap(out);
+        }
+        // A KV cache in a texture: the split columns go to a pass tensor, then are copied in.
+        let (batch, rows, cols) = (x.shape[0], x.shape[1], w.rows - split);
+        let packed = crate::backend::strides(0, cols, rows * cols);
+        let tail = self.graph.temp("kv rows", &[batch, rows, cols]);
+        let out = ops::linear::linear_split(&mut self.graph, &x, w, b.as_ref(), opts, split, &tail, packed);
+        ops::copy::copy_strided(&mut self.graph, &tail, packed, &d, at, batch, rows, cols);
         self.wrap(out)
     }
     fn conv1d(&mut self, x: &GpuTensor, w: &GpuWeight, b: &GpuTensor, spec: ConvSpec, opts: ConvOpts, residual: Option<&GpuTensor>) -> GpuTensor {

@@ -25,7 +25,7 @@ fn linear<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, act: Act
     repeat(b, reps, |b| b.linear(&xt, &wt, Some(&bt), LinearOpts { act, x_relu: false }, None))
 }
 
-pub fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act: Act) -> Case {
+fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act: Act) -> Case {
     let x = rand(1, &[m, k], 1.0);
     let w = f16_round(rand(2, &[n, k], 1.0 / (k as f32).sqrt()), dtype);
     let bias = rand(3, &[n], 0.1);
@@ -114,6 +114,34 @@ fn attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
         rtol: 1e-4,
         work: Work::Flops(flops),
         run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| attention(b, &q, &kv, qs, ks, vs, spec, &mask, reps))),
+    }
+}
+
+/// Attention over a KV cache from `Backend::kv_cache` (a texture in the texture variant), filled
+/// once before the timed repetitions.
+fn kv_attention<B: Backend>(b: &mut B, q: &Tensor, kv: &Tensor, spec: AttnSpec, reps: usize) -> Result<(Tensor, f64)> {
+    let (batch, rows, c2) = (kv.shape[0], kv.shape[1], kv.shape[2]);
+    let s = |off| strides(off, c2, rows * c2);
+    let cache = b.kv_cache("kv", &kv.shape, spec.head_dim)?;
+    let (qt, kvt) = (b.input(q), b.input(kv));
+    b.copy_into(&kvt, s(0), &cache, s(0), batch, rows, c2);
+    let qs = strides(0, c2 / 2, spec.q_len * c2 / 2);
+    repeat(b, reps, |b| b.attention((&qt, qs), (&cache, s(0)), (&cache, s(c2 / 2)), &spec, None))
+}
+
+fn kv_attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
+    let c = spec.heads * spec.head_dim;
+    let q = rand(10, &[spec.batch, spec.q_len, c], 1.0);
+    let kv = rand(11, &[spec.batch, kv_rows, 2 * c], 1.0);
+    let flops = 4.0 * (spec.batch * spec.heads * spec.q_len * spec.kv_len * spec.head_dim) as f64;
+    Case {
+        op: "kv attention",
+        shape: format!("{name} b{} q{} kv{} h{}x{}", spec.batch, spec.q_len, spec.kv_len, spec.heads, spec.head_dim),
+        dtype: WeightDType::F32,
+        atol: 1e-5,
+        rtol: 1e-4,
+        work: Work::Flops(flops),
+        run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| kv_attention(b, &q, &kv, spec, reps))),
     }
 }
 
@@ -243,6 +271,9 @@ pub fn full() -> Vec<Case> {
         attention_case("decode", att(1, 1, 51, 16, 64, MaskKind::Causal, 50), 51),
         attention_case("decode", att(8, 1, 51, 16, 64, MaskKind::Causal, 50), 51),
         attention_case("cross decode", att(8, 1, 77, 16, 64, MaskKind::Causal, 49), 77),
+        kv_attention_case("decode", att(1, 1, 51, 16, 64, MaskKind::Causal, 50), 51),
+        kv_attention_case("decode", att(8, 1, 51, 16, 64, MaskKind::Causal, 50), 51),
+        kv_attention_case("prefill", att(8, 12, 12, 16, 64, MaskKind::Causal, 0), 51),
         unary_case("activation", 51, 4096, 8.0),
         unary_case("softmax", 8, 513, 8.0),
         unary_case("elementwise", 196 * 23, 128, 12.0),
@@ -273,6 +304,7 @@ pub fn quick() -> Vec<Case> {
         layernorm_case(7, 129),
         attention_case("body-part", att(3, 28, 28, 4, 8, MaskKind::Additive, 0), 28),
         attention_case("decode", att(2, 1, 9, 3, 16, MaskKind::Causal, 8), 9),
+        kv_attention_case("decode", att(2, 1, 9, 3, 64, MaskKind::Causal, 8), 9),
         unary_case("activation", 3, 50, 8.0),
         unary_case("softmax", 3, 17, 8.0),
         unary_case("copy", 7, 33, 8.0),

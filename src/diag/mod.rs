@@ -123,13 +123,13 @@ fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, variant: Variant) -> Resul
 pub use crate::gpu::KernelFamily as Family;
 
 /// Ops with an 8-lane subgroup kernel variant beside the portable one.
-pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "codebook", "layernorm"];
+pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "kv attention", "codebook", "layernorm"];
 /// Ops with a coalesced kernel variant beside the portable one.
 pub const COALESCED_OPS: &[&str] = &["gemv", "layernorm"];
 /// Ops with a subgroup variant that reads weights 32 bytes per load (`gemv_wide`, `W_WIDE`).
 pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "codebook"];
-/// Ops whose weights can be in a texture (see [`Gpu::textures`]).
-pub const TEXTURE_OPS: &[&str] = &["matmul", "gemv", "conv1d"];
+/// Ops whose weights (or KV cache) can be in a texture (see [`Gpu::textures`]).
+pub const TEXTURE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "kv attention"];
 
 /// A kernel variant to run a case with: a family and, in the subgroup family, whether weights
 /// are read 32 bytes per load.

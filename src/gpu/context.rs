@@ -43,6 +43,10 @@ pub struct Gpu {
     /// per second of its storage-buffer loads.
     /// `ATTT2M_TEXTURES=0` turns this off.
     pub textures: bool,
+    /// Whether, with [`Gpu::textures`], self-attention KV caches of head dim 64 are textures too
+    /// ([`Gpu::state_texture`], `Backend::kv_cache`): the attention kernels' key and value loads
+    /// are then texel loads. `ATTT2M_KV_TEXTURES=0` turns this off.
+    pub kv_textures: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU
     /// devices, whose invocations stream best one row each. `ATTT2M_COALESCED=0/1` overrides.
@@ -189,12 +193,13 @@ impl Gpu {
         let textures = interleave
             && info.device_type == wgpu::DeviceType::Cpu
             && std::env::var("ATTT2M_TEXTURES").map(|v| v != "0").unwrap_or(true);
+        let kv_textures = textures && std::env::var("ATTT2M_KV_TEXTURES").map(|v| v != "0").unwrap_or(true);
         let coalesced = match std::env::var("ATTT2M_COALESCED") {
             Ok(v) => v != "0",
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, textures, coalesced, direct_upload,
+            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, textures, kv_textures, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
@@ -415,6 +420,16 @@ impl Gpu {
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
         *cur = Some((view.clone(), texture.width() as u64 * 16 * texture.height() as u64));
         Ok(view)
+    }
+
+    /// A persistent `rgba32uint` texture of at least `floats` f32s (their bits, 4 to a texel, in
+    /// order), zero-filled by wgpu before first use: a KV cache that the attention kernels read as
+    /// a read-only storage texture and [`crate::ops::copy::copy_strided`] writes. Returns the view
+    /// and its bytes.
+    pub fn state_texture(&self, label: &str, floats: usize) -> Result<(Arc<wgpu::TextureView>, u64)> {
+        let texture = self.rgba32_texture(label, floats as u64 * 4, wgpu::TextureUsages::STORAGE_BINDING)?;
+        let bytes = texture.width() as u64 * 16 * texture.height() as u64;
+        Ok((Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default())), bytes))
     }
 
     /// An `rgba32uint` texture of whole [`super::weights::texture_row`]-texel rows holding at

@@ -4,7 +4,7 @@
 use super::{AttnSpec, MaskKind, Strides};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::{const_u32, with_defines};
-use crate::gpu::{groups_for, GTensor, Graph, Kernel};
+use crate::gpu::{groups_for, BufRef, GTensor, Graph, Kernel};
 
 fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
     let max_hd = 4 * const_u32("attention", "ATT_MAX_HD4") as usize;
@@ -33,9 +33,14 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let vec4_views = [qs, ks, vs].iter().all(|s| s.offset % 4 == 0 && s.row_stride % 4 == 0 && s.batch_stride % 4 == 0);
     let x8_views = g.int64 && [qs, ks, vs].iter().all(|s| s.offset % 8 == 0 && s.row_stride % 8 == 0 && s.batch_stride % 8 == 0);
     let decode = spec.q_len <= const_u32("attention_dec", "ATT_DEC_MAX_Q") as usize && spec.mask != MaskKind::Additive;
+    // A KV cache in a texture (`Backend::kv_cache`) is read by the 32-byte-word kernels only.
+    let kv_tex = matches!(k.buf, BufRef::Texture(..));
+    assert_eq!(kv_tex, matches!(v.buf, BufRef::Texture(..)), "attention: keys and values must both be buffers or both textures");
+    assert!(!kv_tex || (g.subgroup8 && x8_views && spec.head_dim == 64), "attention: a KV texture needs 8-lane subgroups, 64-bit integers, head dim 64 and 8-aligned views");
+    let tex: &'static [&'static str] = if kv_tex { &["ATT_KV_TEX"] } else { &[] };
     let (kern, invocations) = if g.subgroup8 && x8_views && spec.head_dim == 64 && decode {
         // One 8-lane subgroup per query row, lanes over the head dim.
-        (Kernel { shader: "attention_dec", entry: "main", defines: &[] }, spec.batch * spec.heads * spec.q_len * 8)
+        (Kernel { shader: "attention_dec", entry: "main", defines: tex }, spec.batch * spec.heads * spec.q_len * 8)
     } else if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
         // One 8-lane subgroup per 8 query rows.
         // The additive mask is compiled in (llvmpipe runs both sides of a branch). Head dim 64 on
@@ -45,7 +50,8 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
             (true, false) => &["ATT_HD64"],
             _ => &[],
         };
-        let defines = with_defines(head, (spec.mask == MaskKind::Additive).then_some("ATT_MASK_ADD").as_slice());
+        let extra: Vec<&'static str> = tex.iter().copied().chain((spec.mask == MaskKind::Additive).then_some("ATT_MASK_ADD")).collect();
+        let defines = with_defines(head, &extra);
         (Kernel { shader: "attention_sg", entry: "main", defines }, spec.batch * spec.heads * spec.q_len.div_ceil(8) * 8)
     } else {
         (Kernel { shader: "attention", entry: "main", defines: &[] }, spec.batch * spec.heads * spec.q_len)
@@ -62,6 +68,7 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
 
 /// Attention weights `[batch, heads, q_len, kv_len]` (for attention maps).
 pub fn attention_weights(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strides, spec: &AttnSpec, mask: Option<&GTensor>) -> GTensor {
+    assert!(!matches!(k.buf, BufRef::Texture(..)), "attention weights read keys from a buffer, not a KV texture");
     let out = g.temp("attention_weights", &[spec.batch, spec.heads, spec.q_len, spec.kv_len]);
     let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| q.buf.clone());
     let kern = Kernel { shader: "attention", entry: "weights", defines: &["ATT_WEIGHTS"] };

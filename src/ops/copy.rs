@@ -10,9 +10,13 @@ use crate::gpu::{groups_for, BufRef, GTensor, Graph, Kernel};
 #[allow(clippy::too_many_arguments)]
 pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds: Strides, batch: usize, rows: usize, cols: usize) {
     // 8-aligned blocks are copied in 32-byte words where shaders have 64-bit integers, 4-aligned
-    // ones in vec4s.
+    // ones in vec4s; into a texture (a KV cache, see `Gpu::state_texture`) always in words.
     let all = [cols, ss.offset, ss.row_stride, ss.batch_stride, ds.offset, ds.row_stride, ds.batch_stride];
-    let (unit, defines): (usize, &'static [&'static str]) = if g.int64 && all.iter().all(|v| v % 8 == 0) {
+    let into_texture = matches!(dst.buf, BufRef::Texture(..));
+    assert!(!into_texture || (g.int64 && all.iter().all(|v| v % 8 == 0)), "a copy into a texture takes 8-aligned blocks and 64-bit integers, got {all:?}");
+    let (unit, defines): (usize, &'static [&'static str]) = if into_texture {
+        (8, &["COPY_TEX"])
+    } else if g.int64 && all.iter().all(|v| v % 8 == 0) {
         (8, &["COPY_WIDE"])
     } else if all.iter().all(|v| v % 4 == 0) {
         (4, &["COPY_VEC4"])
@@ -26,7 +30,8 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
         (ds.offset / unit) as u32, (ds.row_stride / unit) as u32, (ds.batch_stride / unit) as u32,
     ];
     let k = Kernel { shader: "copy", entry: "main", defines };
-    g.dispatch(format!("copy x{unit} {batch}x{rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
+    let label = if into_texture { format!("copy to kv texture {batch}x{rows}x{cols}") } else { format!("copy x{unit} {batch}x{rows}x{cols}") };
+    g.dispatch(label, k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
 }
 
 /// Copies `rows x cols` elements of `src` (at `ss`; 8-aligned) into the device's input texture,

@@ -83,3 +83,40 @@ fn causal_self_attention_over_cache_offset() {
         compare("causal kv-cache attention", &q, strides(0, c, q_len * c), &cache, strides(0, 2 * c, tmax * 2 * c), strides(c, 2 * c, tmax * 2 * c), &spec, None);
     }
 }
+
+/// A self-attention KV cache from `Backend::kv_cache` (a texture on lavapipe, for head dim 64):
+/// old rows written by `copy_into`, the new rows' K|V by `linear_split`, then read by the decode
+/// kernel (1 query) and the subgroup kernel (3 queries), against the same ops on the CPU.
+#[test]
+fn kv_cache_in_texture() {
+    let (batch, tmax, heads, hd, cin, pos) = (2, 51, 3, 64, 40, 20);
+    let c = heads * hd;
+    for q_len in [1, 3] {
+        let mut rng = Rng::new(q_len as u64 + 40);
+        let (x, w, bias) = (rng.tensor(&[batch, q_len, cin], 1.0), rng.tensor(&[3 * c, cin], 0.3), rng.tensor(&[3 * c], 0.1));
+        let old = rng.tensor(&[batch, pos, 2 * c], 1.0);
+        let spec = AttnSpec { batch, q_len, kv_len: pos + q_len, heads, head_dim: hd, scale: 0.125, mask: MaskKind::Causal, q_pos0: pos };
+        fn go<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, old: &Tensor, spec: &AttnSpec, dims: (usize, usize, usize)) -> (Tensor, B::T) {
+            let (batch, tmax, c) = dims;
+            let (pos, q_len) = (spec.q_pos0, spec.q_len);
+            let cache = b.kv_cache("kv", &[batch, tmax, 2 * c], spec.head_dim).unwrap();
+            let (wt, bt) = (b.matrix("w", w).unwrap(), b.constant("b", bias).unwrap());
+            let (xt, ot) = (b.input(x), b.input(old));
+            let at = |row: usize| strides(row * 2 * c, 2 * c, tmax * 2 * c);
+            b.copy_into(&ot, strides(0, 2 * c, pos * 2 * c), &cache, at(0), batch, pos, 2 * c);
+            let q = b.linear_split(&xt, &wt, Some(&bt), Default::default(), c, &cache, at(pos));
+            let vs = strides(c, 2 * c, tmax * 2 * c);
+            let o = b.attention((&q, strides(0, c, q_len * c)), (&cache, at(0)), (&cache, vs), spec, None);
+            (b.read(&[&o]).unwrap().remove(0), cache)
+        }
+        let (want, _) = go(&mut cpu(), &x, &w, &bias, &old, &spec, (batch, tmax, c));
+        let _g = lock();
+        let mut textured = false;
+        for (label, mut b) in gpu_variants(WeightDType::F32, false, true) {
+            let (got, cache) = go(&mut b, &x, &w, &bias, &old, &spec, (batch, tmax, c));
+            assert_close(&format!("kv cache q{q_len} {label}"), &got, &want, 1e-5, 1e-4);
+            textured |= b.in_texture(&cache);
+        }
+        assert_eq!(textured, gpu_backend(WeightDType::F32).gpu.kv_textures, "the texture variant keeps its KV cache in a texture");
+    }
+}

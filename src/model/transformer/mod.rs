@@ -199,7 +199,7 @@ impl<B: Backend> Transformer<B> {
             .map(|i| b.state(&format!("cross {i} word kv"), &[batch, words, 2 * c]))
             .collect::<Result<Vec<_>>>()?;
         let kv = (0..self.blocks.len())
-            .map(|i| b.state(&format!("block {i} kv cache"), &[batch, self.config.block_size, 2 * c]))
+            .map(|i| b.kv_cache(&format!("block {i} kv cache"), &[batch, self.config.block_size, 2 * c], c / self.config.n_head))
             .collect::<Result<Vec<_>>>()?;
         Ok(Decoder { batch, words, word_kv, kv, len: 0 })
     }
