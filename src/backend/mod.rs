@@ -49,9 +49,10 @@ pub trait Backend {
     fn constant(&mut self, label: &str, t: &Tensor) -> Result<Self::T>;
     /// A persistent zero tensor that survives [`Backend::fetch`] (KV caches).
     fn state(&mut self, label: &str, shape: &[usize]) -> Result<Self::T>;
-    /// A `[batch, rows, 2 * heads * head_dim]` self-attention KV cache: a [`Backend::state`]
-    /// that only [`Backend::linear_split`], [`Backend::copy_into`] and [`Backend::attention`]
-    /// touch, so a backend may keep it where attention reads fastest.
+    /// A `[batch, rows, 2 * heads * head_dim]` K|V state (a self-attention KV cache, the words'
+    /// K/V of a cross-attention): a [`Backend::state`] that only [`Backend::linear_split`],
+    /// [`Backend::copy_into`] and [`Backend::attention`] touch, so a backend may keep it where
+    /// attention reads fastest.
     fn kv_cache(&mut self, label: &str, shape: &[usize], head_dim: usize) -> Result<Self::T> {
         let _ = head_dim;
         self.state(label, shape)

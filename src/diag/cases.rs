@@ -274,6 +274,7 @@ pub fn full() -> Vec<Case> {
         kv_attention_case("decode", att(1, 1, 51, 16, 64, MaskKind::Causal, 50), 51),
         kv_attention_case("decode", att(8, 1, 51, 16, 64, MaskKind::Causal, 50), 51),
         kv_attention_case("prefill", att(8, 12, 12, 16, 64, MaskKind::Causal, 0), 51),
+        kv_attention_case("cross decode", att(8, 1, 77, 16, 64, MaskKind::Causal, 49), 77),
         unary_case("activation", 51, 4096, 8.0),
         unary_case("softmax", 8, 513, 8.0),
         unary_case("elementwise", 196 * 23, 128, 12.0),

@@ -43,7 +43,7 @@ pub struct Gpu {
     /// per second of its storage-buffer loads.
     /// `ATTT2M_TEXTURES=0` turns this off.
     pub textures: bool,
-    /// Whether, with [`Gpu::textures`], self-attention KV caches of head dim 64 are textures too
+    /// Whether, with [`Gpu::textures`], KV caches and the words' K/V of head dim 64 are textures too
     /// ([`Gpu::state_texture`], `Backend::kv_cache`): the attention kernels' key and value loads
     /// are then texel loads. `ATTT2M_KV_TEXTURES=0` turns this off.
     pub kv_textures: bool,

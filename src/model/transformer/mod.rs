@@ -196,7 +196,7 @@ impl<B: Backend> Transformer<B> {
     pub fn decoder(&self, b: &mut B, batch: usize, words: usize) -> Result<Decoder<B>> {
         let c = self.config.embed_dim;
         let word_kv = (0..self.cross.len())
-            .map(|i| b.state(&format!("cross {i} word kv"), &[batch, words, 2 * c]))
+            .map(|i| b.kv_cache(&format!("cross {i} word kv"), &[batch, words, 2 * c], c / self.config.n_head))
             .collect::<Result<Vec<_>>>()?;
         let kv = (0..self.blocks.len())
             .map(|i| b.kv_cache(&format!("block {i} kv cache"), &[batch, self.config.block_size, 2 * c], c / self.config.n_head))
