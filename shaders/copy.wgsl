@@ -1,14 +1,17 @@
 // Strided row copy: dst[..] = src[..] over (batch, rows, cols) with element offsets, row and
 // batch strides on both sides. Picks rows, writes into persistent states at a position.
-// Each invocation copies one contiguous run of up to COPY_RUN elements of one row, so there is
-// no per-element index arithmetic (integer division does not vectorise on CPUs) and no loop runs
-// anywhere near llvmpipe's 65535-iteration cap.
+// Each invocation copies one contiguous run of `run` (at most COPY_RUN) elements of one row, so
+// there is no per-element index arithmetic (integer division does not vectorise on CPUs) and no
+// loop runs anywhere near llvmpipe's 65535-iteration cap. The launcher shortens the runs of small
+// copies so that they still span several workgroups: llvmpipe runs a workgroup on one thread.
 
 const COPY_RUN: u32 = 64u;
+// Workgroups a copy is spread over where its size allows (the launcher's target).
+const COPY_MIN_GROUPS: u32 = 4u;
 
 struct Params {
     batch: u32, rows: u32, cols: u32,
-    src_off: u32, src_rs: u32, src_bs: u32, dst_off: u32, dst_rs: u32, dst_bs: u32,
+    src_off: u32, src_rs: u32, src_bs: u32, dst_off: u32, dst_rs: u32, dst_bs: u32, run: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef COPY_TEX
@@ -40,14 +43,14 @@ struct Params {
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let i = linear_id(wid, nwg, lid);
-    let runs = (p.cols + COPY_RUN - 1u) / COPY_RUN;
+    let runs = (p.cols + p.run - 1u) / p.run;
     if (i >= p.batch * p.rows * runs) { return; }
-    let c0 = (i % runs) * COPY_RUN;
+    let c0 = (i % runs) * p.run;
     let r = (i / runs) % p.rows;
     let b = i / (runs * p.rows);
     let s = p.src_off + b * p.src_bs + r * p.src_rs;
     let d = p.dst_off + b * p.dst_bs + r * p.dst_rs;
-    let c1 = min(c0 + COPY_RUN, p.cols);
+    let c1 = min(c0 + p.run, p.cols);
     for (var c = c0; c < c1; c++) {
 #ifdef COPY_TEX
         let v = src[s + c];

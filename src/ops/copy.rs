@@ -6,6 +6,18 @@ use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, BufRef, GTensor, Graph, Kernel};
 
+/// Elements per invocation for `rows` rows of `cols` (copy units): `COPY_RUN`, shortened until
+/// the copy spans `COPY_MIN_GROUPS` workgroups (or runs are 1 long).
+fn run_length(rows: usize, cols: usize) -> usize {
+    let (max, groups) = (const_u32("copy", "COPY_RUN") as usize, const_u32("copy", "COPY_MIN_GROUPS") as usize);
+    let want = groups * crate::gpu::WG as usize;
+    let mut run = max;
+    while run > 1 && rows * cols.div_ceil(run) < want {
+        run /= 2;
+    }
+    run
+}
+
 /// Copies `batch x rows x cols` elements of `src` (at `ss`) into `dst` (at `ds`), in place.
 #[allow(clippy::too_many_arguments)]
 pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds: Strides, batch: usize, rows: usize, cols: usize) {
@@ -24,14 +36,16 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
         (1, &[])
     };
     let cols = cols / unit;
+    let run = run_length(batch * rows, cols);
     let params = [
         batch as u32, rows as u32, cols as u32,
         (ss.offset / unit) as u32, (ss.row_stride / unit) as u32, (ss.batch_stride / unit) as u32,
         (ds.offset / unit) as u32, (ds.row_stride / unit) as u32, (ds.batch_stride / unit) as u32,
+        run as u32,
     ];
     let k = Kernel { shader: "copy", entry: "main", defines };
     let label = if into_texture { format!("copy to kv texture {batch}x{rows}x{cols}") } else { format!("copy x{unit} {batch}x{rows}x{cols}") };
-    g.dispatch(label, k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
+    g.dispatch(label, k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(run)));
 }
 
 /// Copies `rows x cols` elements of `src` (at `ss`; 8-aligned) into the device's input texture,
@@ -43,7 +57,8 @@ pub fn copy_to_input_texture(g: &mut Graph, src: &GTensor, ss: Strides, rows: us
     g.input_texture_bytes = g.input_texture_bytes.max((rows * cols * 4) as u64);
     // 32-byte source words, two texels each (textures go with 64-bit integers; see Gpu::textures).
     let cu = cols / 8;
-    let params = [1, rows as u32, cu as u32, (ss.offset / 8) as u32, (ss.row_stride / 8) as u32, 0, 0, cu as u32, 0];
+    let run = run_length(rows, cu);
+    let params = [1, rows as u32, cu as u32, (ss.offset / 8) as u32, (ss.row_stride / 8) as u32, 0, 0, cu as u32, 0, run as u32];
     let k = Kernel { shader: "copy", entry: "main", defines: &["COPY_TEX"] };
-    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture, Access::Write)], groups_for(rows * cu.div_ceil(const_u32("copy", "COPY_RUN") as usize)));
+    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture, Access::Write)], groups_for(rows * cu.div_ceil(run)));
 }

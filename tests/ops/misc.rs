@@ -35,7 +35,8 @@ fn strided_copy<B: Backend>(b: &mut B, x: &Tensor, cols: usize, offset: usize, s
 fn strided_copy_is_exact_at_every_alignment() {
     // (cols, dst offset, dst row stride, words): 32-byte words (8-aligned, where shaders have
     // 64-bit integers), vec4s (4-aligned) and single elements.
-    let cases = [(8, 8, 16, 8), (24, 16, 40, 8), (16, 4, 20, 4), (12, 0, 12, 4), (7, 3, 11, 1), (8, 1, 9, 1)];
+    // The wide rows take several runs per row, the last one short (runs shrink for small copies).
+    let cases = [(8, 8, 16, 8), (24, 16, 40, 8), (16, 4, 20, 4), (12, 0, 12, 4), (7, 3, 11, 1), (8, 1, 9, 1), (1624, 8, 1632, 8), (812, 4, 820, 4), (403, 1, 405, 1)];
     for (i, &(cols, offset, stride, unit)) in cases.iter().enumerate() {
         let x = Rng::new(20 + i as u64).tensor(&[2, 3, cols], 1.0);
         let mut c = cpu();
