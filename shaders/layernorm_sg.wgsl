@@ -1,5 +1,5 @@
 // LayerNorm, subgroup variant for 8-lane subgroups (llvmpipe): one subgroup per row, lane l reads
-// quads l, l + 8, ... and the subgroup sums with subgroupAdd. Where layernorm.wgsl has one
+// quads l, l + 8, ... and the subgroup sums by xor shuffles. Where layernorm.wgsl has one
 // invocation walk its row element by element (a per-lane load loop per element, the other lanes
 // idle), each load here serves four elements on all eight lanes. Same two passes (mean, then biased
 // variance, eps inside the sqrt) and params; channels, offset and stride are multiples of 4 (of 8
@@ -22,25 +22,38 @@ struct Params { rows: u32, c: u32, eps: f32, x_offset: u32, x_stride: u32 }
 @group(0) @binding(4) var<storage, read_write> out: array<vec4<f32>>;
 #endif
 
+// Workgroups a layernorm is spread over where it has the rows (the launcher's target): llvmpipe
+// runs a workgroup on one thread, so the few rows of a decode step (one per sequence) would
+// otherwise share one group. Row r goes to group r % groups, subgroup r / groups.
+const LN_MIN_GROUPS: u32 = 4u;
+
+// The sum over the subgroup's 8 lanes, on every lane (xor shuffles with constant masks are
+// register permutes on llvmpipe; subgroupAdd is a loop over the lanes).
+fn lanes_sum(x: f32) -> f32 {
+    let a = x + subgroupShuffleXor(x, 1u);
+    let b = a + subgroupShuffleXor(a, 2u);
+    return b + subgroupShuffleXor(b, 4u);
+}
+
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {
     // A whole subgroup shares its row, so it leaves (or stays) together.
-    let row = linear_id(wid, nwg, lid) / 8u;
+    let row = (wid.y * nwg.x + wid.x) + (lid / 8u) * (nwg.x * nwg.y);
     if (row >= p.rows) { return; }
 #ifdef LN_X8
     let c8 = p.c / 8u;
     let base = (p.x_offset + row * p.x_stride) / 8u;
     var s = vec4<f32>(0.0);
     for (var i = lane; i < c8; i += 8u) { let v = f8(x[base + i]); s += v.lo + v.hi; }
-    let mean = subgroupAdd(s.x + s.y + s.z + s.w) / f32(p.c);
+    let mean = lanes_sum(s.x + s.y + s.z + s.w) / f32(p.c);
     var v = vec4<f32>(0.0);
     for (var i = lane; i < c8; i += 8u) {
         let w = f8(x[base + i]);
         let d = w.lo - mean; let e = w.hi - mean;
         v += d * d + e * e;
     }
-    let inv = 1.0 / sqrt(subgroupAdd(v.x + v.y + v.z + v.w) / f32(p.c) + p.eps);
+    let inv = 1.0 / sqrt(lanes_sum(v.x + v.y + v.z + v.w) / f32(p.c) + p.eps);
     let ob = row * c8;
     for (var i = lane; i < c8; i += 8u) {
         let w = f8(x[base + i]); let g = f8(gamma[i]); let b = f8(beta[i]);
@@ -51,10 +64,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let base = (p.x_offset + row * p.x_stride) / 4u;
     var s = vec4<f32>(0.0);
     for (var i = lane; i < c4; i += 8u) { s += x[base + i]; }
-    let mean = subgroupAdd(s.x + s.y + s.z + s.w) / f32(p.c);
+    let mean = lanes_sum(s.x + s.y + s.z + s.w) / f32(p.c);
     var v = vec4<f32>(0.0);
     for (var i = lane; i < c4; i += 8u) { let d = x[base + i] - mean; v += d * d; }
-    let inv = 1.0 / sqrt(subgroupAdd(v.x + v.y + v.z + v.w) / f32(p.c) + p.eps);
+    let inv = 1.0 / sqrt(lanes_sum(v.x + v.y + v.z + v.w) / f32(p.c) + p.eps);
     let ob = row * c4;
     for (var i = lane; i < c4; i += 8u) {
         out[ob + i] = (x[base + i] - mean) * inv * gamma[i] + beta[i];

@@ -265,6 +265,7 @@ pub fn full() -> Vec<Case> {
         layernorm_case(77, 512),
         layernorm_case(51, 1024),
         layernorm_case(1, 1024),
+        layernorm_case(8, 1024),
         attention_case("body-part", att(196, 28, 28, 4, 32, MaskKind::Additive, 0), 28),
         attention_case("clip", att(1, 77, 77, 8, 64, MaskKind::Causal, 0), 77),
         attention_case("cross", att(1, 50, 77, 16, 64, MaskKind::Causal, 0), 77),

@@ -22,7 +22,13 @@ pub const MAX_GROUPS_PER_DIM: u32 = 65535;
 /// Dispatch size for `invocations` threads of `WG`, folded into 2-D when it exceeds
 /// 65535 groups. Shaders rebuild the linear id from `num_workgroups`.
 pub fn groups_for(invocations: usize) -> [u32; 3] {
-    let groups = invocations.div_ceil(WG as usize).max(1) as u64;
+    groups_of(invocations.div_ceil(WG as usize))
+}
+
+/// Dispatch size for `groups` workgroups (of a kernel's own size), folded into 2-D like
+/// [`groups_for`]; the shader's linear group id is `wid.y * nwg.x + wid.x`.
+pub fn groups_of(groups: usize) -> [u32; 3] {
+    let groups = groups.max(1) as u64;
     if groups <= MAX_GROUPS_PER_DIM as u64 {
         [groups as u32, 1, 1]
     } else {

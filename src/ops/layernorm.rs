@@ -3,7 +3,8 @@
 //! row (`layernorm_coop.wgsl`).
 
 use crate::gpu::graph::Access;
-use crate::gpu::{groups_for, GTensor, Graph, Kernel};
+use crate::gpu::shaders::const_u32;
+use crate::gpu::{groups_for, groups_of, GTensor, Graph, Kernel};
 
 /// `LN(x) * gamma + beta` for every row of `x`.
 pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, eps: f32) -> GTensor {
@@ -12,12 +13,15 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let out = g.temp("layernorm", &x.shape);
     let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
     // The subgroup variant reads vec4s: channels (and so the contiguous rows) must be 4-aligned.
-    let (shader, invocations) = if g.subgroup8 && c % 4 == 0 {
-        ("layernorm_sg", rows * 8)
+    let (shader, groups) = if g.subgroup8 && c % 4 == 0 {
+        // A subgroup per row, the rows dealt round-robin over at least LN_MIN_GROUPS groups.
+        let per_group = (crate::gpu::WG / 8) as usize;
+        let groups = rows.div_ceil(per_group).max(rows.min(const_u32("layernorm_sg", "LN_MIN_GROUPS") as usize));
+        ("layernorm_sg", groups_of(groups))
     } else if g.coalesced {
-        ("layernorm_coop", rows * crate::gpu::WG as usize)
+        ("layernorm_coop", groups_for(rows * crate::gpu::WG as usize))
     } else {
-        ("layernorm", rows)
+        ("layernorm", groups_for(rows))
     };
     // With 64-bit integers and 8-aligned rows, the subgroup variant reads and writes 32-byte words.
     let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.int64 && c % 8 == 0 { &["LN_X8"] } else { &[] };
@@ -27,7 +31,7 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
         k,
         &params,
         &[(&x.buf, Access::Read), (&gamma.buf, Access::Read), (&beta.buf, Access::Read), (&out.buf, Access::Write)],
-        groups_for(invocations),
+        groups,
     );
     out
 }
