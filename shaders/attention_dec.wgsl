@@ -19,13 +19,7 @@ struct Params {
 #include words
 #include kv_io
 
-// The sum over the subgroup's 8 lanes, on every lane: xor shuffles with constant masks are
-// register permutes on llvmpipe, where subgroupAdd is a loop over the lanes.
-fn lanes_sum(x: f32) -> f32 {
-    let a = x + subgroupShuffleXor(x, 1u);
-    let b = a + subgroupShuffleXor(a, 2u);
-    return b + subgroupShuffleXor(b, 4u);
-}
+#include lanes
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

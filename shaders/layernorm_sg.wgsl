@@ -27,13 +27,7 @@ struct Params { rows: u32, c: u32, eps: f32, x_offset: u32, x_stride: u32 }
 // otherwise share one group. Row r goes to group r % groups, subgroup r / groups.
 const LN_MIN_GROUPS: u32 = 4u;
 
-// The sum over the subgroup's 8 lanes, on every lane (xor shuffles with constant masks are
-// register permutes on llvmpipe; subgroupAdd is a loop over the lanes).
-fn lanes_sum(x: f32) -> f32 {
-    let a = x + subgroupShuffleXor(x, 1u);
-    let b = a + subgroupShuffleXor(a, 2u);
-    return b + subgroupShuffleXor(b, 4u);
-}
+#include lanes
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

@@ -198,9 +198,9 @@ impl Backend for GpuBackend {
         Ok(self.fixed(buf, shape.to_vec()))
     }
     fn kv_cache(&mut self, label: &str, shape: &[usize], head_dim: usize) -> Result<GpuTensor> {
-        // In a texture where the attention kernels read one (see ops::attention).
-        let g = &self.graph;
-        if !(self.textures && self.gpu.kv_textures && g.subgroup8 && g.int64 && head_dim == 64 && shape.last().is_some_and(|c| c % 8 == 0)) {
+        // In a texture where the attention kernels read one (8-aligned rows keep their views so).
+        let readable = ops::attention::reads_kv_texture(&self.graph, head_dim) && shape.last().is_some_and(|c| c % 8 == 0);
+        if !(self.textures && self.gpu.kv_textures && readable) {
             return self.state(label, shape);
         }
         let (view, bytes) = self.gpu.state_texture(label, shape.iter().product())?;

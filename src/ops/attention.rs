@@ -23,6 +23,13 @@ fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
     ]
 }
 
+/// Whether the attention kernels can read keys and values of head dim `head_dim` from a texture
+/// (`Backend::kv_cache`): the 32-byte-word kernels can (8-lane subgroups, 64-bit integers, head
+/// dim 64), given 8-aligned views.
+pub fn reads_kv_texture(g: &Graph, head_dim: usize) -> bool {
+    g.subgroup8 && g.int64 && head_dim == 64
+}
+
 /// Attention output `[batch, q_len, heads * head_dim]`. `mask` is required for
 /// [`MaskKind::Additive`] (a `[q_len, kv_len]` tensor).
 #[allow(clippy::too_many_arguments)]
@@ -36,7 +43,7 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     // A KV cache in a texture (`Backend::kv_cache`) is read by the 32-byte-word kernels only.
     let kv_tex = matches!(k.buf, BufRef::Texture(..));
     assert_eq!(kv_tex, matches!(v.buf, BufRef::Texture(..)), "attention: keys and values must both be buffers or both textures");
-    assert!(!kv_tex || (g.subgroup8 && x8_views && spec.head_dim == 64), "attention: a KV texture needs 8-lane subgroups, 64-bit integers, head dim 64 and 8-aligned views");
+    assert!(!kv_tex || (reads_kv_texture(g, spec.head_dim) && x8_views), "attention: a KV texture needs 8-lane subgroups, 64-bit integers, head dim 64 and 8-aligned views");
     let tex: &'static [&'static str] = if kv_tex { &["ATT_KV_TEX"] } else { &[] };
     let (kern, invocations) = if g.subgroup8 && x8_views && spec.head_dim == 64 && decode {
         // One 8-lane subgroup per query row, lanes over the head dim.
