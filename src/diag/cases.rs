@@ -93,8 +93,7 @@ fn attention<B: Backend>(b: &mut B, q: &Tensor, kv: &Tensor, qs: Strides, ks: St
 
 fn attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
     let c = spec.heads * spec.head_dim;
-    let q = rand(10, &[spec.batch, spec.q_len, c], 1.0);
-    let kv = rand(11, &[spec.batch, kv_rows, 2 * c], 1.0);
+    let (q, kv) = attention_inputs(&spec, kv_rows);
     let mask = (spec.mask == MaskKind::Additive).then(|| {
         let mut m = Tensor::zeros(&[spec.q_len, spec.kv_len]);
         for (i, v) in m.data.iter_mut().enumerate() {
@@ -105,15 +104,26 @@ fn attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
         m
     });
     let (qs, ks, vs) = (strides(0, c, spec.q_len * c), strides(0, 2 * c, kv_rows * 2 * c), strides(c, 2 * c, kv_rows * 2 * c));
+    attention_like("attention", name, &spec, Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| attention(b, &q, &kv, qs, ks, vs, spec, &mask, reps))))
+}
+
+/// The random q `[batch, q_len, c]` and packed K|V `[batch, kv_rows, 2c]` of an attention case.
+fn attention_inputs(spec: &AttnSpec, kv_rows: usize) -> (Tensor, Tensor) {
+    let c = spec.heads * spec.head_dim;
+    (rand(10, &[spec.batch, spec.q_len, c], 1.0), rand(11, &[spec.batch, kv_rows, 2 * c], 1.0))
+}
+
+/// An attention-shaped case: its shape text, tolerance and FLOP count from `spec`.
+fn attention_like(op: &'static str, name: &str, spec: &AttnSpec, run: Box<dyn Fn(&mut dyn DynRun, usize) -> Result<(Tensor, f64)>>) -> Case {
     let flops = 4.0 * (spec.batch * spec.heads * spec.q_len * spec.kv_len * spec.head_dim) as f64;
     Case {
-        op: "attention",
+        op,
         shape: format!("{name} b{} q{} kv{} h{}x{}", spec.batch, spec.q_len, spec.kv_len, spec.heads, spec.head_dim),
         dtype: WeightDType::F32,
         atol: 1e-5,
         rtol: 1e-4,
         work: Work::Flops(flops),
-        run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| attention(b, &q, &kv, qs, ks, vs, spec, &mask, reps))),
+        run,
     }
 }
 
@@ -130,19 +140,8 @@ fn kv_attention<B: Backend>(b: &mut B, q: &Tensor, kv: &Tensor, spec: AttnSpec, 
 }
 
 fn kv_attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
-    let c = spec.heads * spec.head_dim;
-    let q = rand(10, &[spec.batch, spec.q_len, c], 1.0);
-    let kv = rand(11, &[spec.batch, kv_rows, 2 * c], 1.0);
-    let flops = 4.0 * (spec.batch * spec.heads * spec.q_len * spec.kv_len * spec.head_dim) as f64;
-    Case {
-        op: "kv attention",
-        shape: format!("{name} b{} q{} kv{} h{}x{}", spec.batch, spec.q_len, spec.kv_len, spec.heads, spec.head_dim),
-        dtype: WeightDType::F32,
-        atol: 1e-5,
-        rtol: 1e-4,
-        work: Work::Flops(flops),
-        run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| kv_attention(b, &q, &kv, spec, reps))),
-    }
+    let (q, kv) = attention_inputs(&spec, kv_rows);
+    attention_like("kv attention", name, &spec, Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| kv_attention(b, &q, &kv, spec, reps))))
 }
 
 fn unary<B: Backend>(b: &mut B, which: &str, x: &Tensor, y: &Tensor, reps: usize) -> Result<(Tensor, f64)> {
