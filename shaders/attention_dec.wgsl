@@ -15,7 +15,7 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> q: array<vec4<u64>>;
 @group(0) @binding(4) var<storage, read> mask: array<f32>;
-@group(0) @binding(5) var<storage, read_write> out: array<vec4<f32>>;
+#include attention_out
 #include words
 #include kv_io
 
@@ -57,6 +57,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let inv = 1.0 / l;
     let ob = ((b * p.q_len + i) * p.heads * p.hd + h * p.hd) / 4u + 2u * lane;
-    out[ob] = aa * inv;
-    out[ob + 1u] = ac * inv;
+    store4(ob, aa * inv);
+    store4(ob + 1u, ac * inv);
 }

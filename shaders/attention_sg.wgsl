@@ -32,7 +32,7 @@ fn qrow(base8: u32) -> QRow {
 @group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
 #endif
 @group(0) @binding(4) var<storage, read> mask: array<f32>;
-@group(0) @binding(5) var<storage, read_write> out: array<vec4<f32>>;
+#include attention_out
 
 fn visible_keys(i: u32) -> u32 {
     if (p.mask_mode == 1u) { return min(p.kv_len, p.q_pos0 + i + 1u); }
@@ -140,11 +140,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let inv = 1.0 / l;
     let ob = ((b * p.q_len + i) * p.heads * p.hd + h * p.hd) / 4u;
 #ifdef ATT_X8
-    for (var d = 0u; d < 8u; d++) { out[ob + 2u * d] = aa[d] * inv; out[ob + 2u * d + 1u] = ac[d] * inv; }
+    for (var d = 0u; d < 8u; d++) { store4(ob + 2u * d, aa[d] * inv); store4(ob + 2u * d + 1u, ac[d] * inv); }
 #else
-    for (var d = 0u; d < 8u; d++) { out[ob + d] = aa[d] * inv; }
+    for (var d = 0u; d < 8u; d++) { store4(ob + d, aa[d] * inv); }
 #ifdef ATT_HD64
-    for (var d = 0u; d < 8u; d++) { out[ob + 8u + d] = ac[d] * inv; }
+    for (var d = 0u; d < 8u; d++) { store4(ob + 8u + d, ac[d] * inv); }
 #endif
 #endif
 }

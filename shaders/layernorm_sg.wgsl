@@ -13,8 +13,19 @@ struct Params { rows: u32, c: u32, eps: f32, x_offset: u32, x_stride: u32 }
 @group(0) @binding(1) var<storage, read> x: array<vec4<u64>>;
 @group(0) @binding(2) var<storage, read> gamma: array<vec4<u64>>;
 @group(0) @binding(3) var<storage, read> beta: array<vec4<u64>>;
-@group(0) @binding(4) var<storage, read_write> out: array<vec4<u64>>;
 #include words
+#ifdef OUT_TEX
+// Rows straight into the input texture of the matmul that reads them (gpu/fuse.rs): word i is
+// texels 2i and 2i + 1.
+@group(0) @binding(4) var out_t: texture_storage_2d<rgba32uint, write>;
+fn store8(i: u32, lo: vec4<f32>, hi: vec4<f32>) {
+    textureStore(out_t, tex_coords(2u * i), bitcast<vec4<u32>>(lo));
+    textureStore(out_t, tex_coords(2u * i + 1u), bitcast<vec4<u32>>(hi));
+}
+#else
+@group(0) @binding(4) var<storage, read_write> out: array<vec4<u64>>;
+fn store8(i: u32, lo: vec4<f32>, hi: vec4<f32>) { out[i] = word(lo, hi); }
+#endif
 #else
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> gamma: array<vec4<f32>>;
@@ -51,7 +62,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let ob = row * c8;
     for (var i = lane; i < c8; i += 8u) {
         let w = f8(x[base + i]); let g = f8(gamma[i]); let b = f8(beta[i]);
-        out[ob + i] = word((w.lo - mean) * inv * g.lo + b.lo, (w.hi - mean) * inv * g.hi + b.hi);
+        store8(ob + i, (w.lo - mean) * inv * g.lo + b.lo, (w.hi - mean) * inv * g.hi + b.hi);
     }
 #else
     let c4 = p.c / 4u;

@@ -29,11 +29,13 @@ struct Params {
 #endif
 #endif
 #include weight_io
+#ifndef OUT_TEX
 // The second destination of a split output (the launcher binds `out` again when there is none).
 #ifdef RESIDUAL
 @group(0) @binding(6) var<storage, read_write> out2: array<f32>;
 #else
 @group(0) @binding(5) var<storage, read_write> out2: array<f32>;
+#endif
 #endif
 
 #ifdef X8
@@ -105,6 +107,7 @@ fn dots4(xv: vec4<f32>, rows: vec4<u32>, kb: u32) -> vec4<f32> {
     return vec4<f32>(dot(xv, w4(rows.x + kb)), dot(xv, w4(rows.y + kb)), dot(xv, w4(rows.z + kb)), dot(xv, w4(rows.w + kb)));
 }
 
+#ifndef OUT_TEX
 fn store8(row: u32, col: u32, lo: vec4<f32>, hi: vec4<f32>) {
     store(row, col, lo.x); store(row, col + 1u, lo.y); store(row, col + 2u, lo.z); store(row, col + 3u, lo.w);
     store(row, col + 4u, hi.x); store(row, col + 5u, hi.y); store(row, col + 6u, hi.z); store(row, col + 7u, hi.w);
@@ -114,6 +117,7 @@ fn store8(row: u32, col: u32, lo: vec4<f32>, hi: vec4<f32>) {
 // every branch under a lane mask, so run-time flags would cost every output a bias load, all the
 // activations and the second destination's index math.
 fn store(row: u32, col: u32, acc: f32) { store_biased(row, col, acc + bias_of(col)); }
+#endif
 
 // Column col's bias (clamped to the last column; 0 without BIAS). The tile kernels load it once
 // per column rather than once per output: each load is a lane loop on llvmpipe.
@@ -127,6 +131,7 @@ fn bias_of(col: u32) -> f32 {
 #endif
 }
 
+#ifndef OUT_TEX
 // store() of an output whose bias is already added.
 fn store_biased(row: u32, col: u32, biased: f32) {
     if (row >= p.m || col >= p.n) { return; }
@@ -145,3 +150,4 @@ fn store_biased(row: u32, col: u32, biased: f32) {
 #endif
     out[o] = v;
 }
+#endif

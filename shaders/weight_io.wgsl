@@ -88,9 +88,15 @@ fn w4(i: u32) -> vec4<f32> { return w[i]; }
 #endif
 #endif
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
+#ifdef OUT_TEX
+// The output straight into the input texture of the matmul that reads it (gpu/fuse.rs; the
+// subgroup tiles store it, subgroup_tile.wgsl): no residual, no split output.
+@group(0) @binding(4) var out_t: texture_storage_2d<rgba32uint, write>;
+#else
 #ifdef RESIDUAL
 @group(0) @binding(4) var<storage, read> res: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<f32>;
 #else
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
+#endif
 #endif

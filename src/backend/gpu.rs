@@ -18,7 +18,7 @@ pub struct GpuBackend {
     /// Bytes of weights and states uploaded through this backend.
     pub persistent_bytes: u64,
     /// Peak intermediate bytes of the largest pass run so far (from the buffer plan, plus the
-    /// input texture of the matmuls and convs on texture weights).
+    /// input textures of the matmuls and convs on texture weights).
     pub peak_intermediate_bytes: u64,
     /// Dispatches in the last pass.
     pub last_dispatches: usize,
@@ -32,6 +32,9 @@ pub struct GpuBackend {
     /// Whether those interleaved uploads, and conv weights with whole 16-channel blocks, go into
     /// textures (see [`Gpu::textures`]).
     pub textures: bool,
+    /// Whether passes are rewritten so that kernels feeding a matmul write its input texture
+    /// (see [`Gpu::fuse_textures`]).
+    pub fuse_textures: bool,
     /// Passes begun by `begin_read_ids`, oldest first, and the number of the next.
     in_flight: std::collections::VecDeque<(u64, crate::gpu::pass::Submitted)>,
     next_read: u64,
@@ -52,7 +55,7 @@ impl GpuBackend {
             Ok(v) => v != "0",
             Err(_) => gpu.coalesced,
         };
-        let (interleave, textures) = (gpu.interleave, gpu.textures);
+        let (interleave, textures, fuse_textures) = (gpu.interleave, gpu.textures, gpu.fuse_textures);
         GpuBackend {
             gpu,
             dtype,
@@ -64,6 +67,7 @@ impl GpuBackend {
             pipelined,
             interleave,
             textures,
+            fuse_textures,
             in_flight: Default::default(),
             next_read: 0,
         }
@@ -107,19 +111,29 @@ impl GpuBackend {
     fn start_pass(&mut self, outs: &[GTensor]) -> Result<crate::gpu::pass::Submitted> {
         let refs: Vec<&GTensor> = outs.iter().collect();
         let next = self.graph.empty_like();
-        let graph = std::mem::replace(&mut self.graph, next);
+        let mut graph = std::mem::replace(&mut self.graph, next);
         self.generation += 1;
+        // Kernels that feed a matmul write its input texture themselves (gpu/fuse.rs).
+        if self.fuse_textures {
+            graph.fuse_texture_outputs(&refs);
+        }
         self.last_dispatches = graph.len();
-        // The matmuls' and convs' input texture counts as an intermediate (whole texture rows).
+        // The matmuls' and convs' input textures count as intermediates (whole texture rows).
         let input_texture = crate::gpu::weights::texture_rows_for(graph.input_texture_bytes) * crate::gpu::texture_row() as u64 * 16;
-        self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes() + input_texture);
+        let input_textures = input_texture * graph.input_textures_used() as u64;
+        self.peak_intermediate_bytes = self.peak_intermediate_bytes.max(graph.plan(&refs).peak_bytes() + input_textures);
         graph.submit(&self.gpu, &refs)
     }
 
     /// The recorded, not yet run, pass as a readable plan (`attt2m plan`).
     pub fn describe_plan(&self, outputs: &[&GpuTensor]) -> String {
         let outs: Vec<&GTensor> = outputs.iter().map(|t| self.get(t)).collect();
-        self.graph.describe(&outs)
+        if !self.fuse_textures {
+            return self.graph.describe(&outs);
+        }
+        let mut fused = self.graph.clone();
+        fused.fuse_texture_outputs(&outs);
+        fused.describe(&outs)
     }
 
     /// Peak intermediate bytes the recorded pass would need.

@@ -47,6 +47,10 @@ pub struct Gpu {
     /// ([`Gpu::state_texture`], `Backend::kv_cache`): the attention kernels' key and value loads
     /// are then texel loads. `ATTT2M_KV_TEXTURES=0` turns this off.
     pub kv_textures: bool,
+    /// Whether, with [`Gpu::textures`], kernels whose output only feeds a matmul write its input
+    /// texture themselves instead of leaving it to a copy (`Graph::fuse_texture_outputs`).
+    /// `ATTT2M_FUSE_TEXTURES=0` turns this off.
+    pub fuse_textures: bool,
     /// Whether to prefer the coalesced kernel family, where neighbouring invocations read
     /// neighbouring addresses: on by default on GPUs (any adapter that is not a CPU), off on CPU
     /// devices, whose invocations stream best one row each. `ATTT2M_COALESCED=0/1` overrides.
@@ -64,8 +68,8 @@ pub struct Gpu {
     pass_stats: Mutex<PassCacheStats>,
     /// The upload buffers of [`Gpu::weight_texture`]; dropped when a pass runs.
     texture_upload: Mutex<TextureUploads>,
-    /// The input texture of [`Gpu::input_texture`] and its size.
-    input_texture: Mutex<Option<(Arc<wgpu::TextureView>, u64)>>,
+    /// The input textures of [`Gpu::input_texture`] and their sizes.
+    input_textures: Mutex<[Option<(Arc<wgpu::TextureView>, u64)>; 2]>,
 }
 
 /// Two upload buffers used in turn, so that one matrix is written while the previous one is
@@ -194,18 +198,19 @@ impl Gpu {
             && info.device_type == wgpu::DeviceType::Cpu
             && std::env::var("ATTT2M_TEXTURES").map(|v| v != "0").unwrap_or(true);
         let kv_textures = textures && std::env::var("ATTT2M_KV_TEXTURES").map(|v| v != "0").unwrap_or(true);
+        let fuse_textures = textures && std::env::var("ATTT2M_FUSE_TEXTURES").map(|v| v != "0").unwrap_or(true);
         let coalesced = match std::env::var("ATTT2M_COALESCED") {
             Ok(v) => v != "0",
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, textures, kv_textures, coalesced, direct_upload,
+            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
             prepared: Mutex::new(None),
             texture_upload: Mutex::new(TextureUploads::default()),
-            input_texture: Mutex::new(None),
+            input_textures: Mutex::new([None, None]),
             pass_stats: Mutex::new(PassCacheStats::default()),
         })
     }
@@ -407,10 +412,12 @@ impl Gpu {
 
     /// A texture of at least `bytes` (16-byte `rgba32uint` texels, [`super::weights::texture_row`]
     /// to a row) that the matmuls and convs on texture weights copy their input rows into and read
-    /// them from ([`super::BufRef::InputTexture`]); one per device, grown when a pass needs more.
-    /// They take turns with it within a pass (wgpu orders each copy after the previous reads).
-    pub(crate) fn input_texture(&self, bytes: u64) -> Result<Arc<wgpu::TextureView>> {
-        let mut cur = self.input_texture.lock().unwrap();
+    /// them from ([`super::BufRef::InputTexture`]); two per device (`which`), grown when a pass
+    /// needs more. They take turns with them within a pass (wgpu orders each write after the
+    /// previous reads).
+    pub(crate) fn input_texture(&self, which: usize, bytes: u64) -> Result<Arc<wgpu::TextureView>> {
+        let mut textures = self.input_textures.lock().unwrap();
+        let cur = &mut textures[which];
         if let Some((view, have)) = cur.as_ref() {
             if *have >= bytes {
                 return Ok(view.clone());

@@ -19,10 +19,12 @@ pub enum BufRef {
     /// A weight matrix in a texture (see [`super::WeightStore::Texture`]); read-only, bound
     /// as a read-only `texture_storage_2d<rgba32uint, read>`. Texels of 16 bytes: `bytes` is texels x 16.
     Texture(Arc<wgpu::TextureView>, u64),
-    /// The device's input texture (`Gpu::input_texture`), of at least the
-    /// graph's `input_texture_bytes`: the matmuls and convs on texture weights copy their input
-    /// rows into it (written as a storage texture) and read them from it.
-    InputTexture,
+    /// One of the device's two input textures (`Gpu::input_texture`), of at least the graph's
+    /// `input_texture_bytes`: the matmuls and convs on texture weights copy their input rows into
+    /// texture 0 (written as a storage texture) and read them from it. Texture 1 is written only
+    /// by [`Graph::fuse_texture_outputs`], for a matmul whose output goes straight into the next
+    /// one's input while it reads its own from texture 0.
+    InputTexture(u8),
 }
 
 /// A tensor on the device: a buffer and a row-major shape of 4-byte elements (f32 or u32).
@@ -50,22 +52,38 @@ pub enum Access {
     Write,
 }
 
+#[derive(Clone)]
 pub(super) struct TempBuf {
     pub(super) name: String,
     pub(super) bytes: u64,
     pub(super) init: Option<Vec<u8>>,
 }
 
+#[derive(Clone)]
 pub(super) struct Dispatch {
     pub(super) kernel: Kernel,
     pub(super) params: Vec<u32>,
     pub(super) bindings: Vec<(BufRef, Access)>,
     pub(super) groups: [u32; 3],
     pub(super) label: String,
+    /// What [`Graph::fuse_texture_outputs`] may do with this dispatch.
+    pub(super) fusion: Fusion,
+}
+
+/// A dispatch's part in the input-texture rewrite ([`Graph::fuse_texture_outputs`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Fusion {
+    None,
+    /// Its output is one whole temp, and the kernel's `OUT_TEX` variant writes it into the input
+    /// texture instead (texel i = elements 4i..4i+4). The output's binding may be repeated at
+    /// the end (a linear's unused split destination); the variant declares neither.
+    TextureOutput,
+    /// It copies the whole of this temp, contiguous, into the input texture from texel 0.
+    InputTextureCopy(usize),
 }
 
 /// A recorded forward pass. Build it with the op launchers in [`crate::ops`], then [`Graph::run`].
-#[derive(Default)]
+#[derive(Default, Clone)]
 pub struct Graph {
     pub(super) temps: Vec<TempBuf>,
     pub(super) dispatches: Vec<Dispatch>,
@@ -82,6 +100,8 @@ pub struct Graph {
     pub texture_inputs: bool,
     /// Bytes of the input texture the recorded matmuls need (0: none).
     pub(crate) input_texture_bytes: u64,
+    /// The temp of [`Graph::placeholder`], once made.
+    placeholder: Option<usize>,
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
@@ -113,6 +133,18 @@ impl Graph {
         let bytes = (shape.iter().product::<usize>().max(1) * 4) as u64;
         self.temps.push(TempBuf { name: name.into(), bytes, init: None });
         GTensor { buf: BufRef::Temp(self.temps.len() - 1), shape: shape.to_vec() }
+    }
+
+    /// A 4-byte temp that no kernel reads or writes, shared by the dispatches of this graph that
+    /// must bind something to a binding their variant leaves unused (a linear without bias).
+    /// Binding a real operand there instead would count as a use of it and keep
+    /// [`Graph::fuse_texture_outputs`] from fusing its producer.
+    pub fn placeholder(&mut self) -> GTensor {
+        let t = *self.placeholder.get_or_insert_with(|| {
+            self.temps.push(TempBuf { name: "unused binding".into(), bytes: 4, init: None });
+            self.temps.len() - 1
+        });
+        GTensor { buf: BufRef::Temp(t), shape: vec![1] }
     }
 
     /// An intermediate initialised from host f32 data (uploaded when the graph runs).
@@ -153,7 +185,24 @@ impl Graph {
             bindings: bindings.iter().map(|(b, a)| ((*b).clone(), *a)).collect(),
             groups,
             label: label.into(),
+            fusion: Fusion::None,
         });
+    }
+
+    /// Notes that the dispatch just recorded has an `OUT_TEX` variant (see [`Fusion::TextureOutput`]).
+    pub fn texture_output_capable(&mut self) {
+        let d = self.dispatches.last_mut().expect("a dispatch to mark");
+        d.fusion = Fusion::TextureOutput;
+    }
+
+    /// Notes that the dispatch just recorded copies all of `src`, contiguous, into the input
+    /// texture (see [`Fusion::InputTextureCopy`]); a no-op for anything but a temp of that size.
+    pub(crate) fn input_texture_copy_of(&mut self, src: &GTensor, bytes: u64) {
+        if let BufRef::Temp(t) = src.buf {
+            if self.temps[t].bytes == bytes {
+                self.dispatches.last_mut().expect("a dispatch to mark").fusion = Fusion::InputTextureCopy(t);
+            }
+        }
     }
 
     fn lifetimes(&self, outputs: &[&GTensor]) -> Vec<Lifetime> {
@@ -198,7 +247,7 @@ impl Graph {
             BufRef::Temp(i) => format!("{}@slot{}", self.temps[*i].name, a.slot_of[*i]),
             BufRef::Fixed(buf) => format!("fixed[{}B]", buf.size()),
             BufRef::Texture(_, bytes) => format!("texture[{bytes}B]"),
-            BufRef::InputTexture => format!("input texture[{}B]", self.input_texture_bytes),
+            BufRef::InputTexture(i) => format!("input texture {i}[{}B]", self.input_texture_bytes),
         };
         for (i, d) in self.dispatches.iter().enumerate() {
             let binds: Vec<String> = d

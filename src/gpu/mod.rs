@@ -2,6 +2,7 @@
 //! ([`shaders`]), and planned forward passes ([`graph`], [`plan`], [`pass`]).
 
 pub mod context;
+mod fuse;
 pub mod graph;
 pub mod pass;
 pub mod plan;

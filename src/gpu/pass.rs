@@ -51,7 +51,7 @@ fn bind_word(b: &BufRef, acc: Access, temps: &[super::graph::TempBuf]) -> u64 {
         BufRef::Fixed(buf) => Arc::as_ptr(buf) as usize as u64 | 1 | (w << 1),
         BufRef::Texture(view, _) => Arc::as_ptr(view) as usize as u64 | 1 | (w << 1),
         // Tag bit 1 set with bit 0 clear, and a temp index no graph reaches.
-        BufRef::InputTexture => (u64::MAX << 34) | 2 | 1 << 32,
+        BufRef::InputTexture(i) => (u64::MAX << 34) | 2 | 1 << 32 | (*i as u64) << 33,
         BufRef::Temp(i) => ((*i as u64) << 34) | (temps[*i].bytes << 2) | (w << 1),
     }
 }
@@ -63,7 +63,7 @@ impl Graph {
         words.push(self.temps.len() as u64);
         words.extend(self.temps.iter().map(|t| (t.bytes << 1) | t.init.is_some() as u64));
         let mut note = |b: &BufRef| {
-            if !matches!(b, BufRef::Temp(_) | BufRef::InputTexture) {
+            if !matches!(b, BufRef::Temp(_) | BufRef::InputTexture(_)) {
                 fixed.push(b.clone());
             }
         };
@@ -91,10 +91,11 @@ impl Graph {
             Buffer(Arc<wgpu::Buffer>, u64),
             Texture(Arc<wgpu::TextureView>),
         }
-        let input_texture = if self.input_texture_bytes > 0 { Some(gpu.input_texture(self.input_texture_bytes)?) } else { None };
+        let used = self.input_textures_used();
+        let input_textures: Vec<Arc<wgpu::TextureView>> = (0..used).map(|i| gpu.input_texture(i, self.input_texture_bytes)).collect::<Result<_>>()?;
         let resolve = |b: &BufRef| -> Resource {
             match b {
-                BufRef::InputTexture => Resource::Texture(input_texture.clone().expect("the graph records its input texture's size")),
+                BufRef::InputTexture(i) => Resource::Texture(input_textures.get(*i as usize).expect("the graph records its input textures").clone()),
                 BufRef::Temp(i) => Resource::Buffer(slots[plan.slot_of[*i]].clone(), self.temps[*i].bytes),
                 BufRef::Fixed(buf) => Resource::Buffer(buf.clone(), buf.size()),
                 BufRef::Texture(view, _) => Resource::Texture(view.clone()),
@@ -226,7 +227,7 @@ impl Graph {
             let buf = match &o.buf {
                 BufRef::Temp(i) => &p.slots[p.slot_of[*i]],
                 BufRef::Fixed(buf) => buf,
-                BufRef::Texture(..) | BufRef::InputTexture => panic!("a texture is not a pass output"),
+                BufRef::Texture(..) | BufRef::InputTexture(_) => panic!("a texture is not a pass output"),
             };
             if let (Some(st), true) = (&staging, sz > 0) {
                 encoder.copy_buffer_to_buffer(buf, 0, st, off, sz);

@@ -70,6 +70,9 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
         &[(&q.buf, Access::Read), (&k.buf, Access::Read), (&v.buf, Access::Read), (&mask_buf, Access::Read), (&out.buf, Access::Write)],
         groups_for(invocations),
     );
+    if super::has_texture_output(&kern) {
+        g.texture_output_capable();
+    }
     out
 }
 

@@ -53,7 +53,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     if x_tex {
         super::copy::copy_to_input_texture(g, x, Strides { offset: 0, row_stride: cin, batch_stride: 0 }, batch * t_in, cin);
     }
-    let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture } else { &x.buf };
+    let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture(0) } else { &x.buf };
     let mut binds = vec![(x_ref, Access::Read), (&wbuf, Access::Read), (&bias.buf, Access::Read)];
     if let Some(r) = residual {
         binds.push((&r.buf, Access::Read));

@@ -60,5 +60,8 @@ pub fn copy_to_input_texture(g: &mut Graph, src: &GTensor, ss: Strides, rows: us
     let run = run_length(rows, cu);
     let params = [1, rows as u32, cu as u32, (ss.offset / 8) as u32, (ss.row_stride / 8) as u32, 0, 0, cu as u32, 0, run as u32];
     let k = Kernel { shader: "copy", entry: "main", defines: &["COPY_TEX"] };
-    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture, Access::Write)], groups_for(rows * cu.div_ceil(run)));
+    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture(0), Access::Write)], groups_for(rows * cu.div_ceil(run)));
+    if ss.offset == 0 && ss.row_stride == cols {
+        g.input_texture_copy_of(src, (rows * cols * 4) as u64);
+    }
 }

@@ -33,5 +33,8 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
         &[(&x.buf, Access::Read), (&gamma.buf, Access::Read), (&beta.buf, Access::Read), (&out.buf, Access::Write)],
         groups,
     );
+    if super::has_texture_output(&k) {
+        g.texture_output_capable();
+    }
     out
 }

@@ -168,10 +168,9 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         views.split.map_or(0, |s| s.at.batch_stride) as u32,
     ];
     let wbuf = w.binding();
-    // Without a bias the input stands in for the (unread) bias binding (the weights may be a
-    // texture).
-    let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| x.buf.clone());
-    let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture } else { &x.buf };
+    // Without a bias a placeholder fills the (unread) bias binding.
+    let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| g.placeholder().buf);
+    let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture(0) } else { &x.buf };
     let mut binds: Vec<(&crate::gpu::BufRef, Access)> = vec![(x_ref, Access::Read), (&wbuf, Access::Read), (&bias_ref, Access::Read)];
     if let Some(r) = residual {
         binds.push((&r.buf, Access::Read));
@@ -206,6 +205,10 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         .collect();
     let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
+    let whole_rows = views.out_offset == 0 && (views.out_stride == 0 || views.out_stride == n) && n % 16 == 0;
+    if whole_rows && super::has_texture_output(&kern) {
+        g.texture_output_capable();
+    }
 }
 
 /// `act(x W^T + b) (+ residual)` for a contiguous `[m, k]` input; returns `[m, n]`.

@@ -196,5 +196,20 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         })
         .collect();
     v.extend(epilogues);
+    // Their twins that write the output into the input texture (gpu/fuse.rs).
+    let texture_outputs: Vec<Kernel> = v.iter().filter(|k| has_texture_output(k)).map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["OUT_TEX"]), ..*k }).collect();
+    v.extend(texture_outputs);
     v
+}
+
+/// Whether a kernel variant has an `OUT_TEX` twin that writes its output into the input texture
+/// instead, for `Graph::fuse_texture_outputs`; launchers mark such dispatches (the subgroup
+/// matmuls only where their output is whole rows of a multiple of 16 columns).
+pub fn has_texture_output(k: &crate::gpu::Kernel) -> bool {
+    match k.shader {
+        "layernorm_sg" => k.defines.contains(&"LN_X8"),
+        "matmul_sg" | "matmul_sg16" => !k.defines.iter().any(|d| matches!(*d, "RESIDUAL" | "SPLIT")),
+        "attention_sg" | "attention_dec" => k.entry == "main",
+        _ => false,
+    }
 }

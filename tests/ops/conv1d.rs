@@ -104,7 +104,7 @@ fn conv_weights_with_whole_blocks_go_to_textures() {
         let plan = b.describe_plan(&[&y]);
         assert_eq!(plan.contains("texture["), texture, "conv with {cin} input channels binds:\n{plan}");
         // ... and reads its input from the input texture.
-        assert_eq!(plan.contains("copy to texture") && plan.contains("input texture["), texture, "conv with {cin} input channels:\n{plan}");
+        assert_eq!(plan.contains("copy to texture") && plan.contains("input texture 0["), texture, "conv with {cin} input channels:\n{plan}");
         let got = b.read(&[&y]).unwrap().remove(0);
         let mut c = cpu();
         let want = run(&mut c, &x, &w, &bias, spec(3, 1, 1, 1, 1), ConvOpts::default(), None);

@@ -221,7 +221,7 @@ fn matmuls_share_the_input_texture() {
             let (w1t, xt) = (p.matrix("w1", &w1).unwrap(), p.input(&x));
             let h = p.linear(&xt, &w1t, None, LinearOpts::default(), None);
             let plan = p.describe_plan(&[&h]);
-            assert!(plan.contains("copy to texture") && plan.contains("input texture["), "matmul on texture weights:\n{plan}");
+            assert!(plan.contains("copy to texture") && plan.contains("input texture 0["), "matmul on texture weights:\n{plan}");
         }
         let (y, z) = chain(&mut b, &x, &w1, &w2, &w3);
         assert_close(&format!("chained linears, {m} rows"), &y, &want_y, 1e-4, 1e-4);

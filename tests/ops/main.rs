@@ -8,6 +8,7 @@ mod attention;
 mod codebook;
 mod conv1d;
 mod elementwise;
+mod fuse;
 mod layernorm;
 mod linear;
 mod misc;
