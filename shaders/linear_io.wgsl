@@ -29,12 +29,23 @@ struct Params {
 #endif
 #endif
 #include weight_io
+#ifdef SPLIT_TEX
+// A split output's second destination as a texture (a KV cache in a texture, Backend::kv_cache):
+// whole texels only, so the kernels store the split columns 4 at a time (gemv_wide: a lane's 8
+// columns; the subgroup tiles: store_rows8_tex). Split and offsets are multiples of 16 and 4.
+@group(0) @binding(5) var out_t: texture_storage_2d<rgba32uint, write>;
+// Texel holding (row, col), col >= p.split.
+fn out2_texel(row: u32, col: u32) -> u32 {
+    return (p.out2_offset + (row / p.out2_rows) * p.out2_bstride + (row % p.out2_rows) * p.out2_stride + col - p.split) / 4u;
+}
+#else
 #ifndef OUT_TEX
 // The second destination of a split output (the launcher binds `out` again when there is none).
 #ifdef RESIDUAL
 @group(0) @binding(6) var<storage, read_write> out2: array<f32>;
 #else
 @group(0) @binding(5) var<storage, read_write> out2: array<f32>;
+#endif
 #endif
 #endif
 
@@ -109,6 +120,18 @@ fn dots4(xv: vec4<f32>, rows: vec4<u32>, kb: u32) -> vec4<f32> {
 
 #ifndef OUT_TEX
 fn store8(row: u32, col: u32, lo: vec4<f32>, hi: vec4<f32>) {
+#ifdef SPLIT_TEX
+    // A lane's 8 columns lie all on one side of the split (split % 16 == 0).
+    if (col >= p.split) {
+        if (row >= p.m || col >= p.n) { return; }
+        let b0 = vec4<f32>(bias_of(col), bias_of(col + 1u), bias_of(col + 2u), bias_of(col + 3u));
+        let b1 = vec4<f32>(bias_of(col + 4u), bias_of(col + 5u), bias_of(col + 6u), bias_of(col + 7u));
+        let t = out2_texel(row, col);
+        textureStore(out_t, tex_coords(t), bitcast<vec4<u32>>(act4(lo + b0)));
+        textureStore(out_t, tex_coords(t + 1u), bitcast<vec4<u32>>(act4(hi + b1)));
+        return;
+    }
+#endif
     store(row, col, lo.x); store(row, col + 1u, lo.y); store(row, col + 2u, lo.z); store(row, col + 3u, lo.w);
     store(row, col + 4u, hi.x); store(row, col + 5u, hi.y); store(row, col + 6u, hi.z); store(row, col + 7u, hi.w);
 }
@@ -118,6 +141,8 @@ fn store8(row: u32, col: u32, lo: vec4<f32>, hi: vec4<f32>) {
 // activations and the second destination's index math.
 fn store(row: u32, col: u32, acc: f32) { store_biased(row, col, acc + bias_of(col)); }
 #endif
+
+fn act4(v: vec4<f32>) -> vec4<f32> { return vec4<f32>(act_fixed(v.x), act_fixed(v.y), act_fixed(v.z), act_fixed(v.w)); }
 
 // Column col's bias (clamped to the last column; 0 without BIAS). The tile kernels load it once
 // per column rather than once per output: each load is a lane loop on llvmpipe.
@@ -137,10 +162,12 @@ fn store_biased(row: u32, col: u32, biased: f32) {
     if (row >= p.m || col >= p.n) { return; }
     var v = act_fixed(biased);
 #ifdef SPLIT
+#ifndef SPLIT_TEX
     if (col >= p.split) {
         out2[p.out2_offset + (row / p.out2_rows) * p.out2_bstride + (row % p.out2_rows) * p.out2_stride + col - p.split] = v;
         return;
     }
+#endif
 #else
     _ = arrayLength(&out2);
 #endif

@@ -67,10 +67,14 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
 #endif
     let bb = vec2<f32>(bias_of(c0), bias_of(c1));
-#ifdef OUT_TEX
-    store_rows8_tex(a, m0, n0, bb, lane);
-    store_rows8_tex(ah, m0 + 8u, n0, bb, lane);
-#else
+#ifdef OUT_TEX | SPLIT_TEX
+    if (tile_to_texture(n0)) {
+        store_rows8_tex(a, m0, n0, bb, lane);
+        store_rows8_tex(ah, m0 + 8u, n0, bb, lane);
+        return;
+    }
+#endif
+#ifndef OUT_TEX
     for (var r = 0u; r < 8u; r++) {
         store_biased(m0 + r, c0, a[r].x + bb.x); store_biased(m0 + r, c1, a[r].y + bb.y);
         store_biased(m0 + 8u + r, c0, ah[r].x + bb.x); store_biased(m0 + 8u + r, c1, ah[r].y + bb.y);

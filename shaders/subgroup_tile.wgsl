@@ -15,7 +15,7 @@ fn rows8_acc(a: array<vec2<f32>, 8>, xl: vec4<f32>, w0: vec4<f32>, w1: vec4<f32>
         acc2(a[6], subgroupBroadcast(xl, 6u), w0, w1), acc2(a[7], subgroupBroadcast(xl, 7u), w0, w1));
 }
 
-#ifdef OUT_TEX
+#ifdef OUT_TEX | SPLIT_TEX
 // Columns n0..n0+16 of one row (lane l holds columns n0 + l in v.x and n0 + 8 + l in v.y) as
 // the four texels they make, texel l % 4 on lane l. Constant-lane broadcasts and selects only:
 // llvmpipe turns those into register permutes and blends, a shuffle by a per-lane index into a
@@ -29,15 +29,34 @@ fn row_texel(v: vec2<f32>, lane: u32) -> vec4<f32> {
     return select(select(a, b, odd), select(c, d, odd), (lane & 2u) != 0u);
 }
 
-// Eight rows m0.. of a 16-column tile (accumulators a, bias bb) straight into the input texture,
-// rows of p.n contiguous from texel 0 (gpu/fuse.rs; n % 16 == 0): lanes 0-3 store row r's four
-// texels, lanes 4-7 row r + 1's.
+// Whether the tile at column n0 goes to that texture: always for OUT_TEX; with SPLIT_TEX the
+// tiles past the split (a tile lies all on one side: split % 16 == 0).
+fn tile_to_texture(n0: u32) -> bool {
+#ifdef OUT_TEX
+    return true;
+#else
+    return n0 >= p.split;
+#endif
+}
+
+// The texel of row `row` that starts at column n0 (n0 % 16 == 0): in the input texture, rows of
+// p.n contiguous from texel 0 (OUT_TEX, gpu/fuse.rs); in a split output's texture (SPLIT_TEX).
+fn tile_texel(row: u32, n0: u32) -> u32 {
+#ifdef OUT_TEX
+    return (row * p.n + n0) / 4u;
+#else
+    return out2_texel(row, n0);
+#endif
+}
+
+// Eight rows m0.. of a 16-column tile (accumulators a, bias bb) into that texture (n % 16 == 0):
+// lanes 0-3 store row r's four texels, lanes 4-7 row r + 1's.
 fn store_rows8_tex(a: array<vec2<f32>, 8>, m0: u32, n0: u32, bb: vec2<f32>, lane: u32) {
     for (var r = 0u; r < 8u; r += 2u) {
         let t0 = row_texel(vec2<f32>(act_fixed(a[r].x + bb.x), act_fixed(a[r].y + bb.y)), lane);
         let t1 = row_texel(vec2<f32>(act_fixed(a[r + 1u].x + bb.x), act_fixed(a[r + 1u].y + bb.y)), lane);
         let row = m0 + r + lane / 4u;
-        if (row < p.m) { textureStore(out_t, tex_coords((row * p.n + n0) / 4u + (lane & 3u)), bitcast<vec4<u32>>(select(t0, t1, lane >= 4u))); }
+        if (row < p.m) { textureStore(out_t, tex_coords(tile_texel(row, n0) + (lane & 3u)), bitcast<vec4<u32>>(select(t0, t1, lane >= 4u))); }
     }
 }
 #endif

@@ -244,16 +244,9 @@ impl Backend for GpuBackend {
     }
     fn linear_split(&mut self, x: &GpuTensor, w: &GpuWeight, b: Option<&GpuTensor>, opts: LinearOpts, split: usize, dst: &GpuTensor, at: Strides) -> GpuTensor {
         let (x, b, d) = (self.get(x).clone(), b.map(|b| self.get(b).clone()), self.get(dst).clone());
-        if !matches!(d.buf, BufRef::Texture(..)) {
-            let out = ops::linear::linear_split(&mut self.graph, &x, w, b.as_ref(), opts, split, &d, at);
-            return self.wrap(out);
-        }
-        // A KV cache in a texture: the split columns go to a pass tensor, then are copied in.
-        let (batch, rows, cols) = (x.shape[0], x.shape[1], w.rows - split);
-        let packed = crate::backend::strides(0, cols, rows * cols);
-        let tail = self.graph.temp("kv rows", &[batch, rows, cols]);
-        let out = ops::linear::linear_split(&mut self.graph, &x, w, b.as_ref(), opts, split, &tail, packed);
-        ops::copy::copy_strided(&mut self.graph, &tail, packed, &d, at, batch, rows, cols);
+        // A KV cache in a texture too: the kernel writes its texels (or a copy does, see
+        // ops::linear).
+        let out = ops::linear::linear_split(&mut self.graph, &x, w, b.as_ref(), opts, split, &d, at);
         self.wrap(out)
     }
     fn conv1d(&mut self, x: &GpuTensor, w: &GpuWeight, b: &GpuTensor, spec: ConvSpec, opts: ConvOpts, residual: Option<&GpuTensor>) -> GpuTensor {

@@ -96,7 +96,8 @@ fn shader_dir_override(stem: &str) -> Option<&'static str> {
 pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attention_out", "lanes", "linear_io", "conv_io", "subgroup_tile", "layernorm_io"];
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
-/// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`.
+/// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`
+/// (`#ifdef A | B`: any of them; `#ifndef A | B`: none).
 pub fn expand(kernel: &Kernel) -> String {
     let mut out = String::new();
     preprocess(source("common"), kernel.defines, &mut out);
@@ -110,12 +111,13 @@ fn preprocess(src: &str, defines: &[&str], out: &mut String) {
     let active = |stack: &Vec<(bool, bool)>| stack.last().map(|&(a, p)| a && p).unwrap_or(true);
     for line in src.lines() {
         let t = line.trim_start();
-        if let Some(name) = t.strip_prefix("#ifdef ") {
+        let any = |names: &str| names.split('|').any(|n| defines.contains(&n.trim()));
+        if let Some(names) = t.strip_prefix("#ifdef ") {
             let parent = active(&stack);
-            stack.push((defines.contains(&name.trim()), parent));
-        } else if let Some(name) = t.strip_prefix("#ifndef ") {
+            stack.push((any(names), parent));
+        } else if let Some(names) = t.strip_prefix("#ifndef ") {
             let parent = active(&stack);
-            stack.push((!defines.contains(&name.trim()), parent));
+            stack.push((!any(names), parent));
         } else if t.starts_with("#else") {
             let top = stack.last_mut().expect("#else without #ifdef");
             top.0 = !top.0;

@@ -134,6 +134,21 @@ pub fn linear_into(
 #[allow(clippy::too_many_arguments)]
 fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>, out: &GTensor, out2: Option<&GTensor>, views: RowViews, kernel: LinearKernel, wide: bool) {
     let (n, k) = (w.rows, w.cols);
+    // A split output into a texture (a KV cache, `Backend::kv_cache`) is stored whole texels at a
+    // time by gemv_wide and the subgroup tiles (SPLIT_TEX); anything else writes a pass tensor
+    // that is then copied in.
+    let split_tex = out2.is_some_and(|d| matches!(d.buf, crate::gpu::BufRef::Texture(..)));
+    if let (true, Some(s)) = (split_tex, views.split) {
+        let aligned = s.from % 16 == 0 && n % 16 == 0 && [s.at.offset, s.at.row_stride, s.at.batch_stride].iter().all(|v| v % 4 == 0);
+        if !(aligned && matches!(kernel, LinearKernel::GemvWide | LinearKernel::MatmulSubgroup)) {
+            let (rows, cols) = (s.rows_per_batch, n - s.from);
+            let packed = Strides { offset: 0, row_stride: cols, batch_stride: rows * cols };
+            let tail = g.temp("kv rows", &[m / rows, rows, cols]);
+            record(g, x, m, w, bias, opts, residual, out, Some(&tail), RowViews { split: Some(SplitView { at: packed, ..s }), ..views }, kernel, wide);
+            super::copy::copy_strided(g, &tail, packed, out2.unwrap(), s.at, m / rows, rows, cols);
+            return;
+        }
+    }
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
     // The wide matmuls read 8-aligned input rows as 32-byte words too, and so does the wide
@@ -199,7 +214,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     };
     let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
     // The input ReLU and the epilogue (bias, activation, split output) are compiled in.
-    let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT")]
+    let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT"), split_tex.then_some("SPLIT_TEX")]
         .into_iter()
         .flatten()
         .collect();

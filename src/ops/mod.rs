@@ -196,6 +196,13 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         })
         .collect();
     v.extend(epilogues);
+    // The split outputs into a texture (a KV cache) of gemv_wide and the subgroup matmuls.
+    let split_textures: Vec<Kernel> = v
+        .iter()
+        .filter(|k| matches!(k.shader, "gemv_wide" | "matmul_sg" | "matmul_sg16") && k.defines.contains(&"SPLIT") && !k.defines.contains(&"RESIDUAL"))
+        .map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["SPLIT_TEX"]), ..*k })
+        .collect();
+    v.extend(split_textures);
     // Their twins that write the output into the input texture (gpu/fuse.rs).
     let texture_outputs: Vec<Kernel> = v.iter().filter(|k| has_texture_output(k)).map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["OUT_TEX"]), ..*k }).collect();
     v.extend(texture_outputs);

@@ -86,13 +86,16 @@ fn causal_self_attention_over_cache_offset() {
 
 /// A self-attention KV cache from `Backend::kv_cache` (a texture on lavapipe, for head dim 64):
 /// old rows written by `copy_into`, the new rows' K|V by `linear_split`, then read by the decode
-/// kernel (1 query) and the subgroup kernel (3 queries), against the same ops on the CPU.
+/// kernel (1 query) and the subgroup kernel (3 and 9 queries), against the same ops on the CPU.
+/// The projection stores its K|V texels itself (SPLIT_TEX) in gemv_wide (1 row, 64 inputs) and
+/// the subgroup matmuls (matmul_sg up to 8 rows, matmul_sg16 above); gemv_sg (1 row, 40 inputs)
+/// writes a pass tensor that is copied in.
 #[test]
 fn kv_cache_in_texture() {
-    let (batch, tmax, heads, hd, cin, pos) = (2, 51, 3, 64, 40, 20);
+    let (tmax, heads, hd, pos) = (51, 3, 64, 20);
     let c = heads * hd;
-    for q_len in [1, 3] {
-        let mut rng = Rng::new(q_len as u64 + 40);
+    for (batch, q_len, cin) in [(1, 1, 40), (1, 1, 64), (2, 1, 40), (2, 3, 64), (2, 9, 64)] {
+        let mut rng = Rng::new((batch + q_len + cin) as u64);
         let (x, w, bias) = (rng.tensor(&[batch, q_len, cin], 1.0), rng.tensor(&[3 * c, cin], 0.3), rng.tensor(&[3 * c], 0.1));
         let old = rng.tensor(&[batch, pos, 2 * c], 1.0);
         let spec = AttnSpec { batch, q_len, kv_len: pos + q_len, heads, head_dim: hd, scale: 0.125, mask: MaskKind::Causal, q_pos0: pos };
@@ -113,8 +116,17 @@ fn kv_cache_in_texture() {
         let _g = lock();
         let mut textured = false;
         for (label, mut b) in gpu_variants(WeightDType::F32, false, true) {
+            // The plan of the projection alone: a copy into the texture only where unaligned.
+            let mut p = gpu_variants(WeightDType::F32, false, true).into_iter().find(|(l, _)| *l == label).unwrap().1;
+            let cache = p.kv_cache("kv", &[batch, tmax, 2 * c], hd).unwrap();
+            let (wt, xt) = (p.matrix("w", &w).unwrap(), p.input(&x));
+            let q = p.linear_split(&xt, &wt, None, Default::default(), c, &cache, strides(pos * 2 * c, 2 * c, tmax * 2 * c));
+            let plan = p.describe_plan(&[&q]);
+            if p.in_texture(&cache) {
+                assert_eq!(plan.contains("copy to kv texture"), batch * q_len == 1 && cin % 32 != 0, "b{batch} q{q_len} cin {cin} {label}:\n{plan}");
+            }
             let (got, cache) = go(&mut b, &x, &w, &bias, &old, &spec, (batch, tmax, c));
-            assert_close(&format!("kv cache q{q_len} {label}"), &got, &want, 1e-5, 1e-4);
+            assert_close(&format!("kv cache b{batch} q{q_len} cin {cin} {label}"), &got, &want, 1e-5, 1e-4);
             textured |= b.in_texture(&cache);
         }
         assert_eq!(textured, gpu_backend(WeightDType::F32).gpu.kv_textures, "the texture variant keeps its KV cache in a texture");
