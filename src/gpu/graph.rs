@@ -227,7 +227,9 @@ impl Graph {
         }
         for lt in &mut lts {
             if lt.first == i64::MAX {
-                lt.first = 0; // never used: give it a trivial lifetime
+                // Never used (a producer's output that Graph::fuse_texture_outputs sent to a
+                // texture, or an unused input): no allocation.
+                *lt = Lifetime { bytes: 0, first: 0, last: 0 };
             }
             lt.last = lt.last.max(lt.first);
         }

@@ -5,7 +5,7 @@
 /// One intermediate: its size and the first and last step (dispatch index) that touch it.
 #[derive(Clone, Copy, Debug)]
 pub struct Lifetime {
-    /// Bytes needed.
+    /// Bytes needed (0: nothing uses it, it gets no allocation).
     pub bytes: u64,
     /// First dispatch that uses it (-1: uploaded before the first dispatch).
     pub first: i64,
@@ -16,7 +16,7 @@ pub struct Lifetime {
 /// The assignment: which slot each intermediate lives in, and each slot's size.
 #[derive(Clone, Debug, Default)]
 pub struct Assignment {
-    /// `slot_of[i]` is the allocation holding intermediate `i`.
+    /// `slot_of[i]` is the allocation holding intermediate `i` (`usize::MAX` for one of 0 bytes).
     pub slot_of: Vec<usize>,
     /// Size of each allocation (the largest occupant).
     pub slot_bytes: Vec<u64>,
@@ -40,6 +40,9 @@ pub fn assign(lifetimes: &[Lifetime]) -> Assignment {
     let mut busy_until: Vec<i64> = Vec::new(); // last step of the slot's current occupant
     for &i in &order {
         let lt = lifetimes[i];
+        if lt.bytes == 0 {
+            continue;
+        }
         let free: Vec<usize> = (0..slot_bytes.len()).filter(|&s| busy_until[s] < lt.first).collect();
         let fit = free.iter().copied().filter(|&s| slot_bytes[s] >= lt.bytes).min_by_key(|&s| slot_bytes[s]);
         let slot = match fit.or_else(|| free.iter().copied().max_by_key(|&s| slot_bytes[s])) {
@@ -71,6 +74,17 @@ mod tests {
         for i in 0..3 {
             assert_ne!(a.slot_of[i], a.slot_of[i + 1]);
         }
+    }
+
+    #[test]
+    fn unused_intermediates_take_no_slot() {
+        // What the input-texture rewrite leaves behind: temps no dispatch binds any more.
+        let mut lts: Vec<Lifetime> = (0..5).map(|_| Lifetime { bytes: 0, first: 0, last: 0 }).collect();
+        lts.push(Lifetime { bytes: 64, first: 0, last: 3 });
+        let a = assign(&lts);
+        assert_eq!(a.slot_bytes, vec![64]);
+        assert!(a.slot_of[..5].iter().all(|&s| s == usize::MAX));
+        assert_eq!(a.slot_of[5], 0);
     }
 
     #[test]

@@ -28,6 +28,11 @@ fn plus_one(t: Tensor) -> Tensor {
 }
 
 fn layer<B: Backend>(b: &mut B, l: &Layer, x: &Tensor, batch: usize, q_len: usize, heads: usize) -> Tensor {
+    let y = record_layer(b, l, x, batch, q_len, heads);
+    b.read(&[&y]).unwrap().remove(0)
+}
+
+fn record_layer<B: Backend>(b: &mut B, l: &Layer, x: &Tensor, batch: usize, q_len: usize, heads: usize) -> B::T {
     let c = x.shape[1];
     let ln: Vec<B::T> = l.ln.iter().map(|t| b.constant("ln", t).unwrap()).collect();
     let (qkv, proj, ffn1, ffn2) = (b.matrix("qkv", &l.qkv).unwrap(), b.matrix("proj", &l.proj).unwrap(), b.matrix("ffn1", &l.ffn1).unwrap(), b.matrix("ffn2", &l.ffn2).unwrap());
@@ -41,8 +46,14 @@ fn layer<B: Backend>(b: &mut B, l: &Layer, x: &Tensor, batch: usize, q_len: usiz
     let x1 = b.linear(&a, &proj, None, LinearOpts::default(), Some(&xt));
     let h2 = b.layernorm(&x1, &ln[2], &ln[3], 1e-5);
     let f = b.linear(&h2, &ffn1, None, LinearOpts { act: Act::Gelu, x_relu: false }, None);
-    let y = b.linear(&f, &ffn2, None, LinearOpts::default(), Some(&x1));
-    b.read(&[&y]).unwrap().remove(0)
+    b.linear(&f, &ffn2, None, LinearOpts::default(), Some(&x1))
+}
+
+/// The allocation count and peak bytes a plan listing ends with.
+fn plan_totals(plan: &str) -> (usize, u64) {
+    let last = plan.lines().rev().find(|l| l.contains("allocations")).expect("plan totals");
+    let num_before = |word: &str| last.split(word).next().unwrap().split_whitespace().last().unwrap().parse::<usize>().unwrap();
+    (num_before(" allocations"), last.trim_end_matches(" bytes").rsplit(' ').next().unwrap().parse().unwrap())
 }
 
 #[test]
@@ -74,6 +85,15 @@ fn kernels_feeding_a_matmul_write_its_input_texture() {
             off.fuse_textures = false;
             let unfused = layer(&mut off, &l, &x, batch, q_len, heads);
             assert_eq!(off.last_dispatches, 11, "batch {batch} x {q_len} without the rewrite");
+            // The temps the rewrite leaves unbound take no memory: the buffer plan shrinks.
+            let mut plans = Vec::new();
+            for fuse in [true, false] {
+                let mut p = gpu_backend(WeightDType::F16);
+                p.fuse_textures = fuse;
+                let y = record_layer(&mut p, &l, &x, batch, q_len, heads);
+                plans.push(plan_totals(&p.describe_plan(&[&y])));
+            }
+            assert!(plans[0].0 <= plans[1].0 && plans[0].1 < plans[1].1, "batch {batch} x {q_len}: plan (allocations, bytes) fused {:?}, not {:?}", plans[0], plans[1]);
             assert_close(&format!("unfused layer, batch {batch} x {q_len}"), &unfused, &want, 2e-4, 2e-4);
         }
     }
