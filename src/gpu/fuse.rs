@@ -1,8 +1,8 @@
-//! Graph rewrite applied when a pass is submitted: a kernel whose output only goes into the input
-//! texture (a matmul's or conv's operand on texture weights, `copy_to_input_texture`) writes the
-//! texture itself, through its `OUT_TEX` variant, and the copy is dropped. On llvmpipe that saves
-//! a dispatch (~30 µs) and a copy's per-lane loads per fused pair, and a texture store is cheaper
-//! than a storage-buffer store.
+//! Graph rewrite that `GpuBackend` applies before it plans and submits a pass (`fuse_textures`,
+//! `ATTT2M_FUSE_TEXTURES`; `attt2m plan` lists the rewritten pass): a kernel whose output only
+//! goes into the input texture (a matmul's or conv's operand on texture weights,
+//! `copy_to_input_texture`) writes the texture itself, through its `OUT_TEX` variant, and the copy
+//! is dropped. On llvmpipe that saves a dispatch (~30 µs) and the copy's loads per fused pair.
 
 use super::graph::{Access, BufRef, Dispatch, Fusion, GTensor, Graph};
 use super::shaders::with_defines;
