@@ -113,10 +113,7 @@ impl GpuBackend {
         let next = self.graph.empty_like();
         let mut graph = std::mem::replace(&mut self.graph, next);
         self.generation += 1;
-        // Kernels that feed a matmul write its input texture themselves (gpu/fuse.rs).
-        if self.fuse_textures {
-            graph.fuse_texture_outputs(&refs);
-        }
+        self.rewrite(&mut graph, &refs);
         self.last_dispatches = graph.len();
         // The matmuls' and convs' input textures count as intermediates (whole texture rows).
         let input_texture = crate::gpu::weights::texture_rows_for(graph.input_texture_bytes) * crate::gpu::texture_row() as u64 * 16;
@@ -128,12 +125,17 @@ impl GpuBackend {
     /// The recorded, not yet run, pass as a readable plan (`attt2m plan`).
     pub fn describe_plan(&self, outputs: &[&GpuTensor]) -> String {
         let outs: Vec<&GTensor> = outputs.iter().map(|t| self.get(t)).collect();
-        if !self.fuse_textures {
-            return self.graph.describe(&outs);
+        let mut graph = self.graph.clone();
+        self.rewrite(&mut graph, &outs);
+        graph.describe(&outs)
+    }
+
+    /// The rewrites a pass gets before it is planned: kernels that feed a matmul write its input
+    /// texture themselves (gpu/fuse.rs).
+    fn rewrite(&self, graph: &mut Graph, outputs: &[&GTensor]) {
+        if self.fuse_textures {
+            graph.fuse_texture_outputs(outputs);
         }
-        let mut fused = self.graph.clone();
-        fused.fuse_texture_outputs(&outs);
-        fused.describe(&outs)
     }
 
     /// Peak intermediate bytes the recorded pass would need.

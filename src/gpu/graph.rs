@@ -136,7 +136,8 @@ impl Graph {
     }
 
     /// A 4-byte temp that no kernel reads or writes, shared by the dispatches of this graph that
-    /// must bind something to a binding their variant leaves unused (a linear without bias).
+    /// must bind something to a binding their variant leaves unused (a linear without bias, an
+    /// attention without additive mask).
     /// Binding a real operand there instead would count as a use of it and keep
     /// [`Graph::fuse_texture_outputs`] from fusing its producer.
     pub fn placeholder(&mut self) -> GTensor {

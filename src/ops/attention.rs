@@ -35,7 +35,7 @@ pub fn reads_kv_texture(g: &Graph, head_dim: usize) -> bool {
 #[allow(clippy::too_many_arguments)]
 pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strides, v: &GTensor, vs: Strides, spec: &AttnSpec, mask: Option<&GTensor>) -> GTensor {
     let out = g.temp("attention", &[spec.batch, spec.q_len, spec.heads * spec.head_dim]);
-    let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| q.buf.clone());
+    let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| g.placeholder().buf);
     assert!(spec.mask != MaskKind::Additive || mask.is_some(), "additive mask missing");
     let vec4_views = [qs, ks, vs].iter().all(|s| s.offset % 4 == 0 && s.row_stride % 4 == 0 && s.batch_stride % 4 == 0);
     let x8_views = g.int64 && [qs, ks, vs].iter().all(|s| s.offset % 8 == 0 && s.row_stride % 8 == 0 && s.batch_stride % 8 == 0);
@@ -80,7 +80,7 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
 pub fn attention_weights(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strides, spec: &AttnSpec, mask: Option<&GTensor>) -> GTensor {
     assert!(!matches!(k.buf, BufRef::Texture(..)), "attention weights read keys from a buffer, not a KV texture");
     let out = g.temp("attention_weights", &[spec.batch, spec.heads, spec.q_len, spec.kv_len]);
-    let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| q.buf.clone());
+    let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| g.placeholder().buf);
     let kern = Kernel { shader: "attention", entry: "weights", defines: &["ATT_WEIGHTS"] };
     g.dispatch(
         "attention weights",
