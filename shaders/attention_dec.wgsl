@@ -1,12 +1,17 @@
-// Attention, decode variant for 8-lane subgroups (llvmpipe): a decode step's single query row,
-// head dim 64, 8-aligned views, 64-bit integers. One subgroup per (batch, head, query row); lane l
-// holds dims 8l..8l+8 of the query, of each key and value row (one 32-byte word each) and of the
-// output, and the score is a butterfly sum over the lanes. attention_sg.wgsl keeps one query per
-// lane instead, so with one query it idles 7 of 8 lanes and broadcasts every key and value dim.
+// Attention, decode variant (any fixed subgroup width LANES): a decode step's single query row, head
+// dim 64, 8-aligned views, 64-bit integers. RL = min(LANES, 8) lanes per (batch, head, query row),
+// LANES / RL rows per subgroup; lane l of a row holds words l, l + RL, .. (dims 8w..8w+8) of the
+// query, of each key and value row and of the output (one 32-byte word each), and the score is a
+// butterfly sum over the row's lanes. attention_sg.wgsl keeps one query per lane instead, so with
+// one query it idles all but one lane and broadcasts every key and value dim.
 // Same params and online softmax as attention.wgsl; no additive mask (the launcher checks).
 
 // Query rows up to which the launcher picks this kernel over attention_sg.
 const ATT_DEC_MAX_Q: u32 = 1u;
+#let RL = min(LANES, 8)
+#let WPL = div(8, RL)
+// Lanes per query row.
+const ATT_DEC_ROW_LANES: u32 = $(RL)u;
 
 struct Params {
     batch: u32, q_len: u32, kv_len: u32, heads: u32, hd: u32, scale: f32, mask_mode: u32, q_pos0: u32,
@@ -18,45 +23,69 @@ struct Params {
 #include attention_out
 #include words
 #include kv_io
-
 #include lanes
+
+// The sum over a row's RL lanes (xor masks below RL stay within the row's lanes).
+fn row_sum(x: f32) -> f32 {
+    var s = x;
+#for S in 0..min(LANES_LOG2, 3)
+    s += subgroupShuffleXor(s, $(1 << S)u);
+#endfor
+    return s;
+}
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {
-    let sg = linear_id(wid, nwg, lid) / 8u;
+        @builtin(subgroup_id) sgid: u32, @builtin(subgroup_invocation_id) lane: u32) {
+    let rows = p.batch * p.heads * p.q_len;
+    let first = subgroup_index(wid, nwg, sgid) * $(LANES / RL)u;
     // Keeps the (unread) mask binding in the layout.
     _ = arrayLength(&mask);
-    // Whole subgroups leave together: every lane takes part in the shuffles.
-    if (sg >= p.batch * p.heads * p.q_len) { return; }
+    // Whole subgroups leave together: every lane takes part in the shuffles. A row past the end
+    // repeats the last one and stores nothing.
+    if (first >= rows) { return; }
+    let sg = min(first + lane / $(RL)u, rows - 1u);
+    let li = lane % $(RL)u;
     let i = sg % p.q_len;
     let h = (sg / p.q_len) % p.heads;
     let b = sg / (p.q_len * p.heads);
-    let qw = f8(q[(p.q_off + b * p.q_bs + i * p.q_rs + h * p.hd) / 8u + lane]);
-    let qa = qw.lo * p.scale;
-    let qc = qw.hi * p.scale;
-    var aa = vec4<f32>(0.0);
-    var ac = vec4<f32>(0.0);
+    let qb = (p.q_off + b * p.q_bs + i * p.q_rs + h * p.hd) / 8u + li;
+#for W in 0..WPL
+    let qw$(W) = f8(q[qb + $(W * RL)u]);
+    let qa$(W) = qw$(W).lo * p.scale;
+    let qc$(W) = qw$(W).hi * p.scale;
+    var aa$(W) = vec4<f32>(0.0);
+    var ac$(W) = vec4<f32>(0.0);
+#endfor
     var n_keys = p.kv_len;
     if (p.mask_mode == 1u) { n_keys = min(p.kv_len, p.q_pos0 + i + 1u); }
     var m = -3.4e38;
     var l = 0.0;
-    let kb = (p.k_off + b * p.k_bs + h * p.hd) / 8u + lane;
-    let vb = (p.v_off + b * p.v_bs + h * p.hd) / 8u + lane;
+    let kb = (p.k_off + b * p.k_bs + h * p.hd) / 8u + li;
+    let vb = (p.v_off + b * p.v_bs + h * p.hd) / 8u + li;
     for (var j = 0u; j < n_keys; j++) {
-        let kw = k8(kb + j * (p.k_rs / 8u));
-        let s = lanes_sum(dot(qa, kw.lo) + dot(qc, kw.hi));
+        var part = 0.0;
+#for W in 0..WPL
+        let kw$(W) = k8(kb + j * (p.k_rs / 8u) + $(W * RL)u);
+        part += dot(qa$(W), kw$(W).lo) + dot(qc$(W), kw$(W).hi);
+#endfor
+        let s = row_sum(part);
         let m_new = max(m, s);
         let corr = exp(m - m_new);
         let e = exp(s - m_new);
         l = l * corr + e;
-        let vw = v8(vb + j * (p.v_rs / 8u));
-        aa = aa * corr + e * vw.lo;
-        ac = ac * corr + e * vw.hi;
+#for W in 0..WPL
+        let vw$(W) = v8(vb + j * (p.v_rs / 8u) + $(W * RL)u);
+        aa$(W) = aa$(W) * corr + e * vw$(W).lo;
+        ac$(W) = ac$(W) * corr + e * vw$(W).hi;
+#endfor
         m = m_new;
     }
+    if (first + lane / $(RL)u >= rows) { return; }
     let inv = 1.0 / l;
-    let ob = ((b * p.q_len + i) * p.heads * p.hd + h * p.hd) / 4u + 2u * lane;
-    store4(ob, aa * inv);
-    store4(ob + 1u, ac * inv);
+    let ob = ((b * p.q_len + i) * p.heads * p.hd + h * p.hd) / 4u + 2u * li;
+#for W in 0..WPL
+    store4(ob + $(2 * W * RL)u, aa$(W) * inv);
+    store4(ob + $(2 * W * RL + 1)u, ac$(W) * inv);
+#endfor
 }

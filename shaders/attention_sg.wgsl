@@ -1,8 +1,9 @@
-// Attention, subgroup variant for 8-lane subgroups (llvmpipe) and head dim 32 or 64 (ATT_HD64).
-// A subgroup takes 8 query rows of one (batch, head); lane l owns query l and keeps its q row and
-// output accumulator in registers. Each key and value row is loaded once per subgroup, one quad per
-// lane per 32 dims, and broadcast to all lanes: an eighth of the per-lane loads of attention.wgsl,
-// which reloads every key for every query. Same params, masks and online softmax as attention.wgsl,
+// Attention, subgroup variant (any fixed subgroup width LANES) and head dim 32 or 64 (ATT_HD64).
+// A subgroup takes LANES query rows of one (batch, head); lane l owns query l and keeps its q row
+// and output accumulator in registers. Each key and value row is loaded once per subgroup, one quad
+// per lane per 32 dims (RL = min(LANES, 8) lanes share them, SL = 8 / RL quads each), and
+// broadcast to all lanes: 1 / LANES of the per-lane loads of attention.wgsl, which reloads every
+// key for every query. Same params, masks and online softmax as attention.wgsl,
 // but the additive mask (mask_mode 2) is compiled in (ATT_MASK_ADD): llvmpipe would run its
 // masked load for every key otherwise. All offsets and strides are multiples of 4 (vec4 views).
 
@@ -11,6 +12,9 @@ struct Params {
     q_off: u32, q_rs: u32, q_bs: u32, k_off: u32, k_rs: u32, k_bs: u32, v_off: u32, v_rs: u32, v_bs: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
+#let RL = min(LANES, 8)
+#let SL = div(8, RL)
+#include lanes
 #ifdef ATT_X8
 // Head dim 64 with 8-aligned views and 64-bit integers: q, k and v in 32-byte words, so a lane
 // loads its key's and value's dims 8l..8l+8 in one load (half the lane loops of two quads). qa and
@@ -39,11 +43,17 @@ fn visible_keys(i: u32) -> u32 {
     return p.kv_len;
 }
 
-// The 8 quads one lane each holds, on every lane.
-fn bc8(x: vec4<f32>) -> array<vec4<f32>, 8> {
-    return array<vec4<f32>, 8>(subgroupBroadcast(x, 0u), subgroupBroadcast(x, 1u), subgroupBroadcast(x, 2u),
-        subgroupBroadcast(x, 3u), subgroupBroadcast(x, 4u), subgroupBroadcast(x, 5u), subgroupBroadcast(x, 6u),
-        subgroupBroadcast(x, 7u));
+// A key or value row's quads (or halves of its words) as the lanes hold them: quad d in slot d / RL
+// of lane d % RL.
+alias Slots = array<vec4<f32>, $(SL)>;
+
+// The row's 8 quads, on every lane.
+fn bc8(x: Slots) -> array<vec4<f32>, 8> {
+    return array<vec4<f32>, 8>(
+#for D in 0..8
+        subgroupBroadcast(x[$(div(D, RL))], $(D % RL)u),
+#endfor
+    );
 }
 
 fn dot8(a: array<vec4<f32>, 8>, b: array<vec4<f32>, 8>) -> f32 {
@@ -70,12 +80,13 @@ fn scaled(a: array<vec4<f32>, 8>, s: f32) -> array<vec4<f32>, 8> {
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {
-    let sg = linear_id(wid, nwg, lid) / 8u;
-    let qblocks = (p.q_len + 7u) / 8u;
+        @builtin(subgroup_id) sgid: u32, @builtin(subgroup_invocation_id) lane: u32) {
+    let sg = subgroup_index(wid, nwg, sgid);
+    let qblocks = (p.q_len + LANES - 1u) / LANES;
     // Whole subgroups leave together: every lane takes part in the broadcasts.
     if (sg >= p.batch * p.heads * qblocks) { return; }
-    let i0 = (sg % qblocks) * 8u;
+    let i0 = (sg % qblocks) * LANES;
+    let li = lane % $(RL)u;
     let h = (sg / qblocks) % p.heads;
     let b = sg / (qblocks * p.heads);
     let i = min(i0 + lane, p.q_len - 1u);
@@ -101,18 +112,37 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #endif
     let my_keys = visible_keys(i);
     // Causal visibility grows with the query index: the block's last row sees the most keys.
-    let n_keys = visible_keys(min(i0 + 7u, p.q_len - 1u));
+    let n_keys = visible_keys(min(i0 + LANES - 1u, p.q_len - 1u));
     var m = -3.4e38;
     var l = 0.0;
     for (var j = 0u; j < n_keys; j++) {
 #ifdef ATT_X8
-        let kw = k8((p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 8u + lane);
-        var s = dot8(qa, bc8(kw.lo)) + dot8(qc, bc8(kw.hi));
+        let kwb = (p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 8u + li;
+#for S in 0..SL
+        let kw$(S) = k8(kwb + $(S * RL)u);
+#endfor
+        var s = dot8(qa, bc8(Slots(
+#for S in 0..SL
+            kw$(S).lo,
+#endfor
+        ))) + dot8(qc, bc8(Slots(
+#for S in 0..SL
+            kw$(S).hi,
+#endfor
+        )));
 #else
-        let kb = (p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 4u + lane;
-        var s = dot8(qa, bc8(k[kb]));
+        let kb = (p.k_off + b * p.k_bs + j * p.k_rs + h * p.hd) / 4u + li;
+        var s = dot8(qa, bc8(Slots(
+#for S in 0..SL
+            k[kb + $(S * RL)u],
+#endfor
+        )));
 #ifdef ATT_HD64
-        s += dot8(qc, bc8(k[kb + 8u]));
+        s += dot8(qc, bc8(Slots(
+#for S in 0..SL
+            k[kb + $(8 + S * RL)u],
+#endfor
+        )));
 #endif
 #endif
 #ifdef ATT_MASK_ADD
@@ -124,14 +154,33 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let e = select(0.0, exp(s - m_new), seen);
         l = l * corr + e;
 #ifdef ATT_X8
-        let vw = v8((p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 8u + lane);
-        aa = update8(aa, corr, e, bc8(vw.lo));
-        ac = update8(ac, corr, e, bc8(vw.hi));
+        let vwb = (p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 8u + li;
+#for S in 0..SL
+        let vw$(S) = v8(vwb + $(S * RL)u);
+#endfor
+        aa = update8(aa, corr, e, bc8(Slots(
+#for S in 0..SL
+            vw$(S).lo,
+#endfor
+        )));
+        ac = update8(ac, corr, e, bc8(Slots(
+#for S in 0..SL
+            vw$(S).hi,
+#endfor
+        )));
 #else
-        let vb = (p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 4u + lane;
-        aa = update8(aa, corr, e, bc8(v[vb]));
+        let vb = (p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 4u + li;
+        aa = update8(aa, corr, e, bc8(Slots(
+#for S in 0..SL
+            v[vb + $(S * RL)u],
+#endfor
+        )));
 #ifdef ATT_HD64
-        ac = update8(ac, corr, e, bc8(v[vb + 8u]));
+        ac = update8(ac, corr, e, bc8(Slots(
+#for S in 0..SL
+            v[vb + $(8 + S * RL)u],
+#endfor
+        )));
 #endif
 #endif
         m = m_new;

@@ -1,7 +1,7 @@
-// LayerNorm, subgroup variant for 8-lane subgroups (llvmpipe): one subgroup per row, lane l reads
-// quads l, l + 8, ... and the subgroup sums by xor shuffles. Where layernorm.wgsl has one
+// LayerNorm, subgroup variant (any fixed subgroup width LANES): one subgroup per row, lane l reads
+// quads l, l + LANES, ... and the subgroup sums by xor shuffles. Where layernorm.wgsl has one
 // invocation walk its row element by element (a per-lane load loop per element, the other lanes
-// idle), each load here serves four elements on all eight lanes. Same two passes (mean, then biased
+// idle), each load here serves four elements on every lane. Same two passes (mean, then biased
 // variance, eps inside the sqrt) and params; channels, offset and stride are multiples of 4 (of 8
 // with LN_X8).
 
@@ -42,25 +42,25 @@ const LN_MIN_GROUPS: u32 = 4u;
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {
+        @builtin(subgroup_id) sg: u32, @builtin(subgroup_invocation_id) lane: u32) {
     // A whole subgroup shares its row, so it leaves (or stays) together.
-    let row = (wid.y * nwg.x + wid.x) + (lid / 8u) * (nwg.x * nwg.y);
+    let row = (wid.y * nwg.x + wid.x) + sg * (nwg.x * nwg.y);
     if (row >= p.rows) { return; }
 #ifdef LN_X8
     let c8 = p.c / 8u;
     let base = (p.x_offset + row * p.x_stride) / 8u;
     var s = vec4<f32>(0.0);
-    for (var i = lane; i < c8; i += 8u) { let v = f8(x[base + i]); s += v.lo + v.hi; }
+    for (var i = lane; i < c8; i += LANES) { let v = f8(x[base + i]); s += v.lo + v.hi; }
     let mean = lanes_sum(s.x + s.y + s.z + s.w) / f32(p.c);
     var v = vec4<f32>(0.0);
-    for (var i = lane; i < c8; i += 8u) {
+    for (var i = lane; i < c8; i += LANES) {
         let w = f8(x[base + i]);
         let d = w.lo - mean; let e = w.hi - mean;
         v += d * d + e * e;
     }
     let inv = 1.0 / sqrt(lanes_sum(v.x + v.y + v.z + v.w) / f32(p.c) + p.eps);
     let ob = row * c8;
-    for (var i = lane; i < c8; i += 8u) {
+    for (var i = lane; i < c8; i += LANES) {
         let w = f8(x[base + i]); let g = f8(gamma[i]); let b = f8(beta[i]);
         store8(ob + i, (w.lo - mean) * inv * g.lo + b.lo, (w.hi - mean) * inv * g.hi + b.hi);
     }
@@ -68,13 +68,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let c4 = p.c / 4u;
     let base = (p.x_offset + row * p.x_stride) / 4u;
     var s = vec4<f32>(0.0);
-    for (var i = lane; i < c4; i += 8u) { s += x[base + i]; }
+    for (var i = lane; i < c4; i += LANES) { s += x[base + i]; }
     let mean = lanes_sum(s.x + s.y + s.z + s.w) / f32(p.c);
     var v = vec4<f32>(0.0);
-    for (var i = lane; i < c4; i += 8u) { let d = x[base + i] - mean; v += d * d; }
+    for (var i = lane; i < c4; i += LANES) { let d = x[base + i] - mean; v += d * d; }
     let inv = 1.0 / sqrt(lanes_sum(v.x + v.y + v.z + v.w) / f32(p.c) + p.eps);
     let ob = row * c4;
-    for (var i = lane; i < c4; i += 8u) {
+    for (var i = lane; i < c4; i += LANES) {
         out[ob + i] = (x[base + i] - mean) * inv * gamma[i] + beta[i];
     }
 #endif

@@ -1,30 +1,29 @@
-// Linear layer, subgroup variant for 8-lane subgroups (llvmpipe) and many rows: as matmul_sg.wgsl
-// with 16-row x 16-column tiles. Lanes load input rows l and l+8, so each weight quad a lane loads
-// feeds 32 FMAs (1.3x matmul_sg at 77 and 512 rows on llvmpipe). Same params and variants as
-// matmul.wgsl.
+// Linear layer, subgroup variant (any fixed subgroup width LANES) for many rows: as matmul_sg.wgsl
+// with 16-row x 2 * LANES-column tiles, so each weight quad a lane loads feeds 32 FMAs (1.3x
+// matmul_sg at 77 and 512 rows on llvmpipe at 8 lanes). Same params and variants as matmul.wgsl.
 
 const MMS16_TM: u32 = 16u;
-const MMS16_TN: u32 = 16u;
+const MMS16_TN: u32 = $(2 * LANES)u;
+#let TM = 16
+#let SLOTS = max(1, div(TM, LANES))
 
 #include linear_io
 #include subgroup_tile
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) lid: u32, @builtin(subgroup_invocation_id) lane: u32) {
-    let tile = linear_id(wid, nwg, lid) / 8u;
+        @builtin(subgroup_id) sg: u32, @builtin(subgroup_invocation_id) lane: u32) {
+    let tile = subgroup_index(wid, nwg, sg);
     let tiles_n = (p.n + MMS16_TN - 1u) / MMS16_TN;
     let tiles_m = (p.m + MMS16_TM - 1u) / MMS16_TM;
     // Whole subgroups leave together: every lane must stay for the broadcasts.
     if (tile >= tiles_n * tiles_m) { return; }
     let m0 = (tile / tiles_n) * MMS16_TM;
     let n0 = (tile % tiles_n) * MMS16_TN;
-    let xr = min(m0 + lane, p.m - 1u);
-    let xr2 = min(m0 + 8u + lane, p.m - 1u);
     let c0 = n0 + lane;
-    let c1 = n0 + 8u + lane;
-    var a = array<vec2<f32>, 8>();
-    var ah = array<vec2<f32>, 8>();
+    let c1 = n0 + LANES + lane;
+    var a0 = array<vec2<f32>, 8>();
+    var a1 = array<vec2<f32>, 8>();
 #ifdef W_WIDE
     // 16 inputs per step from one 32-byte-word block per column (k % 16 == 0, X4).
     let wb = wbase(min(vec4<u32>(c0, c1, 0u, 0u), vec4<u32>(p.n - 1u)));
@@ -34,23 +33,41 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let k0 = kw * 16u;
         // Unrolled: wquad takes a constant quad.
 #ifdef X8
+#for H in 0..2
+#for S in 0..SLOTS
+        let x$(H)_$(S) = x8(slot_row(m0, $(S)u, lane, p.m), k0 + $(8 * H)u);
+#endfor
         {
-            let xl = x8(xr, k0);
-            let xh = x8(xr2, k0);
-            { let w0 = wquad(b0, 0u); let w1 = wquad(b1, 0u); a = rows8_acc(a, xl.lo, w0, w1); ah = rows8_acc(ah, xh.lo, w0, w1); }
-            { let w0 = wquad(b0, 1u); let w1 = wquad(b1, 1u); a = rows8_acc(a, xl.hi, w0, w1); ah = rows8_acc(ah, xh.hi, w0, w1); }
+            let w0 = wquad(b0, $(2 * H)u); let w1 = wquad(b1, $(2 * H)u);
+            let xs = Slots(
+#for S in 0..SLOTS
+                x$(H)_$(S).lo,
+#endfor
+            );
+            a0 = rows8_acc0(a0, xs, w0, w1); a1 = rows8_acc1(a1, xs, w0, w1);
         }
         {
-            let xl = x8(xr, k0 + 8u);
-            let xh = x8(xr2, k0 + 8u);
-            { let w0 = wquad(b0, 2u); let w1 = wquad(b1, 2u); a = rows8_acc(a, xl.lo, w0, w1); ah = rows8_acc(ah, xh.lo, w0, w1); }
-            { let w0 = wquad(b0, 3u); let w1 = wquad(b1, 3u); a = rows8_acc(a, xl.hi, w0, w1); ah = rows8_acc(ah, xh.hi, w0, w1); }
+            let w0 = wquad(b0, $(2 * H + 1)u); let w1 = wquad(b1, $(2 * H + 1)u);
+            let xs = Slots(
+#for S in 0..SLOTS
+                x$(H)_$(S).hi,
+#endfor
+            );
+            a0 = rows8_acc0(a0, xs, w0, w1); a1 = rows8_acc1(a1, xs, w0, w1);
         }
+#endfor
 #else
-        { let w0 = wquad(b0, 0u); let w1 = wquad(b1, 0u); a = rows8_acc(a, x4(xr, k0), w0, w1); ah = rows8_acc(ah, x4(xr2, k0), w0, w1); }
-        { let w0 = wquad(b0, 1u); let w1 = wquad(b1, 1u); a = rows8_acc(a, x4(xr, k0 + 4u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 4u), w0, w1); }
-        { let w0 = wquad(b0, 2u); let w1 = wquad(b1, 2u); a = rows8_acc(a, x4(xr, k0 + 8u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 8u), w0, w1); }
-        { let w0 = wquad(b0, 3u); let w1 = wquad(b1, 3u); a = rows8_acc(a, x4(xr, k0 + 12u), w0, w1); ah = rows8_acc(ah, x4(xr2, k0 + 12u), w0, w1); }
+#for Q in 0..4
+        {
+            let w0 = wquad(b0, $(Q)u); let w1 = wquad(b1, $(Q)u);
+            let xs = Slots(
+#for S in 0..SLOTS
+                x4(slot_row(m0, $(S)u, lane, p.m), k0 + $(4 * Q)u),
+#endfor
+            );
+            a0 = rows8_acc0(a0, xs, w0, w1); a1 = rows8_acc1(a1, xs, w0, w1);
+        }
+#endfor
 #endif
     }
 #else
@@ -58,26 +75,29 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let w1b = min(c1, p.n - 1u) * p.w_stride4;
     let kb_n = (p.k + 3u) / 4u;
     for (var kb = 0u; kb < kb_n; kb++) {
-        let xl = x4_any(xr, kb * 4u);
-        let xh = x4_any(xr2, kb * 4u);
+        let xs = Slots(
+#for S in 0..SLOTS
+            x4_any(slot_row(m0, $(S)u, lane, p.m), kb * 4u),
+#endfor
+        );
         let w0 = w4(w0b + kb);
         let w1 = w4(w1b + kb);
-        a = rows8_acc(a, xl, w0, w1);
-        ah = rows8_acc(ah, xh, w0, w1);
+        a0 = rows8_acc0(a0, xs, w0, w1);
+        a1 = rows8_acc1(a1, xs, w0, w1);
     }
 #endif
     let bb = vec2<f32>(bias_of(c0), bias_of(c1));
 #ifdef OUT_TEX | SPLIT_TEX
     if (tile_to_texture(n0)) {
-        store_rows8_tex(a, m0, n0, bb, lane);
-        store_rows8_tex(ah, m0 + 8u, n0, bb, lane);
+        store_rows8_tex(a0, m0, n0, bb, lane);
+        store_rows8_tex(a1, m0 + 8u, n0, bb, lane);
         return;
     }
 #endif
 #ifndef OUT_TEX
     for (var r = 0u; r < 8u; r++) {
-        store_biased(m0 + r, c0, a[r].x + bb.x); store_biased(m0 + r, c1, a[r].y + bb.y);
-        store_biased(m0 + 8u + r, c0, ah[r].x + bb.x); store_biased(m0 + 8u + r, c1, ah[r].y + bb.y);
+        store_biased(m0 + r, c0, a0[r].x + bb.x); store_biased(m0 + r, c1, a0[r].y + bb.y);
+        store_biased(m0 + 8u + r, c0, a1[r].x + bb.x); store_biased(m0 + 8u + r, c1, a1[r].y + bb.y);
     }
 #endif
 }

@@ -78,7 +78,7 @@ impl GpuBackend {
     /// subgroups are not 8 lanes wide. The 32-byte-word kernels belong to the subgroup family:
     /// they are on with it where [`Gpu::wide`], off with the others.
     pub fn use_kernel_family(&mut self, family: KernelFamily) {
-        self.graph.subgroup8 = family == KernelFamily::Subgroup && self.gpu.subgroup8;
+        self.graph.subgroup_kernels = family == KernelFamily::Subgroup;
         self.graph.coalesced = family == KernelFamily::Coalesced;
         self.graph.wide = family == KernelFamily::Subgroup && self.gpu.wide;
     }
@@ -178,7 +178,7 @@ impl Backend for GpuBackend {
     }
     fn matrix(&mut self, label: &str, t: &Tensor) -> Result<GpuWeight> {
         let (n, k) = dims2(label, t)?;
-        let w = if self.interleave && self.graph.wide && k % 32 == 0 {
+        let w = if self.interleave && self.graph.wide && ops::linear::interleavable(&self.graph, k) {
             if self.textures {
                 self.gpu.weight_texture(label, &t.data, n, k, self.dtype)?
             } else {

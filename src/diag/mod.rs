@@ -166,7 +166,7 @@ pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
     if COALESCED_OPS.contains(&case.op) {
         v.push(Variant { family: Family::Coalesced, wide: false, texture: false });
     }
-    if gpu.subgroup8 && SUBGROUP_OPS.contains(&case.op) {
+    if (gpu.lanes != 0) && SUBGROUP_OPS.contains(&case.op) {
         v.push(Variant { family: Family::Subgroup, wide: false, texture: false });
     }
     if gpu.wide && WIDE_OPS.contains(&case.op) {
@@ -181,7 +181,7 @@ pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
 /// Runs a case with one kernel variant (subgroup falls back to portable where the device has no
 /// 8-lane subgroups): device result and time, optionally the reference and the check.
 pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: Variant) -> Result<Outcome> {
-    let variant = if variant.family == Family::Subgroup && !gpu.subgroup8 { Variant::PORTABLE } else { variant };
+    let variant = if variant.family == Family::Subgroup && !(gpu.lanes != 0) { Variant::PORTABLE } else { variant };
     let (got, gpu_ms) = time_gpu(case, gpu, reps, variant)?;
     let (mut max_abs_err, mut pass, mut cpu_ms) = (None, true, None);
     if check {

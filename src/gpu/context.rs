@@ -23,14 +23,17 @@ pub struct Gpu {
     /// Whether wgpu injects bounds checks into the kernels (`ATTT2M_CHECKED=1`). Off by default:
     /// every launcher checks shapes before recording, and the checks cost throughput on CPUs.
     pub checked: bool,
-    /// Whether subgroups are exactly 8 lanes wide (llvmpipe): the subgroup-broadcast kernel
-    /// variants are chosen then. `ATTT2M_SUBGROUPS=0` turns them off.
-    pub subgroup8: bool,
+    /// The subgroup width the subgroup kernel variants are built for, or 0 for none: the
+    /// adapter's subgroup size where it is fixed (`subgroup_min_size == subgroup_max_size`) at one
+    /// of [`crate::gpu::shaders::LANE_WIDTHS`] dividing the workgroup size (llvmpipe: 4, 8 or 16
+    /// by `LP_NATIVE_VECTOR_WIDTH`). Adapters whose size varies at run time get the portable and
+    /// coalesced families. `ATTT2M_SUBGROUPS=0` turns them off.
+    pub lanes: u32,
     /// Whether shaders have 64-bit integers: f16 weights are then read four halves per 64-bit
     /// load. `ATTT2M_INT64=0` turns this off.
     pub int64: bool,
     /// Whether the GEMV and the subgroup matmuls read weights 32 bytes per load (`gemv_wide`,
-    /// `W_WIDE`), where subgroups are 8 lanes wide and shaders have 64-bit integers (llvmpipe).
+    /// `W_WIDE`), where the subgroup kernels run and shaders have 64-bit integers (llvmpipe).
     /// `ATTT2M_WIDE=0` turns this off.
     pub wide: bool,
     /// Whether, with [`Gpu::wide`], weight matrices whose rows are whole 32-value chunks are
@@ -82,7 +85,7 @@ struct TextureUploads {
     next: usize,
 }
 
-/// A family of kernel variants (see [`Gpu::subgroup8`] and [`Gpu::coalesced`] for which one a
+/// A family of kernel variants (see [`Gpu::lanes`] and [`Gpu::coalesced`] for which one a
 /// device gets by default).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KernelFamily {
@@ -187,12 +190,9 @@ impl Gpu {
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
         let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
-        let subgroup8 = features.contains(wgpu::Features::SUBGROUP)
-            && info.subgroup_min_size == 8
-            && info.subgroup_max_size == 8
-            && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
+        let lanes = fixed_lanes(&info, features);
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
-        let wide = subgroup8 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
+        let wide = lanes != 0 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
         let interleave = wide && std::env::var("ATTT2M_INTERLEAVE").map(|v| v != "0").unwrap_or(true);
         let textures = interleave
             && info.device_type == wgpu::DeviceType::Cpu
@@ -204,7 +204,7 @@ impl Gpu {
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, subgroup8, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
+            device, queue, info, limits, has_f16, checked, lanes, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
@@ -567,6 +567,18 @@ impl Gpu {
             .poll(wgpu::PollType::wait_indefinitely())
             .map(|_| ())
             .map_err(|e| Error::Gpu(format!("poll: {e}")))
+    }
+}
+
+/// The subgroup width of [`Gpu::lanes`]: the adapter's, where it is fixed at a width the subgroup
+/// kernels are built for and divides the workgroup size; else 0.
+fn fixed_lanes(info: &wgpu::AdapterInfo, features: wgpu::Features) -> u32 {
+    let (min, max) = (info.subgroup_min_size, info.subgroup_max_size);
+    let on = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
+    if on && min == max && crate::gpu::shaders::LANE_WIDTHS.contains(&min) && super::WG % min == 0 {
+        min
+    } else {
+        0
     }
 }
 

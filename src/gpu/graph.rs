@@ -87,8 +87,12 @@ pub(super) enum Fusion {
 pub struct Graph {
     pub(super) temps: Vec<TempBuf>,
     pub(super) dispatches: Vec<Dispatch>,
-    /// Launchers may pick 8-lane subgroup kernel variants (see [`crate::gpu::Gpu::subgroup8`]).
-    pub subgroup8: bool,
+    /// The device's subgroup width that subgroup kernel variants are built for, 0 for none (see
+    /// [`crate::gpu::Gpu::lanes`]). Weights stored for the 32-byte-word kernels are read by them
+    /// whatever the family.
+    pub lanes: u32,
+    /// Launchers may choose the subgroup kernel variants (the subgroup family).
+    pub subgroup_kernels: bool,
     /// Launchers may read f16 weights as 64-bit words (see [`crate::gpu::Gpu::int64`]).
     pub int64: bool,
     /// Launchers may pick the coalesced kernel variants (see [`crate::gpu::Gpu::coalesced`]).
@@ -108,14 +112,25 @@ pub struct Graph {
 pub(super) const PARAM_SLOT: u64 = 256;
 
 impl Graph {
+    /// Whether launchers may pick the subgroup kernel variants.
+    pub fn subgroups(&self) -> bool {
+        self.subgroup_kernels && self.lanes != 0
+    }
+
+    /// `defines` with this graph's `LANES=N`: a subgroup kernel variant built for its width.
+    pub fn lanes_variant(&self, defines: &'static [&'static str]) -> &'static [&'static str] {
+        assert!(self.lanes != 0, "a subgroup kernel on a device without fixed-width subgroups");
+        super::shaders::with_defines(defines, &[super::shaders::lanes_define(self.lanes)])
+    }
+
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { subgroup8: self.subgroup8, int64: self.int64, coalesced: self.coalesced, wide: self.wide, texture_inputs: self.texture_inputs, ..Self::default() }
+        Graph { lanes: self.lanes, subgroup_kernels: self.subgroup_kernels, int64: self.int64, coalesced: self.coalesced, wide: self.wide, texture_inputs: self.texture_inputs, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { subgroup8: gpu.subgroup8, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, texture_inputs: gpu.textures, ..Self::default() }
+        Graph { lanes: gpu.lanes, subgroup_kernels: gpu.lanes != 0, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, texture_inputs: gpu.textures, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

@@ -97,19 +97,71 @@ pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attent
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
 /// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`
-/// (`#ifdef A | B`: any of them; `#ifndef A | B`: none).
+/// (`#ifdef A | B`: any of them; `#ifndef A | B`: none). Defines of the form `NAME=N` are integer
+/// values (`LANES=16`: the subgroup width a kernel is built for, also emitted as `const LANES`);
+/// with them `#let NAME = EXPR`, `#if EXPR` (a comparison such as `LANES >= 8`), `#for J in A..B` / `#endfor` (the
+/// lines between repeated for J = A..B-1) and `$(EXPR)` in a line (replaced by its value) unroll
+/// code that must be unrolled: `subgroupBroadcast` takes a constant lane.
 pub fn expand(kernel: &Kernel) -> String {
     let mut out = String::new();
-    preprocess(source("common"), kernel.defines, &mut out);
-    preprocess(source(kernel.shader), kernel.defines, &mut out);
+    let vars = define_values(kernel.defines);
+    if let Some(l) = vars.get("LANES") {
+        out.push_str(&format!("const LANES: u32 = {l}u;\n"));
+    }
+    preprocess(source("common"), kernel.defines, &vars, &mut out);
+    preprocess(source(kernel.shader), kernel.defines, &vars, &mut out);
     out
 }
 
-fn preprocess(src: &str, defines: &[&str], out: &mut String) {
+/// The `NAME=N` defines as values.
+fn define_values(defines: &[&str]) -> Vars {
+    let mut vars: Vars = defines
+        .iter()
+        .filter_map(|d| d.split_once('='))
+        .map(|(k, v)| (k.trim().to_string(), v.trim().parse().unwrap_or_else(|_| panic!("define `{k}={v}`: not an integer"))))
+        .collect();
+    // Butterfly reductions take log2(LANES) steps.
+    if let Some(&l) = vars.get("LANES") {
+        assert!(l.is_power_of_two(), "LANES={l}: not a power of two");
+        vars.insert("LANES_LOG2".into(), l.trailing_zeros() as usize);
+    }
+    vars
+}
+
+/// The define `LANES=N` for kernels built for subgroups of `lanes` lanes (a static string, so
+/// kernels stay `Copy` keys).
+pub fn lanes_define(lanes: u32) -> &'static str {
+    match lanes {
+        4 => "LANES=4",
+        8 => "LANES=8",
+        16 => "LANES=16",
+        32 => "LANES=32",
+        64 => "LANES=64",
+        _ => panic!("no kernels for subgroups of {lanes} lanes"),
+    }
+}
+
+/// The subgroup widths the lane-generic kernels are built for.
+pub const LANE_WIDTHS: [u32; 5] = [4, 8, 16, 32, 64];
+
+use crate::io::schema::expr::{self, Vars};
+
+fn preprocess(src: &str, defines: &[&str], vars: &Vars, out: &mut String) {
+    let lines: Vec<&str> = src.lines().collect();
+    preprocess_lines(&lines, defines, vars, out);
+}
+
+fn preprocess_lines(lines: &[&str], defines: &[&str], vars: &Vars, out: &mut String) {
+    // `#let NAME = EXPR` adds to the values for the rest of this file and what it includes.
+    let mut vars = vars.clone();
+    let vars = &mut vars;
     // Stack of (this branch active, parent active).
     let mut stack: Vec<(bool, bool)> = Vec::new();
     let active = |stack: &Vec<(bool, bool)>| stack.last().map(|&(a, p)| a && p).unwrap_or(true);
-    for line in src.lines() {
+    let mut i = 0;
+    while i < lines.len() {
+        let line = lines[i];
+        i += 1;
         let t = line.trim_start();
         let any = |names: &str| names.split('|').any(|n| defines.contains(&n.trim()));
         if let Some(names) = t.strip_prefix("#ifdef ") {
@@ -118,17 +170,46 @@ fn preprocess(src: &str, defines: &[&str], out: &mut String) {
         } else if let Some(names) = t.strip_prefix("#ifndef ") {
             let parent = active(&stack);
             stack.push((!any(names), parent));
+        } else if let Some(def) = t.strip_prefix("#let ") {
+            if active(&stack) {
+                let (name, e) = def.split_once('=').unwrap_or_else(|| panic!("`#let {def}`: not `#let NAME = EXPR`"));
+                let v = expr::eval_usize(e, vars).unwrap_or_else(|err| panic!("`#let {def}`: {err}"));
+                vars.insert(name.trim().to_string(), v);
+            }
+            out.push('\n');
+        } else if let Some(cond) = t.strip_prefix("#if ") {
+            let parent = active(&stack);
+            let on = parent && expr::check(cond, vars).unwrap_or_else(|e| panic!("`#if {cond}`: {e}"));
+            stack.push((on, parent));
         } else if t.starts_with("#else") {
             let top = stack.last_mut().expect("#else without #ifdef");
             top.0 = !top.0;
         } else if t.starts_with("#endif") {
             stack.pop().expect("#endif without #ifdef");
+        } else if let Some(head) = t.strip_prefix("#for ") {
+            // The body runs to the matching #endfor.
+            let (start, mut depth) = (i, 1);
+            while depth > 0 {
+                let l = lines.get(i).expect("#for without #endfor").trim_start();
+                depth += l.starts_with("#for ") as i32 - l.starts_with("#endfor") as i32;
+                i += 1;
+            }
+            let body = &lines[start..i - 1];
+            if active(&stack) {
+                let (var, range) = head.split_once(" in ").unwrap_or_else(|| panic!("`#for {head}`: not `#for J in A..B`"));
+                let (a, b) = expr::range(range, vars).unwrap_or_else(|e| panic!("`#for {head}`: {e}"));
+                for j in a..b {
+                    let mut inner = vars.clone();
+                    inner.insert(var.trim().to_string(), j);
+                    preprocess_lines(body, defines, &inner, out);
+                }
+            }
         } else if let Some(name) = t.strip_prefix("#include ") {
             if active(&stack) {
-                preprocess(source(name.trim()), defines, out);
+                preprocess(source(name.trim()), defines, vars, out);
             }
         } else if active(&stack) {
-            out.push_str(line);
+            substitute(line, vars, out);
             out.push('\n');
         } else {
             out.push('\n'); // keep line numbers for naga's error messages
@@ -137,23 +218,60 @@ fn preprocess(src: &str, defines: &[&str], out: &mut String) {
     assert!(stack.is_empty(), "unterminated #ifdef");
 }
 
+/// `line` with every `$(EXPR)` replaced by its value.
+fn substitute(line: &str, vars: &Vars, out: &mut String) {
+    let mut rest = line;
+    while let Some(open) = rest.find("$(") {
+        out.push_str(&rest[..open]);
+        let body = &rest[open + 2..];
+        // The matching parenthesis.
+        let mut depth = 1;
+        let close = body
+            .char_indices()
+            .find(|&(_, c)| {
+                depth += (c == '(') as i32 - (c == ')') as i32;
+                depth == 0
+            })
+            .map(|(at, _)| at)
+            .unwrap_or_else(|| panic!("unclosed `$(` in `{line}`"));
+        let v = expr::eval(&body[..close], vars).unwrap_or_else(|e| panic!("`$({})`: {e}", &body[..close]));
+        out.push_str(&v.to_string());
+        rest = &body[close + 1..];
+    }
+    out.push_str(rest);
+}
+
 /// Reads `const NAME: u32 = 4u;` from a shader's source (tile sizes live once, in the WGSL).
 /// Memoised: launchers ask on every dispatch they record.
 pub fn const_u32(stem: &'static str, name: &'static str) -> u32 {
+    const_u32_for(stem, name, &[])
+}
+
+/// [`const_u32`] of the kernel built with `defines` (`const MMS_TN: u32 = $(2 * LANES)u;` with
+/// `LANES=16` reads 32).
+pub fn const_u32_for(stem: &'static str, name: &'static str, defines: &'static [&'static str]) -> u32 {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
-    static CACHE: OnceLock<Mutex<HashMap<(&'static str, &'static str), u32>>> = OnceLock::new();
+    type Key = (&'static str, &'static str, &'static [&'static str]);
+    static CACHE: OnceLock<Mutex<HashMap<Key, u32>>> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
-    if let Some(&v) = cache.lock().unwrap().get(&(stem, name)) {
+    if let Some(&v) = cache.lock().unwrap().get(&(stem, name, defines)) {
         return v;
     }
-    let v = parse_const_u32(stem, name);
-    cache.lock().unwrap().insert((stem, name), v);
+    let v = parse_const_u32(stem, name, defines);
+    cache.lock().unwrap().insert((stem, name, defines), v);
     v
 }
 
-fn parse_const_u32(stem: &str, name: &str) -> u32 {
-    let src = source(stem);
+fn parse_const_u32(stem: &str, name: &str, defines: &[&str]) -> u32 {
+    // Without defines the raw source: a constant that depends on them (`$(..)`) then fails to
+    // parse, naming itself.
+    let mut src = String::new();
+    if defines.is_empty() {
+        src.push_str(source(stem));
+    } else {
+        preprocess(source(stem), defines, &define_values(defines), &mut src);
+    }
     let pat = format!("const {name}: u32 =");
     let line = src
         .lines()

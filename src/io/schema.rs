@@ -6,7 +6,7 @@
 //! buffers the engine rebuilds, and how each config symbol is inferred from shapes (or read from
 //! metadata, with the official default). [`validate`] reports **all** problems at once.
 
-mod expr;
+pub(crate) mod expr;
 
 pub use crate::io::bundle::{detect, validate_all};
 pub use expr::Vars;

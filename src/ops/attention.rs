@@ -3,7 +3,7 @@
 
 use super::{AttnSpec, MaskKind, Strides};
 use crate::gpu::graph::Access;
-use crate::gpu::shaders::{const_u32, with_defines};
+use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
 use crate::gpu::{groups_for, BufRef, GTensor, Graph, Kernel};
 
 fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
@@ -24,10 +24,10 @@ fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
 }
 
 /// Whether the attention kernels can read keys and values of head dim `head_dim` from a texture
-/// (`Backend::kv_cache`): the 32-byte-word kernels can (8-lane subgroups, 64-bit integers, head
+/// (`Backend::kv_cache`): the 32-byte-word kernels can (subgroup kernels, 64-bit integers, head
 /// dim 64), given 8-aligned views.
 pub fn reads_kv_texture(g: &Graph, head_dim: usize) -> bool {
-    g.subgroup8 && g.int64 && head_dim == 64
+    g.subgroups() && g.int64 && head_dim == 64
 }
 
 /// Attention output `[batch, q_len, heads * head_dim]`. `mask` is required for
@@ -43,13 +43,16 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     // A KV cache in a texture (`Backend::kv_cache`) is read by the 32-byte-word kernels only.
     let kv_tex = matches!(k.buf, BufRef::Texture(..));
     assert_eq!(kv_tex, matches!(v.buf, BufRef::Texture(..)), "attention: keys and values must both be buffers or both textures");
-    assert!(!kv_tex || (reads_kv_texture(g, spec.head_dim) && x8_views), "attention: a KV texture needs 8-lane subgroups, 64-bit integers, head dim 64 and 8-aligned views");
+    assert!(!kv_tex || (reads_kv_texture(g, spec.head_dim) && x8_views), "attention: a KV texture needs subgroup kernels, 64-bit integers, head dim 64 and 8-aligned views");
     let tex: &'static [&'static str] = if kv_tex { &["ATT_KV_TEX"] } else { &[] };
-    let (kern, invocations) = if g.subgroup8 && x8_views && spec.head_dim == 64 && decode {
-        // One 8-lane subgroup per query row, lanes over the head dim.
-        (Kernel { shader: "attention_dec", entry: "main", defines: tex }, spec.batch * spec.heads * spec.q_len * 8)
-    } else if g.subgroup8 && vec4_views && matches!(spec.head_dim, 32 | 64) {
-        // One 8-lane subgroup per 8 query rows.
+    let lanes = g.lanes as usize;
+    let (kern, invocations) = if g.subgroups() && x8_views && spec.head_dim == 64 && decode {
+        // ATT_DEC_ROW_LANES lanes per query row, over the head dim.
+        let defines = g.lanes_variant(tex);
+        let rows_per_subgroup = lanes / const_u32_for("attention_dec", "ATT_DEC_ROW_LANES", defines) as usize;
+        (Kernel { shader: "attention_dec", entry: "main", defines }, (spec.batch * spec.heads * spec.q_len).div_ceil(rows_per_subgroup) * lanes)
+    } else if g.subgroups() && vec4_views && matches!(spec.head_dim, 32 | 64) {
+        // One subgroup per LANES query rows.
         // The additive mask is compiled in (llvmpipe runs both sides of a branch). Head dim 64 on
         // 8-aligned views reads 32-byte words where shaders have 64-bit integers.
         let head: &'static [&'static str] = match (spec.head_dim == 64, x8_views) {
@@ -58,8 +61,8 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
             _ => &[],
         };
         let extra: Vec<&'static str> = tex.iter().copied().chain((spec.mask == MaskKind::Additive).then_some("ATT_MASK_ADD")).collect();
-        let defines = with_defines(head, &extra);
-        (Kernel { shader: "attention_sg", entry: "main", defines }, spec.batch * spec.heads * spec.q_len.div_ceil(8) * 8)
+        let defines = g.lanes_variant(with_defines(head, &extra));
+        (Kernel { shader: "attention_sg", entry: "main", defines }, spec.batch * spec.heads * spec.q_len.div_ceil(lanes) * lanes)
     } else {
         (Kernel { shader: "attention", entry: "main", defines: &[] }, spec.batch * spec.heads * spec.q_len)
     };

@@ -2,7 +2,7 @@
 
 use super::{weight_variant, wide_variant, wide_variant_x, ConvOpts, ConvSpec, Strides};
 use crate::gpu::graph::Access;
-use crate::gpu::shaders::{const_u32, with_defines};
+use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
 use crate::Result;
 
@@ -61,10 +61,10 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     binds.push((&out.buf, Access::Write));
     // Texture weights are read by the 32-byte-word subgroup kernel only (it runs wherever they
     // are made).
-    let (shader, inv) = if g.subgroup8 || texture {
-        // One 8-lane subgroup per tile.
-        let (tt, tn) = (const_u32("conv1d_sg", "CVS_TT") as usize, const_u32("conv1d_sg", "CVS_TN") as usize);
-        ("conv1d_sg", batch * t_out.div_ceil(tt) * cout.div_ceil(tn) * 8)
+    let (shader, inv) = if g.subgroups() || texture {
+        // One subgroup per tile.
+        let (tt, tn) = (const_u32("conv1d_sg", "CVS_TT") as usize, const_u32_for("conv1d_sg", "CVS_TN", g.lanes_variant(&[])) as usize);
+        ("conv1d_sg", batch * t_out.div_ceil(tt) * cout.div_ceil(tn) * g.lanes as usize)
     } else {
         let (tt, tn) = (const_u32("conv1d", "CV_TT") as usize, const_u32("conv1d", "CV_TN") as usize);
         ("conv1d", batch * t_out.div_ceil(tt) * cout.div_ceil(tn))
@@ -73,7 +73,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     // weights in 32-byte words where the graph allows.
     let defines = if texture {
         wide_variant_x(w, residual.is_some(), false, x_tex)
-    } else if !g.subgroup8 {
+    } else if !g.subgroups() {
         weight_variant(w, residual.is_some(), false, g.int64)
     } else if g.wide && g.int64 && cin % 16 == 0 {
         wide_variant(w, residual.is_some(), false)
@@ -82,6 +82,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     };
     // The input ReLU and the activation are compiled in (defines).
     let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), opts.act.define()].into_iter().flatten().collect();
+    let defines = if shader == "conv1d_sg" { g.lanes_variant(defines) } else { defines };
     let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
     g.dispatch(format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
     out

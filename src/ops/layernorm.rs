@@ -1,5 +1,5 @@
-//! LayerNorm over the last dimension: one invocation per row (`shaders/layernorm.wgsl`), one 8-lane
-//! subgroup per row (`layernorm_sg.wgsl`, llvmpipe), or in the coalesced family one workgroup per
+//! LayerNorm over the last dimension: one invocation per row (`shaders/layernorm.wgsl`), one
+//! subgroup per row (`layernorm_sg.wgsl`, any fixed subgroup width), or in the coalesced family one workgroup per
 //! row (`layernorm_coop.wgsl`).
 
 use crate::gpu::graph::Access;
@@ -13,9 +13,9 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let out = g.temp("layernorm", &x.shape);
     let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
     // The subgroup variant reads vec4s: channels (and so the contiguous rows) must be 4-aligned.
-    let (shader, groups) = if g.subgroup8 && c % 4 == 0 {
+    let (shader, groups) = if g.subgroups() && c % 4 == 0 {
         // A subgroup per row, the rows dealt round-robin over at least LN_MIN_GROUPS groups.
-        let per_group = (crate::gpu::WG / 8) as usize;
+        let per_group = (crate::gpu::WG / g.lanes) as usize;
         let groups = rows.div_ceil(per_group).max(rows.min(const_u32("layernorm_sg", "LN_MIN_GROUPS") as usize));
         ("layernorm_sg", groups_of(groups))
     } else if g.coalesced {
@@ -25,6 +25,7 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     };
     // With 64-bit integers and 8-aligned rows, the subgroup variant reads and writes 32-byte words.
     let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.int64 && c % 8 == 0 { &["LN_X8"] } else { &[] };
+    let defines = if shader == "layernorm_sg" { g.lanes_variant(defines) } else { defines };
     let k = Kernel { shader, entry: "main", defines };
     g.dispatch(
         format!("{shader} {rows}x{c}"),

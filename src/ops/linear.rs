@@ -4,7 +4,7 @@
 
 use super::{weight_variant, wide_variant_x, LinearOpts, Strides};
 use crate::gpu::graph::Access;
-use crate::gpu::shaders::{const_u32, with_defines};
+use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
 
 /// Which kernel computes a linear layer.
@@ -66,6 +66,26 @@ pub struct SplitView {
     pub rows_per_batch: usize,
 }
 
+/// Whether a `[n, k]` matrix may be stored interleaved on this graph's device: only the
+/// 32-byte-word kernels read that layout, and the wide GEMV takes the input in chunks of
+/// `GEMV_WIDE_CHUNK` (4 lanes' quads per 16-value block).
+pub fn interleavable(g: &Graph, k: usize) -> bool {
+    g.lanes != 0 && k % 32 == 0 && k % gemv_wide_chunk(g) == 0
+}
+
+/// Inputs per chunk of the wide GEMV at this graph's subgroup width (k must be a multiple; with
+/// X8 inputs, of twice this).
+fn gemv_wide_chunk(g: &Graph) -> usize {
+    const_u32_for("gemv_wide", "GEMV_WIDE_CHUNK", g.lanes_variant(&[])) as usize
+}
+
+/// Output columns of a subgroup matmul tile at this graph's subgroup width (2 per lane).
+fn subgroup_tile_cols(g: &Graph) -> usize {
+    let tn = const_u32_for("matmul_sg", "MMS_TN", g.lanes_variant(&[])) as usize;
+    debug_assert_eq!(tn, const_u32_for("matmul_sg16", "MMS16_TN", g.lanes_variant(&[])) as usize);
+    tn
+}
+
 /// Records `out = act(x W^T + b) (+ residual)` for `m` rows of `x`, writing into `out`.
 #[allow(clippy::too_many_arguments)]
 pub fn linear_into(
@@ -97,7 +117,7 @@ pub fn linear_into(
     // are made so); an input that is not 4-aligned (8-aligned for the matmuls) is first copied
     // into one that is.
     if w.interleaved {
-        assert!(k % 32 == 0 && w.stride == k, "interleaved weights have k % 32 == 0 and unpadded rows");
+        assert!(interleavable(g, k) && w.stride == k, "interleaved weights have k % 32 == 0, whole GEMV chunks and unpadded rows");
         let gemv = !matches!(kernel, LinearKernel::Matmul | LinearKernel::Matmul4x4 | LinearKernel::MatmulSubgroup) && m <= gemv_max;
         let x8 = views.x_offset % 8 == 0 && xs % 8 == 0;
         if !x4 || (!gemv && !x8) {
@@ -112,15 +132,15 @@ pub fn linear_into(
     // 32-byte weight words: rows start on 16-value blocks, the input is 4-aligned, and k is whole
     // blocks (the GEMV: whole 32-input chunks).
     let wide_blocks = x4 && k % 16 == 0 && w.stride % 16 == 0 && g.int64;
-    let wide_fits = wide_blocks && k % 32 == 0;
+    let wide_fits = wide_blocks && g.subgroups() && k % gemv_wide_chunk(g) == 0;
     let kernel = match kernel {
-        LinearKernel::Gemv if g.subgroup8 && g.wide && wide_fits => LinearKernel::GemvWide,
-        LinearKernel::GemvWide if g.subgroup8 && wide_fits => LinearKernel::GemvWide,
-        LinearKernel::Gemv | LinearKernel::GemvWide if g.subgroup8 => LinearKernel::GemvSubgroup,
+        LinearKernel::Gemv if g.subgroups() && g.wide && wide_fits => LinearKernel::GemvWide,
+        LinearKernel::GemvWide if g.subgroups() && wide_fits => LinearKernel::GemvWide,
+        LinearKernel::Gemv | LinearKernel::GemvWide if g.subgroups() => LinearKernel::GemvSubgroup,
         LinearKernel::GemvWide => LinearKernel::GemvColumns,
         LinearKernel::Gemv if g.coalesced => LinearKernel::GemvCooperative,
         LinearKernel::Gemv => LinearKernel::GemvColumns,
-        LinearKernel::Matmul if g.subgroup8 => LinearKernel::MatmulSubgroup,
+        LinearKernel::Matmul if g.subgroups() => LinearKernel::MatmulSubgroup,
         LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
@@ -139,7 +159,9 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     // that is then copied in.
     let split_tex = out2.is_some_and(|d| matches!(d.buf, crate::gpu::BufRef::Texture(..)));
     if let (true, Some(s)) = (split_tex, views.split) {
-        let aligned = s.from % 16 == 0 && n % 16 == 0 && [s.at.offset, s.at.row_stride, s.at.batch_stride].iter().all(|v| v % 4 == 0);
+        // Whole texels: a GEMV lane's 8 columns, a tile's 2 * LANES.
+        let cols = if kernel == LinearKernel::MatmulSubgroup { subgroup_tile_cols(g).max(16) } else { 16 };
+        let aligned = s.from % cols == 0 && n % cols == 0 && [s.at.offset, s.at.row_stride, s.at.batch_stride].iter().all(|v| v % 4 == 0);
         if !(aligned && matches!(kernel, LinearKernel::GemvWide | LinearKernel::MatmulSubgroup)) {
             let (rows, cols) = (s.rows_per_batch, n - s.from);
             let packed = Strides { offset: 0, row_stride: cols, batch_stride: rows * cols };
@@ -155,7 +177,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     // GEMV where k is whole 64-input chunks.
     let x8 = views.x_offset % 8 == 0
         && xs % 8 == 0
-        && (kernel == LinearKernel::MatmulSubgroup || (kernel == LinearKernel::GemvWide && k % 64 == 0));
+        && (kernel == LinearKernel::MatmulSubgroup || (kernel == LinearKernel::GemvWide && k % (2 * gemv_wide_chunk(g)) == 0));
     // A matmul on texture weights reads its input from the device's input texture, copied there
     // first: every input is read once per 16 output columns, and texture loads are what llvmpipe
     // does fast.
@@ -192,20 +214,18 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     }
     binds.push((&out.buf, Access::Write));
     binds.push((&out2.unwrap_or(out).buf, Access::Write));
+    let lanes = g.lanes as usize;
     let (shader, invocations) = match kernel {
         LinearKernel::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
         LinearKernel::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
         LinearKernel::GemvWide => ("gemv_wide", n.div_ceil(const_u32("gemv_wide", "GEMV_WIDE_COLS") as usize)),
         // One workgroup per column block.
         LinearKernel::GemvCooperative => ("gemv_coop", n.div_ceil(const_u32("gemv_coop", "GEMV_COOP_COLS") as usize) * crate::gpu::WG as usize),
-        LinearKernel::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => {
-            let tn = const_u32("matmul_sg", "MMS_TN") as usize;
-            // One 8-lane subgroup per tile.
-            ("matmul_sg", n.div_ceil(tn) * 8)
-        }
+        // One subgroup per tile.
+        LinearKernel::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => ("matmul_sg", n.div_ceil(subgroup_tile_cols(g)) * lanes),
         LinearKernel::MatmulSubgroup => {
-            let (tm, tn) = (const_u32("matmul_sg16", "MMS16_TM") as usize, const_u32("matmul_sg16", "MMS16_TN") as usize);
-            ("matmul_sg16", m.div_ceil(tm) * n.div_ceil(tn) * 8)
+            let tm = const_u32("matmul_sg16", "MMS16_TM") as usize;
+            ("matmul_sg16", m.div_ceil(tm) * n.div_ceil(subgroup_tile_cols(g)) * lanes)
         }
         _ => {
             let (tm, tn) = (const_u32("matmul", "MM_TM") as usize, const_u32("matmul", "MM_TN") as usize);
@@ -213,6 +233,8 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         }
     };
     let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
+    // The subgroup kernels are built for the graph's subgroup width.
+    let defines = if super::is_subgroup_kernel(shader) { g.lanes_variant(defines) } else { defines };
     // The input ReLU and the epilogue (bias, activation, split output) are compiled in.
     let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT"), split_tex.then_some("SPLIT_TEX")]
         .into_iter()
@@ -220,7 +242,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         .collect();
     let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
     g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
-    let whole_rows = views.out_offset == 0 && (views.out_stride == 0 || views.out_stride == n) && n % 16 == 0;
+    let whole_rows = views.out_offset == 0 && (views.out_stride == 0 || views.out_stride == n) && g.lanes != 0 && n % subgroup_tile_cols(g).max(16) == 0;
     if whole_rows && super::has_texture_output(&kern) {
         g.texture_output_capable();
     }

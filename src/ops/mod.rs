@@ -206,7 +206,18 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     // Their twins that write the output into the input texture (gpu/fuse.rs).
     let texture_outputs: Vec<Kernel> = v.iter().filter(|k| has_texture_output(k)).map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["OUT_TEX"]), ..*k }).collect();
     v.extend(texture_outputs);
-    v
+    // The subgroup kernels at every subgroup width they are built for.
+    v.into_iter()
+        .flat_map(|k| {
+            let widths: &[u32] = if is_subgroup_kernel(k.shader) { &crate::gpu::shaders::LANE_WIDTHS } else { &[0] };
+            widths.iter().map(move |&l| if l == 0 { k } else { Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &[crate::gpu::shaders::lanes_define(l)]), ..k } })
+        })
+        .collect()
+}
+
+/// Whether a shader is a subgroup kernel, built per subgroup width (`LANES=N`; shaders/lanes.wgsl).
+pub fn is_subgroup_kernel(shader: &str) -> bool {
+    matches!(shader, "gemv_sg" | "gemv_wide" | "matmul_sg" | "matmul_sg16" | "conv1d_sg" | "layernorm_sg" | "attention_sg" | "attention_dec")
 }
 
 /// Whether a kernel variant has an `OUT_TEX` twin that writes its output into the input texture

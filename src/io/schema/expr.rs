@@ -91,7 +91,11 @@ fn lex(src: &str) -> Result<Vec<Tok>, String> {
                 i += 1;
             }
             out.push(Tok::Ident(cs[s..i].iter().collect()));
-        } else if "+-*/%()".contains(c) {
+        } else if c == '<' && cs.get(i + 1) == Some(&'<') {
+            // `a << b`, at the precedence of `*` (the shader preprocessor's powers of two).
+            out.push(Tok::Op('<'));
+            i += 2;
+        } else if "+-*/%(),".contains(c) {
             out.push(Tok::Op(c));
             i += 1;
         } else {
@@ -126,11 +130,12 @@ impl Parser<'_> {
     }
     fn product(&mut self) -> Result<i64, String> {
         let mut v = self.atom()?;
-        while let Some(op @ ('*' | '/' | '%')) = self.peek_op() {
+        while let Some(op @ ('*' | '/' | '%' | '<')) = self.peek_op() {
             self.pos += 1;
             let r = self.atom()?;
             v = match op {
                 '*' => v.checked_mul(r).ok_or("overflow")?,
+                '<' => u32::try_from(r).ok().and_then(|r| v.checked_shl(r)).filter(|s| s >> r == v).ok_or("overflow")?,
                 _ if r == 0 => return Err(format!("division by zero in `{}`", self.src)),
                 '/' if v % r != 0 => {
                     return Err(format!("{v} is not a multiple of {r} in `{}`", self.src))
@@ -150,6 +155,26 @@ impl Parser<'_> {
         self.pos += 1;
         match t {
             Tok::Num(n) => Ok(n),
+            // min(a, b), max(a, b), div(a, b) (floor division).
+            Tok::Ident(f) if matches!(f.as_str(), "min" | "max" | "div") && self.peek_op() == Some('(') => {
+                self.pos += 1;
+                let a = self.sum()?;
+                if self.peek_op() != Some(',') {
+                    return Err(format!("`{f}` takes two arguments in `{}`", self.src));
+                }
+                self.pos += 1;
+                let b = self.sum()?;
+                if self.peek_op() != Some(')') {
+                    return Err(format!("missing `)` in `{}`", self.src));
+                }
+                self.pos += 1;
+                match f.as_str() {
+                    "min" => Ok(a.min(b)),
+                    "max" => Ok(a.max(b)),
+                    _ if b == 0 => Err(format!("division by zero in `{}`", self.src)),
+                    _ => Ok(a.div_euclid(b)),
+                }
+            }
             Tok::Ident(name) => self
                 .vars
                 .get(&name)
@@ -185,5 +210,8 @@ mod tests {
         assert_eq!(expand("a.{2+down_t}.b.{w}", &v).unwrap(), "a.4.b.512");
         assert!(check("w % 16 == 0", &v).unwrap());
         assert_eq!(range("2..2+down_t", &v).unwrap(), (2, 4));
+        assert_eq!(eval("1 << down_t", &v).unwrap(), 4);
+        assert_eq!(eval("3 * 1 << 2", &v).unwrap(), 12);
+        assert_eq!(eval("max(1, div(8, w)) + min(w, 3)", &v).unwrap(), 4);
     }
 }
