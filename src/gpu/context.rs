@@ -29,6 +29,10 @@ pub struct Gpu {
     /// by `LP_NATIVE_VECTOR_WIDTH`). Adapters whose size varies at run time get the portable and
     /// coalesced families. `ATTT2M_SUBGROUPS=0` turns them off.
     pub lanes: u32,
+    /// Whether shaders have subgroup operations at all (any subgroup size, fixed or not): the
+    /// coalesced family then reduces within subgroups first (`gemv_coop` with `SG_REDUCE`).
+    /// `ATTT2M_SUBGROUPS=0` turns this off.
+    pub subgroup_ops: bool,
     /// Whether shaders have 64-bit integers: f16 weights are then read four halves per 64-bit
     /// load. `ATTT2M_INT64=0` turns this off.
     pub int64: bool,
@@ -121,7 +125,8 @@ pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
 }
 
 /// An instance over the compute-capable native backends (Vulkan, Metal, DX12); `WGPU_BACKEND`
-/// overrides. GL is left out: it probes a display and offers no useful compute path here.
+/// overrides (`WGPU_BACKEND=gl`: OpenGL 4.3+ / GLES 3.1 compute, e.g. Mesa's llvmpipe). GL is not
+/// chosen by default: it has no subgroups, so only the portable kernels run there.
 fn instance() -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     if std::env::var_os("WGPU_BACKEND").is_none() {
@@ -138,10 +143,10 @@ impl Gpu {
         let want = want.map(str::to_string).or(env).filter(|s| !s.is_empty());
         let instance = instance();
         let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-        let adapters: Vec<_> = adapters
-            .into_iter()
-            .filter(|a| a.get_info().backend != wgpu::Backend::Gl || std::env::var("ATTT2M_ALLOW_GL").is_ok())
-            .collect();
+        // GL adapters only where asked for (`WGPU_BACKEND=gl`): without subgroups they run the
+        // portable kernels.
+        let gl_ok = std::env::var_os("WGPU_BACKEND").is_some() || std::env::var_os("ATTT2M_ALLOW_GL").is_some();
+        let adapters: Vec<_> = adapters.into_iter().filter(|a| a.get_info().backend != wgpu::Backend::Gl || gl_ok).collect();
         let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
         let adapter = match &want {
             Some(w) => {
@@ -191,6 +196,7 @@ impl Gpu {
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
         let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
         let lanes = fixed_lanes(&info, features);
+        let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
         let wide = lanes != 0 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
         let interleave = wide && std::env::var("ATTT2M_INTERLEAVE").map(|v| v != "0").unwrap_or(true);
@@ -204,7 +210,7 @@ impl Gpu {
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, lanes, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
+            device, queue, info, limits, has_f16, checked, lanes, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),

@@ -93,6 +93,8 @@ pub struct Graph {
     pub lanes: u32,
     /// Launchers may choose the subgroup kernel variants (the subgroup family).
     pub subgroup_kernels: bool,
+    /// Shaders have subgroup operations of any size (see [`crate::gpu::Gpu::subgroup_ops`]).
+    pub subgroup_ops: bool,
     /// Launchers may read f16 weights as 64-bit words (see [`crate::gpu::Gpu::int64`]).
     pub int64: bool,
     /// Launchers may pick the coalesced kernel variants (see [`crate::gpu::Gpu::coalesced`]).
@@ -125,12 +127,12 @@ impl Graph {
 
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { lanes: self.lanes, subgroup_kernels: self.subgroup_kernels, int64: self.int64, coalesced: self.coalesced, wide: self.wide, texture_inputs: self.texture_inputs, ..Self::default() }
+        Graph { lanes: self.lanes, subgroup_kernels: self.subgroup_kernels, subgroup_ops: self.subgroup_ops, int64: self.int64, coalesced: self.coalesced, wide: self.wide, texture_inputs: self.texture_inputs, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { lanes: gpu.lanes, subgroup_kernels: gpu.lanes != 0, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, texture_inputs: gpu.textures, ..Self::default() }
+        Graph { lanes: gpu.lanes, subgroup_kernels: gpu.lanes != 0, subgroup_ops: gpu.subgroup_ops, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, texture_inputs: gpu.textures, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

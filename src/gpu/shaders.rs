@@ -41,6 +41,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
     ("matmul_sg16", include_str!("../../shaders/matmul_sg16.wgsl")),
+    ("matmul_wg", include_str!("../../shaders/matmul_wg.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("gemv_sg", include_str!("../../shaders/gemv_sg.wgsl")),
     ("gemv_wide", include_str!("../../shaders/gemv_wide.wgsl")),

@@ -12,11 +12,14 @@ use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
 pub enum LinearKernel {
     /// Pick by row count.
     Auto,
-    /// The device's best tiled matmul: [`LinearKernel::MatmulSubgroup`] where subgroups are 8
-    /// lanes wide, else [`LinearKernel::Matmul4x4`].
+    /// The device's best tiled matmul: [`LinearKernel::MatmulSubgroup`] in the subgroup family,
+    /// [`LinearKernel::MatmulWorkgroup`] in the coalesced one, else [`LinearKernel::Matmul4x4`].
     Matmul,
     /// 4x4 register-blocked tiles, one per invocation.
     Matmul4x4,
+    /// 32x64 tiles, one per workgroup, staged in workgroup memory with coalesced loads (the
+    /// coalesced family: GPUs of any subgroup size).
+    MatmulWorkgroup,
     /// 8x16 tiles (up to 8 rows) or 16x16 tiles, one per 8-lane subgroup, input rows shared by
     /// subgroup broadcast; weights in 32-byte words where the graph allows wide loads and k is a
     /// multiple of 16.
@@ -118,7 +121,7 @@ pub fn linear_into(
     // into one that is.
     if w.interleaved {
         assert!(interleavable(g, k) && w.stride == k, "interleaved weights have k % 32 == 0, whole GEMV chunks and unpadded rows");
-        let gemv = !matches!(kernel, LinearKernel::Matmul | LinearKernel::Matmul4x4 | LinearKernel::MatmulSubgroup) && m <= gemv_max;
+        let gemv = !matches!(kernel, LinearKernel::Matmul | LinearKernel::Matmul4x4 | LinearKernel::MatmulSubgroup | LinearKernel::MatmulWorkgroup) && m <= gemv_max;
         let x8 = views.x_offset % 8 == 0 && xs % 8 == 0;
         if !x4 || (!gemv && !x8) {
             let xc = g.temp("linear input", &[m, k]);
@@ -141,6 +144,7 @@ pub fn linear_into(
         LinearKernel::Gemv if g.coalesced => LinearKernel::GemvCooperative,
         LinearKernel::Gemv => LinearKernel::GemvColumns,
         LinearKernel::Matmul if g.subgroups() => LinearKernel::MatmulSubgroup,
+        LinearKernel::Matmul if g.coalesced => LinearKernel::MatmulWorkgroup,
         LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
@@ -221,6 +225,11 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         LinearKernel::GemvWide => ("gemv_wide", n.div_ceil(const_u32("gemv_wide", "GEMV_WIDE_COLS") as usize)),
         // One workgroup per column block.
         LinearKernel::GemvCooperative => ("gemv_coop", n.div_ceil(const_u32("gemv_coop", "GEMV_COOP_COLS") as usize) * crate::gpu::WG as usize),
+        // One workgroup per tile.
+        LinearKernel::MatmulWorkgroup => {
+            let (tm, tn) = (const_u32("matmul_wg", "MMW_TM") as usize, const_u32("matmul_wg", "MMW_TN") as usize);
+            ("matmul_wg", m.div_ceil(tm) * n.div_ceil(tn) * crate::gpu::WG as usize)
+        }
         // One subgroup per tile.
         LinearKernel::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => ("matmul_sg", n.div_ceil(subgroup_tile_cols(g)) * lanes),
         LinearKernel::MatmulSubgroup => {
@@ -235,6 +244,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
     // The subgroup kernels are built for the graph's subgroup width.
     let defines = if super::is_subgroup_kernel(shader) { g.lanes_variant(defines) } else { defines };
+    let defines = if shader == "gemv_coop" && g.subgroup_ops { with_defines(defines, &["SG_REDUCE"]) } else { defines };
     // The input ReLU and the epilogue (bias, activation, split output) are compiled in.
     let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT"), split_tex.then_some("SPLIT_TEX")]
         .into_iter()

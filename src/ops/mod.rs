@@ -121,7 +121,7 @@ pub(crate) fn wide_variant_x(w: &GpuWeight, residual: bool, x8: bool, x_tex: boo
 pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
     let mut v = Vec::new();
-    for shader in ["matmul", "matmul_sg", "matmul_sg16", "gemv", "gemv_sg", "gemv_coop", "conv1d", "conv1d_sg"] {
+    for shader in ["matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_coop", "conv1d", "conv1d_sg"] {
         // The portable conv1d reads its input per element: no X4 variants.
         for (i, d) in WEIGHT_VARIANTS.iter().enumerate() {
             if !(shader == "conv1d" && i & 4 != 0) {
@@ -183,6 +183,9 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     ] {
         v.push(Kernel { shader, entry, defines });
     }
+    // gemv_coop's subgroup reduction (any subgroup size).
+    let sg_reduce: Vec<Kernel> = v.iter().filter(|k| k.shader == "gemv_coop").map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["SG_REDUCE"]), ..*k }).collect();
+    v.extend(sg_reduce);
     // The compiled-in input ReLU and epilogues (bias, activation, split output), each activation
     // in every linear and conv shader.
     let epilogues: Vec<Kernel> = v
