@@ -89,7 +89,8 @@ fn conv_weights_with_whole_blocks_go_to_textures() {
     let _g = lock();
     let mut b = gpu_backend(WeightDType::F16);
     if !b.gpu.textures {
-        assert!(!b.gpu.info.name.contains("llvmpipe") || std::env::var_os("ATTT2M_TEXTURES").is_some() || std::env::var_os("ATTT2M_WIDE").is_some() || std::env::var_os("ATTT2M_INTERLEAVE").is_some(), "llvmpipe should keep weights in textures");
+        let lavapipe = b.gpu.info.name.contains("llvmpipe") && b.gpu.info.backend == wgpu::Backend::Vulkan;
+        assert!(!lavapipe || std::env::var_os("ATTT2M_TEXTURES").is_some() || std::env::var_os("ATTT2M_WIDE").is_some() || std::env::var_os("ATTT2M_INTERLEAVE").is_some(), "llvmpipe should keep weights in textures");
         return;
     }
     let mut rng = Rng::new(3);

@@ -163,8 +163,8 @@ fn lavapipe_takes_the_wide_gemv() {
     // gemv_wide on texture weights is what CI's device runs for decode steps; make sure it is not
     // silently skipped.
     let mut b = gpu_backend(WeightDType::F16);
-    if b.gpu.info.name.contains("llvmpipe") && std::env::var_os("ATTT2M_WIDE").is_none() {
-        assert!(b.gpu.wide, "llvmpipe should get the wide GEMV (8-lane subgroups and 64-bit integers)");
+    if lavapipe_on_vulkan(&b) && std::env::var_os("ATTT2M_WIDE").is_none() {
+        assert!(b.gpu.wide, "lavapipe should get the wide GEMV (fixed-width subgroups and 64-bit integers)");
         let mut rng = Rng::new(5);
         let w = b.matrix("w", &rng.tensor(&[64, 1024], 0.03)).unwrap();
         let x = b.input(&rng.tensor(&[1, 1024], 1.0));
@@ -179,12 +179,25 @@ fn lavapipe_takes_the_wide_gemv() {
     }
 }
 
+/// Mesa's lavapipe (llvmpipe through Vulkan; through GL it has no subgroups).
+fn lavapipe_on_vulkan(b: &attt2m::backend::GpuBackend) -> bool {
+    b.gpu.info.name.contains("llvmpipe") && b.gpu.info.backend == wgpu::Backend::Vulkan
+}
+
 #[test]
-fn lavapipe_takes_the_subgroup_path() {
-    // The subgroup variant is what CI's device runs; make sure it is not silently skipped there.
+fn subgroup_kernels_follow_the_adapters_subgroup_size() {
+    // An adapter with subgroups of one fixed width the kernels are built for gets the subgroup
+    // family at that width; one whose width varies (or that has no subgroups, wgpu's GL backend)
+    // gets none. lavapipe's width is its SIMD width: 4, 8 or 16 lanes (LP_NATIVE_VECTOR_WIDTH).
     let b = gpu_backend(WeightDType::F32);
-    if b.gpu.info.name.contains("llvmpipe") {
-        assert!((b.gpu.lanes != 0), "llvmpipe should report 8-lane subgroups (subgroup feature missing?)");
+    let (min, max) = (b.gpu.info.subgroup_min_size, b.gpu.info.subgroup_max_size);
+    let fixed = b.gpu.subgroup_ops && min == max && attt2m::gpu::shaders::LANE_WIDTHS.contains(&min) && std::env::var_os("ATTT2M_SUBGROUPS").is_none();
+    assert_eq!(b.gpu.lanes, if fixed { min } else { 0 }, "subgroup width {min}..{max}");
+    if lavapipe_on_vulkan(&b) {
+        // The subgroup variants are what CI's device runs; make sure they are not silently skipped.
+        assert!(b.gpu.lanes != 0, "lavapipe should report fixed-width subgroups (subgroup feature missing?)");
+        let width: u32 = b.gpu.info.name.split('(').nth(1).and_then(|s| s.split(", ").nth(1)).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).expect("llvmpipe names its SIMD width");
+        assert_eq!(b.gpu.lanes, width / 32, "llvmpipe at {width} bits runs {} lanes", width / 32);
         assert!(b.gpu.int64, "llvmpipe should have 64-bit shader integers");
         // A CPU device: the row-streaming kernels, not the coalesced ones, are its default.
         assert!(!b.gpu.coalesced || std::env::var_os("ATTT2M_COALESCED").is_some(), "llvmpipe should not default to the coalesced family");
