@@ -1,6 +1,7 @@
 //! 1-D temporal convolution (`shaders/conv1d.wgsl`).
 
-use super::{weight_variant, wide_variant, wide_variant_x, ConvOpts, ConvSpec, Strides};
+use super::variant::{InputRead, WeightRead, WeightWords};
+use super::{ConvOpts, ConvSpec, Strides};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
@@ -71,15 +72,17 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     };
     // The subgroup kernel loads 4-aligned input rows in vec4s, and with cin % 16 == 0 reads the
     // weights in 32-byte words where the graph allows.
-    let defines = if texture {
-        wide_variant_x(w, residual.is_some(), false, x_tex)
+    let short = if g.int64 { WeightWords::U64 } else { WeightWords::Plain };
+    let (words, input) = if texture {
+        (WeightWords::Wide, if x_tex { InputRead::Texture } else { InputRead::Vec4 })
     } else if !g.subgroups() {
-        weight_variant(w, residual.is_some(), false, g.int64)
+        (short, InputRead::Scalar)
     } else if g.wide && g.int64 && cin % 16 == 0 {
-        wide_variant(w, residual.is_some(), false)
+        (WeightWords::Wide, InputRead::Vec4)
     } else {
-        weight_variant(w, residual.is_some(), cin % 4 == 0, g.int64)
+        (short, if cin % 4 == 0 { InputRead::Vec4 } else { InputRead::Scalar })
     };
+    let defines = WeightRead::of(w, words, input, residual.is_some()).defines();
     // The input ReLU and the activation are compiled in (defines).
     let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), opts.act.define()].into_iter().flatten().collect();
     let defines = if shader == "conv1d_sg" { g.lanes_variant(defines) } else { defines };

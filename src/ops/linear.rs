@@ -2,7 +2,8 @@
 //! (`shaders/gemv.wgsl`, `gemv_sg.wgsl` / `gemv_wide.wgsl` with 8-lane subgroups, or
 //! `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a decode step.
 
-use super::{weight_variant, wide_variant_x, LinearOpts, Strides};
+use super::variant::{InputRead, WeightRead, WeightWords};
+use super::{LinearOpts, Strides};
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
@@ -241,7 +242,14 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
             ("matmul", m.div_ceil(tm) * n.div_ceil(tn))
         }
     };
-    let defines = if wide { wide_variant_x(w, residual.is_some(), x8, x_tex) } else { weight_variant(w, residual.is_some(), x4, g.int64) };
+    let input = match (wide, x_tex, x8, x4) {
+        (true, true, _, _) => InputRead::TextureWord8,
+        (true, false, true, _) => InputRead::Word8,
+        (true, false, false, _) | (false, _, _, true) => InputRead::Vec4,
+        _ => InputRead::Scalar,
+    };
+    let words = if wide { WeightWords::Wide } else if g.int64 { WeightWords::U64 } else { WeightWords::Plain };
+    let defines = WeightRead::of(w, words, input, residual.is_some()).defines();
     // The subgroup kernels are built for the graph's subgroup width.
     let defines = if super::is_subgroup_kernel(shader) { g.lanes_variant(defines) } else { defines };
     let defines = if shader == "gemv_coop" && g.subgroup_ops { with_defines(defines, &["SG_REDUCE"]) } else { defines };
