@@ -78,9 +78,22 @@ impl GpuBackend {
     /// subgroups are not 8 lanes wide. The 32-byte-word kernels belong to the subgroup family:
     /// they are on with it where [`Gpu::wide`], off with the others.
     pub fn use_kernel_family(&mut self, family: KernelFamily) {
-        self.graph.subgroup_kernels = family == KernelFamily::Subgroup;
-        self.graph.coalesced = family == KernelFamily::Coalesced;
-        self.graph.wide = family == KernelFamily::Subgroup && self.gpu.wide;
+        let wide = family == KernelFamily::Subgroup && self.gpu.wide;
+        let v = crate::gpu::Variant { family, wide, texture: wide && self.gpu.textures };
+        self.use_choices(&crate::gpu::Choices::uniform(v, crate::gpu::choice::Why::Forced));
+    }
+
+    /// Runs later passes (and stores later uploads) with each operator class's variant from
+    /// `choices` (what `gpu` can run of it, [`crate::gpu::Variant::clamp`]).
+    pub fn use_choices(&mut self, choices: &crate::gpu::Choices) {
+        for c in crate::gpu::OpClass::ALL {
+            self.graph.classes[c as usize] = choices.of(c).clamp(&self.gpu);
+        }
+    }
+
+    /// The variant each operator class runs now.
+    pub fn choices(&self) -> [crate::gpu::Variant; 4] {
+        self.graph.classes
     }
 
     /// Turns 64-bit f16 weight loads on or off for later passes (on by default where shaders
@@ -93,7 +106,10 @@ impl GpuBackend {
     /// `gemv_wide` for decode GEMVs and `W_WIDE` in the subgroup matmuls; without it the subgroup
     /// family reads f16 weights as 64-bit words.
     pub fn use_wide_loads(&mut self, on: bool) {
-        self.graph.wide = on && self.gpu.wide;
+        for v in &mut self.graph.classes {
+            v.wide = on && self.gpu.wide && v.family == KernelFamily::Subgroup;
+            v.texture &= v.wide;
+        }
     }
 
     fn wrap(&self, t: GTensor) -> GpuTensor {
@@ -178,8 +194,9 @@ impl Backend for GpuBackend {
     }
     fn matrix(&mut self, label: &str, t: &Tensor) -> Result<GpuWeight> {
         let (n, k) = dims2(label, t)?;
-        let w = if self.interleave && self.graph.wide && ops::linear::interleavable(&self.graph, k) {
-            if self.textures {
+        let linear = self.graph.class(crate::gpu::OpClass::Linear);
+        let w = if self.interleave && linear.wide && ops::linear::interleavable(&self.graph, k) {
+            if self.textures && linear.texture {
                 self.gpu.weight_texture(label, &t.data, n, k, self.dtype)?
             } else {
                 self.gpu.weight_interleaved(label, &t.data, n, k, self.dtype)?
@@ -194,7 +211,7 @@ impl Backend for GpuBackend {
         if t.shape.len() != 3 {
             return Err(Error::Shape { name: label.into(), expected: "[cout, cin, k]".into(), got: format!("{:?}", t.shape) });
         }
-        let texture = self.textures && self.graph.wide;
+        let texture = self.textures && self.graph.class(crate::gpu::OpClass::Conv).texture;
         let w = ops::conv1d::upload_conv_weight(&self.gpu, label, &t.data, t.shape[0], t.shape[1], t.shape[2], self.dtype, texture)?;
         self.persistent_bytes += w.bytes();
         Ok(w)
@@ -216,7 +233,7 @@ impl Backend for GpuBackend {
     fn kv_cache(&mut self, label: &str, shape: &[usize], head_dim: usize) -> Result<GpuTensor> {
         // In a texture where the attention kernels read one (8-aligned rows keep their views so).
         let readable = ops::attention::reads_kv_texture(&self.graph, head_dim) && shape.last().is_some_and(|c| c % 8 == 0);
-        if !(self.textures && self.gpu.kv_textures && readable) {
+        if !(self.textures && self.graph.class(crate::gpu::OpClass::Attention).texture && self.gpu.kv_textures && readable) {
             return self.state(label, shape);
         }
         let (view, bytes) = self.gpu.state_texture(label, shape.iter().product())?;

@@ -109,9 +109,7 @@ pub struct Outcome {
 /// readback overhead cancel.
 fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, variant: Variant) -> Result<(Tensor, f64)> {
     let mut backend = GpuBackend::new(gpu.clone(), case.dtype);
-    backend.use_kernel_family(variant.family);
-    backend.use_wide_loads(variant.wide);
-    backend.textures = variant.texture;
+    backend.use_choices(&crate::gpu::Choices::uniform(variant, crate::gpu::choice::Why::Forced));
     let mut r = OnGpu(backend);
     let (out, _) = (case.run)(&mut r, 1)?; // warm-up: pipelines compiled, buffers pooled
     let (_, one) = (case.run)(&mut r, 1)?;
@@ -131,33 +129,7 @@ pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "codebook"];
 /// Ops whose weights (or KV cache) can be in a texture (see [`Gpu::textures`]).
 pub const TEXTURE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "kv attention"];
 
-/// A kernel variant to run a case with: a family and, in the subgroup family, whether weights
-/// are read 32 bytes per load.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Variant {
-    /// Kernel family.
-    pub family: Family,
-    /// 32-byte weight words (see [`Gpu::wide`]).
-    pub wide: bool,
-    /// With `wide`, weight matrices in textures (see [`Gpu::textures`]).
-    pub texture: bool,
-}
-
-impl Variant {
-    /// The portable kernels.
-    pub const PORTABLE: Variant = Variant { family: Family::Portable, wide: false, texture: false };
-
-    /// Its name in tables.
-    pub fn label(self) -> &'static str {
-        if self.texture {
-            "texture"
-        } else if self.wide {
-            "wide"
-        } else {
-            self.family.label()
-        }
-    }
-}
+pub use crate::gpu::Variant;
 
 /// The kernel variants to run `case` with on `gpu`: portable, plus coalesced, subgroup, wide and
 /// texture where they apply (coalesced runs on any device, so CPU devices check it too).

@@ -91,7 +91,8 @@ struct TextureUploads {
 
 /// A family of kernel variants (see [`Gpu::lanes`] and [`Gpu::coalesced`] for which one a
 /// device gets by default).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum KernelFamily {
     /// Plain kernels; each invocation streams its own rows (what CPU devices run best).
     Portable,

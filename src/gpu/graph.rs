@@ -91,16 +91,12 @@ pub struct Graph {
     /// [`crate::gpu::Gpu::lanes`]). Weights stored for the 32-byte-word kernels are read by them
     /// whatever the family.
     pub lanes: u32,
-    /// Launchers may choose the subgroup kernel variants (the subgroup family).
-    pub subgroup_kernels: bool,
+    /// Each operator class's kernel variant (see [`crate::gpu::Choices`]).
+    pub classes: [super::Variant; 4],
     /// Shaders have subgroup operations of any size (see [`crate::gpu::Gpu::subgroup_ops`]).
     pub subgroup_ops: bool,
     /// Launchers may read f16 weights as 64-bit words (see [`crate::gpu::Gpu::int64`]).
     pub int64: bool,
-    /// Launchers may pick the coalesced kernel variants (see [`crate::gpu::Gpu::coalesced`]).
-    pub coalesced: bool,
-    /// Launchers may pick the GEMV that reads 32-byte weight words (see [`crate::gpu::Gpu::wide`]).
-    pub wide: bool,
     /// Matmuls and convs on texture weights read their input from a texture too (see
     /// [`crate::gpu::Gpu::textures`]).
     pub texture_inputs: bool,
@@ -114,9 +110,11 @@ pub struct Graph {
 pub(super) const PARAM_SLOT: u64 = 256;
 
 impl Graph {
-    /// Whether launchers may pick the subgroup kernel variants.
-    pub fn subgroups(&self) -> bool {
-        self.subgroup_kernels && self.lanes != 0
+    /// What the launchers of `class` may pick.
+    pub fn class(&self, class: super::OpClass) -> super::choice::ClassKernels {
+        let v = self.classes[class as usize];
+        let subgroups = v.family == super::KernelFamily::Subgroup && self.lanes != 0;
+        super::choice::ClassKernels { subgroups, coalesced: v.family == super::KernelFamily::Coalesced, wide: v.wide && subgroups, texture: v.texture && v.wide && subgroups }
     }
 
     /// `defines` with this graph's `LANES=N`: a subgroup kernel variant built for its width.
@@ -127,12 +125,12 @@ impl Graph {
 
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { lanes: self.lanes, subgroup_kernels: self.subgroup_kernels, subgroup_ops: self.subgroup_ops, int64: self.int64, coalesced: self.coalesced, wide: self.wide, texture_inputs: self.texture_inputs, ..Self::default() }
+        Graph { lanes: self.lanes, classes: self.classes, subgroup_ops: self.subgroup_ops, int64: self.int64, texture_inputs: self.texture_inputs, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { lanes: gpu.lanes, subgroup_kernels: gpu.lanes != 0, subgroup_ops: gpu.subgroup_ops, int64: gpu.int64, coalesced: gpu.coalesced, wide: gpu.wide, texture_inputs: gpu.textures, ..Self::default() }
+        Graph { lanes: gpu.lanes, classes: super::Choices::for_gpu(gpu).by_class, subgroup_ops: gpu.subgroup_ops, int64: gpu.int64, texture_inputs: gpu.textures, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

@@ -1,6 +1,7 @@
 //! The GPU runtime: adapter and device ([`context`]), shader sources and pipeline cache
 //! ([`shaders`]), and planned forward passes ([`graph`], [`plan`], [`pass`]).
 
+pub mod choice;
 pub mod context;
 mod fuse;
 pub mod graph;
@@ -9,6 +10,7 @@ pub mod plan;
 pub mod shaders;
 pub mod weights;
 
+pub use choice::{Choices, OpClass, Variant};
 pub use context::{Gpu, KernelFamily};
 pub use graph::{BufRef, GTensor, Graph};
 pub use pass::PassCacheStats;

@@ -27,7 +27,7 @@ fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
 /// (`Backend::kv_cache`): the 32-byte-word kernels can (subgroup kernels, 64-bit integers, head
 /// dim 64), given 8-aligned views.
 pub fn reads_kv_texture(g: &Graph, head_dim: usize) -> bool {
-    g.subgroups() && g.int64 && head_dim == 64
+    g.class(crate::gpu::OpClass::Attention).subgroups && g.int64 && head_dim == 64
 }
 
 /// Attention output `[batch, q_len, heads * head_dim]`. `mask` is required for
@@ -46,12 +46,13 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     assert!(!kv_tex || (reads_kv_texture(g, spec.head_dim) && x8_views), "attention: a KV texture needs subgroup kernels, 64-bit integers, head dim 64 and 8-aligned views");
     let tex: &'static [&'static str] = if kv_tex { &["ATT_KV_TEX"] } else { &[] };
     let lanes = g.lanes as usize;
-    let (kern, invocations) = if g.subgroups() && x8_views && spec.head_dim == 64 && decode {
+    let f = g.class(crate::gpu::OpClass::Attention);
+    let (kern, invocations) = if f.subgroups && x8_views && spec.head_dim == 64 && decode {
         // ATT_DEC_ROW_LANES lanes per query row, over the head dim.
         let defines = g.lanes_variant(tex);
         let rows_per_subgroup = lanes / const_u32_for("attention_dec", "ATT_DEC_ROW_LANES", defines) as usize;
         (Kernel { shader: "attention_dec", entry: "main", defines }, (spec.batch * spec.heads * spec.q_len).div_ceil(rows_per_subgroup) * lanes)
-    } else if g.subgroups() && vec4_views && matches!(spec.head_dim, 32 | 64) {
+    } else if f.subgroups && vec4_views && matches!(spec.head_dim, 32 | 64) {
         // One subgroup per LANES query rows.
         // The additive mask is compiled in (llvmpipe runs both sides of a branch). Head dim 64 on
         // 8-aligned views reads 32-byte words where shaders have 64-bit integers.

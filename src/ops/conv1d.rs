@@ -62,7 +62,8 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     binds.push((&out.buf, Access::Write));
     // Texture weights are read by the 32-byte-word subgroup kernel only (it runs wherever they
     // are made).
-    let (shader, inv) = if g.subgroups() || texture {
+    let f = g.class(crate::gpu::OpClass::Conv);
+    let (shader, inv) = if f.subgroups || texture {
         // One subgroup per tile.
         let (tt, tn) = (const_u32("conv1d_sg", "CVS_TT") as usize, const_u32_for("conv1d_sg", "CVS_TN", g.lanes_variant(&[])) as usize);
         ("conv1d_sg", batch * t_out.div_ceil(tt) * cout.div_ceil(tn) * g.lanes as usize)
@@ -75,9 +76,9 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     let short = if g.int64 { WeightWords::U64 } else { WeightWords::Plain };
     let (words, input) = if texture {
         (WeightWords::Wide, if x_tex { InputRead::Texture } else { InputRead::Vec4 })
-    } else if !g.subgroups() {
+    } else if !f.subgroups {
         (short, InputRead::Scalar)
-    } else if g.wide && g.int64 && cin % 16 == 0 {
+    } else if f.wide && g.int64 && cin % 16 == 0 {
         (WeightWords::Wide, InputRead::Vec4)
     } else {
         (short, if cin % 4 == 0 { InputRead::Vec4 } else { InputRead::Scalar })

@@ -13,12 +13,13 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let out = g.temp("layernorm", &x.shape);
     let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
     // The subgroup variant reads vec4s: channels (and so the contiguous rows) must be 4-aligned.
-    let (shader, groups) = if g.subgroups() && c % 4 == 0 {
+    let f = g.class(crate::gpu::OpClass::Norm);
+    let (shader, groups) = if f.subgroups && c % 4 == 0 {
         // A subgroup per row, the rows dealt round-robin over at least LN_MIN_GROUPS groups.
         let per_group = (crate::gpu::WG / g.lanes) as usize;
         let groups = rows.div_ceil(per_group).max(rows.min(const_u32("layernorm_sg", "LN_MIN_GROUPS") as usize));
         ("layernorm_sg", groups_of(groups))
-    } else if g.coalesced {
+    } else if f.coalesced {
         ("layernorm_coop", groups_for(rows * crate::gpu::WG as usize))
     } else {
         ("layernorm", groups_for(rows))

@@ -135,23 +135,24 @@ pub fn linear_into(
     }
     // 32-byte weight words: rows start on 16-value blocks, the input is 4-aligned, and k is whole
     // blocks (the GEMV: whole 32-input chunks).
+    let f = g.class(crate::gpu::OpClass::Linear);
     let wide_blocks = x4 && k % 16 == 0 && w.stride % 16 == 0 && g.int64;
-    let wide_fits = wide_blocks && g.subgroups() && k % gemv_wide_chunk(g) == 0;
+    let wide_fits = wide_blocks && f.subgroups && k % gemv_wide_chunk(g) == 0;
     let kernel = match kernel {
-        LinearKernel::Gemv if g.subgroups() && g.wide && wide_fits => LinearKernel::GemvWide,
-        LinearKernel::GemvWide if g.subgroups() && wide_fits => LinearKernel::GemvWide,
-        LinearKernel::Gemv | LinearKernel::GemvWide if g.subgroups() => LinearKernel::GemvSubgroup,
+        LinearKernel::Gemv if f.subgroups && f.wide && wide_fits => LinearKernel::GemvWide,
+        LinearKernel::GemvWide if f.subgroups && wide_fits => LinearKernel::GemvWide,
+        LinearKernel::Gemv | LinearKernel::GemvWide if f.subgroups => LinearKernel::GemvSubgroup,
         LinearKernel::GemvWide => LinearKernel::GemvColumns,
-        LinearKernel::Gemv if g.coalesced => LinearKernel::GemvCooperative,
+        LinearKernel::Gemv if f.coalesced => LinearKernel::GemvCooperative,
         LinearKernel::Gemv => LinearKernel::GemvColumns,
-        LinearKernel::Matmul if g.subgroups() => LinearKernel::MatmulSubgroup,
-        LinearKernel::Matmul if g.coalesced => LinearKernel::MatmulWorkgroup,
+        LinearKernel::Matmul if f.subgroups => LinearKernel::MatmulSubgroup,
+        LinearKernel::Matmul if f.coalesced => LinearKernel::MatmulWorkgroup,
         LinearKernel::Matmul => LinearKernel::Matmul4x4,
         k => k,
     };
     let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup | LinearKernel::GemvWide | LinearKernel::GemvCooperative);
     assert!(!is_gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
-    let wide = kernel == LinearKernel::GemvWide || (kernel == LinearKernel::MatmulSubgroup && g.wide && wide_blocks);
+    let wide = kernel == LinearKernel::GemvWide || (kernel == LinearKernel::MatmulSubgroup && f.wide && wide_blocks);
     record(g, x, m, w, bias, opts, residual, out, out2, views, kernel, wide);
 }
 
