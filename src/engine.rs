@@ -126,7 +126,8 @@ impl Engine<GpuBackend> {
             Some(p) => ClipTokenizer::from_file(p)?,
             None => ClipTokenizer::embedded()?,
         };
-        let mut e = Engine::load(GpuBackend::new(gpu, dtype), &store, tokenizer)?;
+        // The kernels `attt2m tune` measured fastest on this adapter and build, else its profile's.
+        let mut e = Engine::load(crate::diag::tune::backend(gpu, dtype)?, &store, tokenizer)?;
         e.backend.gpu.wait()?;
         e.load_time = t.elapsed();
         Ok(e)

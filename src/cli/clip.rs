@@ -1,6 +1,6 @@
 //! `attt2m tokenize` and `attt2m embed-text`: CLIP tokens and text features from the shell.
 
-use crate::backend::{Backend, CpuBackend, GpuBackend};
+use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::tokenizer::{ClipTokenizer, CONTEXT};
 use crate::io::weights::{write_safetensors, StoredTensor, WeightStore};
@@ -96,7 +96,7 @@ pub fn run_embed_text(args: &EmbedTextArgs) -> anyhow::Result<()> {
     } else {
         let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
         let dtype = if args.f16 { WeightDType::F16 } else { WeightDType::F32 };
-        embed(&mut GpuBackend::new(gpu, dtype), &store, &rows)?
+        embed(&mut crate::diag::tune::backend(gpu, dtype)?, &store, &rows)?
     };
     let ids: Vec<i32> = rows.iter().flatten().map(|&i| i as i32).collect();
     let mut tensors = BTreeMap::new();

@@ -9,6 +9,7 @@ pub mod plan;
 pub mod sample;
 pub mod selftest;
 pub mod synth;
+pub mod tune;
 pub mod vq;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +30,8 @@ pub enum Command {
     Selftest(selftest::SelftestArgs),
     /// Kernel throughput on this adapter; with --e2e, text to motion on synthetic released-shape weights.
     Bench(selftest::BenchArgs),
+    /// Time each operator class's kernel variants on this adapter and cache the fastest for it.
+    Tune(tune::TuneArgs),
     /// Text to motion files (.bvh, .npy, .json, .gif), batched over prompts and samples.
     Generate(generate::GenerateArgs),
     /// CLIP token ids of texts (77 per text, as clip.tokenize(truncate=True)).
@@ -62,6 +65,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Selftest(a) => selftest::run_selftest(&a),
         Command::Bench(a) => selftest::run_bench(&a),
+        Command::Tune(a) => tune::run(&a),
         Command::Generate(a) => generate::run(&a),
         Command::Tokenize(a) => clip::run_tokenize(&a),
         Command::EmbedText(a) => clip::run_embed_text(&a),

@@ -1,7 +1,7 @@
 //! `attt2m plan`: the buffer plan of one forward step, printed before anything runs: every
 //! dispatch with the buffers it touches, the allocations intermediates share, and the peak.
 
-use crate::backend::{Backend, GpuBackend};
+use crate::backend::Backend;
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::bundle::Dataset;
 use crate::io::weights::WeightStore;
@@ -59,7 +59,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     };
     let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
     let dtype = if args.f16 { WeightDType::F16 } else { WeightDType::F32 };
-    let mut b = GpuBackend::new(gpu, dtype);
+    let mut b = crate::diag::tune::backend(gpu, dtype)?;
     let batch = args.batch.max(1);
     let text = match args.stage {
         Stage::Clip => {

@@ -1,6 +1,6 @@
 //! `attt2m sample`: CLIP features → motion code ids with the global-local transformer.
 
-use crate::backend::{Backend, CpuBackend, GpuBackend};
+use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::npy::read_npy_f32;
 use crate::io::weights::WeightStore;
@@ -80,7 +80,7 @@ pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
     } else {
         let gpu = std::sync::Arc::new(Gpu::new(args.adapter.as_deref())?);
         let dtype = if args.f16 { WeightDType::F16 } else { WeightDType::F32 };
-        let mut b = GpuBackend::new(gpu, dtype);
+        let mut b = crate::diag::tune::backend(gpu, dtype)?;
         let (word, sentence) = conditioning(&mut b, args)?;
         sample_on(&mut b, &store, args, word, sentence)?
     };

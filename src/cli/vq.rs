@@ -2,7 +2,7 @@
 //! VQ-VAE. Inputs are checked before anything runs; outputs are written atomically, so a failed
 //! command leaves no output file.
 
-use crate::backend::{Backend, CpuBackend, GpuBackend};
+use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::motion::{denormalize, normalize};
 use crate::io::npy::{read_npy_f32, read_npy_ids, write_npy_f32};
@@ -176,7 +176,7 @@ fn dispatch<J: Job>(dev: &DeviceArgs, weights: &Path, job: J) -> anyhow::Result<
     } else {
         let gpu = Arc::new(Gpu::new(dev.adapter.as_deref())?);
         let dtype = if dev.f16 { WeightDType::F16 } else { WeightDType::F32 };
-        job.run(&mut GpuBackend::new(gpu, dtype), &store)
+        job.run(&mut crate::diag::tune::backend(gpu, dtype)?, &store)
     }
 }
 

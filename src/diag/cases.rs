@@ -25,7 +25,7 @@ fn linear<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, act: Act
     repeat(b, reps, |b| b.linear(&xt, &wt, Some(&bt), LinearOpts { act, x_relu: false }, None))
 }
 
-fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act: Act) -> Case {
+pub(crate) fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act: Act) -> Case {
     let x = rand(1, &[m, k], 1.0);
     let w = f16_round(rand(2, &[n, k], 1.0 / (k as f32).sqrt()), dtype);
     let bias = rand(3, &[n], 0.1);
@@ -47,7 +47,7 @@ fn conv<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, spec: Conv
     repeat(b, reps, |b| b.conv1d(&xt, &wt, &bt, spec, ConvOpts { act: Act::Relu, x_relu: true }, None))
 }
 
-fn conv_case(t: usize, cin: usize, cout: usize, spec: ConvSpec, dtype: WeightDType) -> Case {
+pub(crate) fn conv_case(t: usize, cin: usize, cout: usize, spec: ConvSpec, dtype: WeightDType) -> Case {
     let x = rand(4, &[1, t, cin], 1.0);
     let w = f16_round(rand(5, &[cout, cin, spec.ksize], 1.0 / ((cin * spec.ksize) as f32).sqrt()), dtype);
     let bias = rand(6, &[cout], 0.1);
@@ -68,7 +68,7 @@ fn layernorm<B: Backend>(b: &mut B, x: &Tensor, g: &Tensor, bt: &Tensor, reps: u
     repeat(b, reps, |b| b.layernorm(&xt, &g, &bt, 1e-5))
 }
 
-fn layernorm_case(rows: usize, c: usize) -> Case {
+pub(crate) fn layernorm_case(rows: usize, c: usize) -> Case {
     let (x, g, bt) = (rand(7, &[rows, c], 2.0), rand(8, &[c], 1.0), rand(9, &[c], 1.0));
     Case {
         op: "layernorm",
@@ -91,7 +91,7 @@ fn attention<B: Backend>(b: &mut B, q: &Tensor, kv: &Tensor, qs: Strides, ks: St
     repeat(b, reps, |b| b.attention((&qt, qs), (&kvt, ks), (&kvt, vs), &spec, mt.as_ref()))
 }
 
-fn attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
+pub(crate) fn attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
     let c = spec.heads * spec.head_dim;
     let (q, kv) = attention_inputs(&spec, kv_rows);
     let mask = (spec.mask == MaskKind::Additive).then(|| {
@@ -139,7 +139,7 @@ fn kv_attention<B: Backend>(b: &mut B, q: &Tensor, kv: &Tensor, spec: AttnSpec, 
     repeat(b, reps, |b| b.attention((&qt, qs), (&cache, s(0)), (&cache, s(c2 / 2)), &spec, None))
 }
 
-fn kv_attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
+pub(crate) fn kv_attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> Case {
     let (q, kv) = attention_inputs(&spec, kv_rows);
     attention_like("kv attention", name, &spec, Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| kv_attention(b, &q, &kv, spec, reps))))
 }
@@ -238,11 +238,11 @@ fn codebook_case(rows: usize, dim: usize, codes: usize) -> Case {
     indexing_case("codebook", x, cb, vec![], format!("{rows}x{dim} of {codes}"), Work::Flops(3.0 * (rows * dim * codes) as f64))
 }
 
-fn spec(ksize: usize, stride: usize, pad: usize, dil: usize) -> ConvSpec {
+pub(crate) fn spec(ksize: usize, stride: usize, pad: usize, dil: usize) -> ConvSpec {
     ConvSpec { ksize, stride, pad, dil, up: 1 }
 }
 
-fn att(batch: usize, q_len: usize, kv_len: usize, heads: usize, hd: usize, mask: MaskKind, q_pos0: usize) -> AttnSpec {
+pub(crate) fn att(batch: usize, q_len: usize, kv_len: usize, heads: usize, hd: usize, mask: MaskKind, q_pos0: usize) -> AttnSpec {
     AttnSpec { batch, q_len, kv_len, heads, head_dim: hd, scale: 1.0 / (hd as f32).sqrt(), mask, q_pos0 }
 }
 

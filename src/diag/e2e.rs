@@ -2,7 +2,6 @@
 //! tokenize, CLIP, per-code sampling, VQ decode and joints, for a few batch sizes, with the
 //! buffer plan's peak memory.
 
-use crate::backend::GpuBackend;
 use crate::engine::{Engine, GenerateOptions};
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::bundle::Dataset;
@@ -64,7 +63,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
     let synth_s = t.elapsed().as_secs_f64();
     let dtype = if f16 { WeightDType::F16 } else { WeightDType::F32 };
     let t = Instant::now();
-    let mut engine = Engine::load(GpuBackend::new(gpu.clone(), dtype), &store, ClipTokenizer::embedded()?)?;
+    let mut engine = Engine::load(crate::diag::tune::backend(gpu.clone(), dtype)?, &store, ClipTokenizer::embedded()?)?;
     gpu.wait()?;
     let load_s = t.elapsed().as_secs_f64();
     let weight_bytes = engine.backend.persistent_bytes;

@@ -3,6 +3,7 @@
 
 pub mod cases;
 pub mod e2e;
+pub mod tune;
 
 use crate::backend::{Backend, CpuBackend, GpuBackend};
 use crate::gpu::{Gpu, WeightDType};

@@ -80,6 +80,14 @@ impl Variant {
         }
     }
 
+    /// The same variant as `class` sees it: layernorm has no weights to read wide or from a texture.
+    pub fn for_class(self, class: OpClass) -> Variant {
+        match class {
+            OpClass::Norm => Variant { wide: false, texture: false, ..self },
+            _ => self,
+        }
+    }
+
     /// What `gpu` can run of it: the subgroup family needs fixed-width subgroups, wide words
     /// 64-bit integers, textures a CPU device.
     pub fn clamp(self, gpu: &Gpu) -> Variant {
@@ -140,7 +148,7 @@ impl Choices {
 
     /// The variant of `class`.
     pub fn of(&self, class: OpClass) -> Variant {
-        self.by_class[class as usize]
+        self.by_class[class as usize].for_class(class)
     }
 
     /// Sets the variant of `class`.

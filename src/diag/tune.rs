@@ -1,0 +1,263 @@
+//! `attt2m tune`: times each operator class's candidate kernel variants at the model's sizes on
+//! this adapter, keeps the fastest that passes its reference check, and stores every measurement
+//! in a small cache file keyed by the real adapter (backend, vendor and device id, driver, name,
+//! subgroup range), the crate and wgpu versions, and a hash of the candidate list and shader
+//! sources. [`crate::engine::Engine::open`] applies a matching entry; any change to the adapter,
+//! driver, build or kernels makes it miss (candidate 0, the adapter profile's default, is
+//! always safe).
+
+use super::{cases, run_case, variants, Case};
+use crate::gpu::choice::Why;
+use crate::gpu::{Choices, Gpu, OpClass, Variant, WeightDType};
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The wgpu major version the kernels are compiled through (part of the cache key).
+pub const WGPU_VERSION: &str = "30";
+
+/// What a cache entry is valid for.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TuneKey {
+    /// `Vulkan`, `Metal`, ...
+    pub backend: String,
+    /// PCI vendor id.
+    pub vendor: u32,
+    /// PCI device id.
+    pub device: u32,
+    /// Adapter name.
+    pub name: String,
+    /// Driver name and info.
+    pub driver: String,
+    /// Subgroup size range.
+    pub subgroups: (u32, u32),
+    /// This crate's version.
+    pub crate_version: String,
+    /// wgpu's.
+    pub wgpu_version: String,
+    /// SHA-256 of the candidate list and every shader source.
+    pub kernels_hash: String,
+}
+
+impl TuneKey {
+    /// The key of `gpu` with this build's kernels.
+    pub fn of(gpu: &Gpu) -> TuneKey {
+        use sha2::{Digest, Sha256};
+        let i = &gpu.info;
+        let mut h = Sha256::new();
+        for class in OpClass::ALL {
+            for v in candidates(gpu, class) {
+                h.update(format!("{}:{:?};", class.label(), v));
+            }
+        }
+        for (stem, _) in crate::gpu::shaders::SOURCES {
+            h.update(stem.as_bytes());
+            h.update(crate::gpu::shaders::source(stem).as_bytes());
+        }
+        let hash: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        TuneKey {
+            backend: format!("{:?}", i.backend),
+            vendor: i.vendor,
+            device: i.device,
+            name: i.name.clone(),
+            driver: format!("{} {}", i.driver, i.driver_info),
+            subgroups: (i.subgroup_min_size, i.subgroup_max_size),
+            crate_version: env!("CARGO_PKG_VERSION").to_string(),
+            wgpu_version: WGPU_VERSION.to_string(),
+            kernels_hash: hash,
+        }
+    }
+}
+
+/// One timed candidate at one shape.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Measurement {
+    /// Operator class.
+    pub class: OpClass,
+    /// The case (op and shape).
+    pub case: String,
+    /// Candidate.
+    pub variant: Variant,
+    /// Device time per run, ms.
+    pub ms: f64,
+    /// Whether it matched the reference.
+    pub pass: bool,
+}
+
+/// A cache entry: the winners and everything measured.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TuneEntry {
+    /// What it is valid for.
+    pub key: TuneKey,
+    /// The winning variant per class.
+    pub choices: Vec<(OpClass, Variant)>,
+    /// Every measurement.
+    pub measurements: Vec<Measurement>,
+}
+
+/// The cache file: one entry per adapter and build.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct TuneCache {
+    /// Entries, newest last.
+    pub entries: Vec<TuneEntry>,
+}
+
+/// The cache file's path: `$ATTT2M_TUNE_CACHE`, else `$XDG_CACHE_HOME/attt2m/tune.json`, else
+/// `~/.cache/attt2m/tune.json`.
+pub fn default_cache_path() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("ATTT2M_TUNE_CACHE") {
+        return Some(PathBuf::from(p));
+    }
+    let base = std::env::var_os("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("attt2m").join("tune.json"))
+}
+
+impl TuneCache {
+    /// Reads `path`; a missing file is an empty cache, an unreadable one an error naming it.
+    pub fn load(path: &Path) -> Result<TuneCache> {
+        match std::fs::read(path) {
+            Ok(bytes) => serde_json::from_slice(&bytes).map_err(|e| Error::format(path, format!("not a tune cache ({e}); delete it or run `attt2m tune` again"))),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(TuneCache::default()),
+            Err(e) => Err(Error::io(path, e)),
+        }
+    }
+
+    /// Writes `path` atomically (temporary file, then rename), creating its directory.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        }
+        let text = serde_json::to_vec_pretty(self).map_err(|e| Error::invalid(format!("tune cache: {e}")))?;
+        crate::io::write_atomic(path, &text)
+    }
+
+    /// The entry for `key`.
+    pub fn find(&self, key: &TuneKey) -> Option<&TuneEntry> {
+        self.entries.iter().rev().find(|e| &e.key == key)
+    }
+
+    /// Replaces the entry of the same key.
+    pub fn put(&mut self, entry: TuneEntry) {
+        self.entries.retain(|e| e.key != entry.key);
+        self.entries.push(entry);
+    }
+}
+
+/// The choices a cache entry makes (the profile's for classes it does not name), clamped to what
+/// `gpu` runs.
+pub fn choices_of(entry: &TuneEntry, gpu: &Gpu, path: &Path) -> Choices {
+    let mut c = Choices::for_gpu(gpu);
+    for (class, v) in &entry.choices {
+        c.set(*class, v.clamp(gpu));
+    }
+    c.why = Why::Tuned(path.display().to_string());
+    c
+}
+
+/// The choices for `gpu`: a matching entry of the cache at `path` (default
+/// [`default_cache_path`]) unless `ATTT2M_TUNE=0`, else the adapter profile's defaults.
+pub fn choices_for(gpu: &Gpu, path: Option<&Path>) -> Result<Choices> {
+    let path = match path.map(Path::to_path_buf).or_else(default_cache_path) {
+        Some(p) if std::env::var("ATTT2M_TUNE").as_deref() != Ok("0") => p,
+        _ => return Ok(Choices::for_gpu(gpu)),
+    };
+    let cache = TuneCache::load(&path)?;
+    Ok(match cache.find(&TuneKey::of(gpu)) {
+        Some(e) => choices_of(e, gpu, &path),
+        None => Choices::for_gpu(gpu),
+    })
+}
+
+/// The candidates of `class` on `gpu`: the profile's default first (the safe one), then every
+/// other variant the class's kernels have there.
+pub fn candidates(gpu: &Gpu, class: OpClass) -> Vec<Variant> {
+    let default = Choices::for_gpu(gpu).of(class);
+    let mut v = vec![default];
+    for (c, _) in class_cases(class).iter().take(1) {
+        for x in variants(c, gpu).into_iter().map(|x| x.for_class(class)) {
+            if !v.contains(&x) {
+                v.push(x);
+            }
+        }
+    }
+    v
+}
+
+/// The shapes a class is timed at, with how often each runs per generated motion (a decode step's
+/// shapes about once per code, the prompt's once).
+pub fn class_cases(class: OpClass) -> Vec<(Case, f64)> {
+    use crate::ops::{Act, MaskKind};
+    use WeightDType::F16;
+    match class {
+        OpClass::Linear => vec![
+            (cases::linear_case(1, 1024, 4096, F16, Act::Gelu), 50.0),
+            (cases::linear_case(1, 4096, 1024, F16, Act::None), 50.0),
+            (cases::linear_case(77, 512, 2048, F16, Act::QuickGelu), 1.0),
+            (cases::linear_case(51, 1024, 1024, F16, Act::None), 1.0),
+        ],
+        OpClass::Conv => vec![(cases::conv_case(200, 512, 512, cases::spec(3, 1, 9, 9), F16), 1.0), (cases::conv_case(64, 640, 512, cases::spec(4, 2, 1, 1), F16), 1.0)],
+        OpClass::Norm => vec![(cases::layernorm_case(1, 1024), 50.0), (cases::layernorm_case(77, 512), 1.0), (cases::layernorm_case(51, 1024), 1.0)],
+        OpClass::Attention => vec![
+            (cases::kv_attention_case("decode", cases::att(1, 1, 51, 16, 64, MaskKind::Causal, 50), 51), 50.0),
+            (cases::attention_case("clip", cases::att(1, 77, 77, 8, 64, MaskKind::Causal, 0), 77), 1.0),
+            (cases::attention_case("body-part", cases::att(196, 28, 28, 4, 32, MaskKind::Additive, 0), 28), 1.0),
+        ],
+    }
+}
+
+/// A candidate replaces the profile's default only when it is this much faster (timings on a busy
+/// host move by more than a few per cent between runs).
+pub const MARGIN: f64 = 0.95;
+
+/// Times every class's candidates on `gpu` (`reps` per measurement; `progress` prints a line per
+/// candidate) and returns the entry to cache. A candidate that fails its reference check at any
+/// shape is out; the default (candidate 0) stays unless another is [`MARGIN`] of its time or less.
+pub fn tune(gpu: &Arc<Gpu>, reps: usize, progress: bool) -> Result<TuneEntry> {
+    let mut choices = Vec::new();
+    let mut measurements = Vec::new();
+    for class in OpClass::ALL {
+        let cases = class_cases(class);
+        let mut best: Option<(f64, Variant)> = None;
+        for v in candidates(gpu, class) {
+            let (mut cost, mut ok) = (0.0, true);
+            for (case, weight) in &cases {
+                // Cases without this variant (e.g. no texture form) run what the variant falls back to.
+                let o = run_case(case, gpu, reps, true, v)?;
+                ok &= o.pass;
+                cost += weight * o.gpu_ms;
+                measurements.push(Measurement { class, case: format!("{} {}", case.op, case.shape), variant: v, ms: o.gpu_ms, pass: o.pass });
+            }
+            if progress {
+                eprintln!("  {:<10} {:<10} {:>10.2} ms (weighted){}", class.label(), v.label(), cost, if ok { "" } else { "  (fails its check: out)" });
+            }
+            // The first that passes is the default; later ones must beat the best by the margin.
+            if ok && best.is_none_or(|(b, _)| cost < b * MARGIN) {
+                best = Some((cost, v));
+            }
+        }
+        let (_, winner) = best.ok_or_else(|| Error::Gpu(format!("tune: no {} kernel passes its check on {}", class.label(), gpu.info.name)))?;
+        choices.push((class, winner));
+    }
+    Ok(TuneEntry { key: TuneKey::of(gpu), choices, measurements })
+}
+
+/// One line naming each class's variant and why (`selftest`, `bench`, `tune`).
+pub fn describe(c: &Choices) -> String {
+    let classes: Vec<String> = OpClass::ALL.iter().map(|&k| format!("{}={}", k.label(), c.of(k).label())).collect();
+    let why = match &c.why {
+        Why::Profile(p) => format!("adapter profile: {p}"),
+        Why::Forced => "forced by ATTT2M_* variables".to_string(),
+        Why::Tuned(p) => format!("measured by `attt2m tune`, cache {p}"),
+    };
+    format!("{} ({why})", classes.join(" "))
+}
+
+/// A backend on `gpu` running the kernels [`choices_for`] picks (the tune cache's, else the
+/// adapter profile's): what `generate`, the stage commands and the library use.
+pub fn backend(gpu: Arc<Gpu>, dtype: WeightDType) -> Result<crate::backend::GpuBackend> {
+    let choices = choices_for(&gpu, None)?;
+    let mut b = crate::backend::GpuBackend::new(gpu, dtype);
+    b.use_choices(&choices);
+    Ok(b)
+}
