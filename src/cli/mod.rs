@@ -79,7 +79,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Joints(a) => joints::run(&a),
         Command::Plan(a) => plan::run(&a),
         Command::Adapters => {
-            let list = crate::gpu::context::list_adapters();
+            let list = crate::gpu::list_adapters();
             if list.is_empty() {
                 anyhow::bail!(crate::Error::NoAdapter(String::new()));
             }

@@ -1,7 +1,9 @@
-//! Adapter selection, the device with the adapter's own limits, the pipeline cache and a pool
-//! of reusable intermediate buffers.
+//! The device with the adapter's own limits (chosen in `adapter.rs`), its capability flags, the
+//! pipeline cache and persistent uploads; textures (`textures.rs`) and the pools of intermediate
+//! and readback buffers and the cached pass (`pool.rs`) are its other parts.
 
 use super::pass::{PassCacheStats, Prepared};
+use super::textures::TextureUploads;
 use super::shaders::{expand, Kernel};
 use super::weights::{write_rows, GpuWeight, WeightDType, WeightStore};
 use crate::error::{Error, Result};
@@ -66,28 +68,19 @@ pub struct Gpu {
     /// devices, whose buffers are host memory: one write of each weight, no staging copy).
     /// `ATTT2M_DIRECT_UPLOAD=0` turns this off.
     pub direct_upload: bool,
-    pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
-    pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
+    pub(super) pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
+    pub(super) pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
     /// Readback staging buffers not in use (a pipelined decode has two in flight).
-    staging: Mutex<Vec<Arc<wgpu::Buffer>>>,
+    pub(super) staging: Mutex<Vec<Arc<wgpu::Buffer>>>,
     /// The last pass's device objects, for the next pass of the same structure.
-    prepared: Mutex<Option<Prepared>>,
-    pass_stats: Mutex<PassCacheStats>,
+    pub(super) prepared: Mutex<Option<Prepared>>,
+    pub(super) pass_stats: Mutex<PassCacheStats>,
     /// The upload buffers of [`Gpu::weight_texture`]; dropped when a pass runs.
-    texture_upload: Mutex<TextureUploads>,
+    pub(super) texture_upload: Mutex<TextureUploads>,
     /// The input textures of [`Gpu::input_texture`] and their sizes.
-    input_textures: Mutex<[Option<(Arc<wgpu::TextureView>, u64)>; 2]>,
+    pub(super) input_textures: Mutex<[Option<(Arc<wgpu::TextureView>, u64)>; 2]>,
 }
 
-/// Two upload buffers used in turn, so that one matrix is written while the previous one is
-/// copied into its texture: reused (their memory is touched once, not once per matrix), each with
-/// the submission of its last copy.
-#[derive(Default)]
-struct TextureUploads {
-    bufs: [Option<(wgpu::Buffer, wgpu::SubmissionIndex)>; 2],
-    /// The one whose copy was submitted longer ago.
-    next: usize,
-}
 
 /// A family of kernel variants (see [`Gpu::lanes`] and [`Gpu::coalesced`] for which one a
 /// device gets by default).
@@ -116,62 +109,11 @@ impl KernelFamily {
     }
 }
 
-/// Every adapter wgpu can see, as `(name, backend, device type)`.
-pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
-    let instance = instance();
-    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
-        .iter()
-        .map(|a| a.get_info())
-        .collect()
-}
-
-/// An instance over the compute-capable native backends (Vulkan, Metal, DX12); `WGPU_BACKEND`
-/// overrides (`WGPU_BACKEND=gl`: OpenGL 4.3+ / GLES 3.1 compute, e.g. Mesa's llvmpipe). GL is not
-/// chosen by default: it has no subgroups, so only the portable kernels run there.
-fn instance() -> wgpu::Instance {
-    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-    if std::env::var_os("WGPU_BACKEND").is_none() {
-        desc.backends = wgpu::Backends::PRIMARY;
-    }
-    wgpu::Instance::new(desc)
-}
-
 impl Gpu {
     /// Opens a device. `want` (or `$ATTT2M_ADAPTER` when `want` is None) picks the first adapter
     /// whose name contains it, case-insensitively; otherwise a real GPU is preferred over a CPU one.
     pub fn new(want: Option<&str>) -> Result<Gpu> {
-        let env = std::env::var("ATTT2M_ADAPTER").ok();
-        let want = want.map(str::to_string).or(env).filter(|s| !s.is_empty());
-        let instance = instance();
-        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-        // GL adapters only where asked for (`WGPU_BACKEND=gl`): without subgroups they run the
-        // portable kernels.
-        let gl_ok = std::env::var_os("WGPU_BACKEND").is_some() || std::env::var_os("ATTT2M_ALLOW_GL").is_some();
-        let adapters: Vec<_> = adapters.into_iter().filter(|a| a.get_info().backend != wgpu::Backend::Gl || gl_ok).collect();
-        let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
-        let adapter = match &want {
-            Some(w) => {
-                let wl = w.to_lowercase();
-                adapters
-                    .into_iter()
-                    .find(|a| a.get_info().name.to_lowercase().contains(&wl))
-                    .ok_or_else(|| {
-                        Error::NoAdapter(format!(" matching `{w}` (available: {})", if names.is_empty() { "none".into() } else { names.join(", ") }))
-                    })?
-            }
-            None => {
-                let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
-                    wgpu::DeviceType::DiscreteGpu => 0,
-                    wgpu::DeviceType::IntegratedGpu => 1,
-                    wgpu::DeviceType::VirtualGpu => 2,
-                    wgpu::DeviceType::Other => 3,
-                    wgpu::DeviceType::Cpu => 4,
-                };
-                let mut v = adapters;
-                v.sort_by_key(rank);
-                v.into_iter().next().ok_or_else(|| Error::NoAdapter(String::new()))?
-            }
-        };
+        let adapter = super::adapter::pick(want)?;
         let info = adapter.get_info();
         let limits = adapter.limits();
         let features = adapter.features();
@@ -196,7 +138,7 @@ impl Gpu {
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
         let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
-        let lanes = fixed_lanes(&info, features);
+        let lanes = super::adapter::fixed_lanes(&info, features);
         let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
         let wide = lanes != 0 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
@@ -348,225 +290,6 @@ impl Gpu {
         Ok(GpuWeight { store: WeightStore::Buffer(buf), rows, cols, stride: cols, dtype, interleaved: true })
     }
 
-    /// [`Gpu::weight_interleaved`] into a texture ([`WeightStore::Texture`]): the bytes are
-    /// written into an upload buffer (kept for the next matrix) and copied into the texture on
-    /// the device.
-    pub fn weight_texture(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
-        assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
-        self.texture_rows(label, data, rows, cols, cols, dtype, true)
-    }
-
-    /// [`Gpu::weight`] into a texture, rows padded to a multiple of 16 values (conv weights; the
-    /// 32-byte-word conv reads whole 16-value blocks).
-    pub fn weight_texture_row_major(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
-        self.texture_rows(label, data, rows, cols, cols.next_multiple_of(super::weights::INTERLEAVE_BLOCK), dtype, false)
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn texture_rows(&self, label: &str, data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool) -> Result<GpuWeight> {
-        let stored_rows = if interleaved { rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) } else { rows };
-        let len = stored_rows * stride * dtype.bytes();
-        let texture = self.rgba32_texture(label, len as u64, wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::COPY_SRC)?;
-        let row_bytes = texture.width() as u64 * 16;
-        let bytes = row_bytes * texture.height() as u64;
-        let mut uploads = self.texture_upload.lock().unwrap();
-        let slot = uploads.next;
-        uploads.next = 1 - slot;
-        let src = match uploads.bufs[slot].take() {
-            Some((buf, done)) if buf.size() >= bytes => {
-                // Mappable again once that copy has run.
-                let (tx, rx) = std::sync::mpsc::channel();
-                buf.slice(..bytes).map_async(wgpu::MapMode::Write, move |r| {
-                    let _ = tx.send(r);
-                });
-                self.device
-                    .poll(wgpu::PollType::Wait { submission_index: Some(done), timeout: None })
-                    .map_err(|e| Error::Gpu(format!("poll: {e}")))?;
-                rx.recv()
-                    .map_err(|_| Error::Gpu("upload mapping callback dropped".into()))?
-                    .map_err(|e| Error::Gpu(format!("`{label}`: mapping the texture upload buffer: {e}")))?;
-                buf
-            }
-            _ => self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("texture upload"),
-                size: bytes,
-                usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: true,
-            }),
-        };
-        {
-            let mut view = src.slice(..bytes).get_mapped_range_mut().map_err(|e| Error::Gpu(format!("`{label}`: mapping: {e:?}")))?;
-            let mut out = view.slice(..);
-            // A zero tail pads the last texture row (the buffer holds the previous matrix).
-            out.slice(len..).fill(0);
-            write_rows(data, rows, cols, stride, dtype, interleaved, out.into_slice(..len));
-        }
-        src.unmap();
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
-        enc.copy_buffer_to_texture(
-            wgpu::TexelCopyBufferInfo {
-                buffer: &src,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row_bytes as u32), rows_per_image: Some(texture.height()) },
-            },
-            texture.as_image_copy(),
-            texture.size(),
-        );
-        let done = self.queue.submit([enc.finish()]);
-        uploads.bufs[slot] = Some((src, done));
-        let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
-        Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride, dtype, interleaved })
-    }
-
-    /// A texture of at least `bytes` (16-byte `rgba32uint` texels, [`super::weights::texture_row`]
-    /// to a row) that the matmuls and convs on texture weights copy their input rows into and read
-    /// them from ([`super::BufRef::InputTexture`]); two per device (`which`), grown when a pass
-    /// needs more. They take turns with them within a pass (wgpu orders each write after the
-    /// previous reads).
-    pub(crate) fn input_texture(&self, which: usize, bytes: u64) -> Result<Arc<wgpu::TextureView>> {
-        let mut textures = self.input_textures.lock().unwrap();
-        let cur = &mut textures[which];
-        if let Some((view, have)) = cur.as_ref() {
-            if *have >= bytes {
-                return Ok(view.clone());
-            }
-        }
-        let texture = self.rgba32_texture("matmul and conv input (use a smaller batch)", bytes, wgpu::TextureUsages::STORAGE_BINDING)?;
-        let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
-        *cur = Some((view.clone(), texture.width() as u64 * 16 * texture.height() as u64));
-        Ok(view)
-    }
-
-    /// A persistent `rgba32uint` texture of at least `floats` f32s (their bits, 4 to a texel, in
-    /// order), zero-filled by wgpu before first use: a KV cache that the attention kernels read as
-    /// a read-only storage texture and [`crate::ops::copy::copy_strided`] writes. Returns the view
-    /// and its bytes.
-    pub fn state_texture(&self, label: &str, floats: usize) -> Result<(Arc<wgpu::TextureView>, u64)> {
-        let texture = self.rgba32_texture(label, floats as u64 * 4, wgpu::TextureUsages::STORAGE_BINDING)?;
-        let bytes = texture.width() as u64 * 16 * texture.height() as u64;
-        Ok((Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default())), bytes))
-    }
-
-    /// An `rgba32uint` texture of whole [`super::weights::texture_row`]-texel rows holding at
-    /// least `bytes`, or an error naming `what` where the adapter allows too few rows.
-    fn rgba32_texture(&self, what: &str, bytes: u64, usage: wgpu::TextureUsages) -> Result<wgpu::Texture> {
-        let width = super::weights::texture_row() as u32;
-        let height = super::weights::texture_rows_for(bytes);
-        if height > self.limits.max_texture_dimension_2d as u64 {
-            return Err(Error::Gpu(format!(
-                "`{what}` needs a {width}x{height} texture for {bytes} bytes; this adapter allows {} rows (max_texture_dimension_2d)",
-                self.limits.max_texture_dimension_2d
-            )));
-        }
-        Ok(self.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some(what),
-            size: wgpu::Extent3d { width, height: height as u32, depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba32Uint,
-            usage,
-            view_formats: &[],
-        }))
-    }
-
-    /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).
-    pub(crate) fn take_buffer(&self, size: u64) -> Result<Arc<wgpu::Buffer>> {
-        let size = size.max(16).next_multiple_of(256);
-        if size > self.max_binding() {
-            return Err(Error::Gpu(format!(
-                "an intermediate of {size} bytes exceeds this adapter's max storage binding ({} bytes); use a smaller batch",
-                self.max_binding()
-            )));
-        }
-        if let Some(b) = take_pooled(&self.pool, size) {
-            return Ok(b);
-        }
-        Ok(Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("intermediate"),
-            size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        })))
-    }
-
-    /// A mappable readback buffer of at least `size` bytes, from the staging pool.
-    pub(crate) fn take_staging(&self, size: u64) -> Arc<wgpu::Buffer> {
-        let size = size.max(4).next_multiple_of(4);
-        if let Some(b) = take_pooled(&self.staging, size) {
-            return b;
-        }
-        Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        }))
-    }
-
-    /// Gives an unmapped readback buffer back to the staging pool (a few are kept).
-    pub(crate) fn give_staging(&self, buf: Arc<wgpu::Buffer>) {
-        give_pooled(&self.staging, [buf], 4);
-    }
-
-    /// Gives intermediate buffers back to the pool.
-    pub(crate) fn recycle(&self, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>) {
-        give_pooled(&self.pool, bufs, 64);
-    }
-
-    /// Drops every pooled intermediate buffer and the cached device objects of the last pass
-    /// (which also hold on to the persistent buffers that pass bound).
-    pub fn trim(&self) {
-        self.forget_cached_pass();
-        self.pool.lock().unwrap().clear();
-        self.staging.lock().unwrap().clear();
-    }
-
-    /// Takes the last pass's device objects out of the cache (another thread's pass meanwhile
-    /// prepares its own).
-    pub(crate) fn take_prepared(&self) -> Option<Prepared> {
-        // Uploads are over once passes run.
-        *self.texture_upload.lock().unwrap() = TextureUploads::default();
-        self.prepared.lock().unwrap().take()
-    }
-
-    /// Caches a pass's device objects for the next pass; a pass cached meanwhile by another
-    /// thread gives its intermediates back to the pool.
-    pub(crate) fn keep_prepared(&self, p: Prepared) {
-        let old = self.prepared.lock().unwrap().replace(p);
-        self.retire(old);
-    }
-
-    /// Gives a no longer cached pass's intermediates back to the pool; the rest is dropped.
-    pub(crate) fn retire(&self, old: Option<Prepared>) {
-        if let Some(old) = old {
-            self.recycle(old.slots);
-        }
-    }
-
-    /// Drops the cached device objects of the last pass (its intermediates go back to the pool).
-    pub fn forget_cached_pass(&self) {
-        self.retire(self.take_prepared());
-    }
-
-    /// Whether the last pass's device objects are cached (and with them the buffers it bound).
-    pub fn has_cached_pass(&self) -> bool {
-        self.prepared.lock().unwrap().is_some()
-    }
-
-    pub(crate) fn count_pass(&self, reused: bool) {
-        let mut s = self.pass_stats.lock().unwrap();
-        if reused {
-            s.reused += 1;
-        } else {
-            s.prepared += 1;
-        }
-    }
-
-    /// How many passes reused the previous pass's device objects, and how many prepared their own.
-    pub fn pass_cache_stats(&self) -> PassCacheStats {
-        *self.pass_stats.lock().unwrap()
-    }
-
     /// Waits until the queue is idle, pending buffer writes (weight uploads) included.
     pub fn wait(&self) -> Result<()> {
         self.queue.submit([]);
@@ -577,38 +300,6 @@ impl Gpu {
     }
 }
 
-/// The subgroup width of [`Gpu::lanes`]: the adapter's, where it is fixed at a width the subgroup
-/// kernels are built for and divides the workgroup size; else 0.
-fn fixed_lanes(info: &wgpu::AdapterInfo, features: wgpu::Features) -> u32 {
-    let (min, max) = (info.subgroup_min_size, info.subgroup_max_size);
-    let on = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
-    if on && min == max && crate::gpu::shaders::LANE_WIDTHS.contains(&min) && super::WG % min == 0 {
-        min
-    } else {
-        0
-    }
-}
-
-/// The smallest pooled buffer of `size` to `2 * size` bytes, taken out of `pool`.
-fn take_pooled(pool: &Mutex<Vec<Arc<wgpu::Buffer>>>, size: u64) -> Option<Arc<wgpu::Buffer>> {
-    let mut pool = pool.lock().unwrap();
-    let best = pool
-        .iter()
-        .enumerate()
-        .filter(|(_, b)| b.size() >= size && b.size() <= size * 2)
-        .min_by_key(|(_, b)| b.size())
-        .map(|(i, _)| i)?;
-    Some(pool.swap_remove(best))
-}
-
-/// Puts buffers back into `pool`, keeping at most `cap` (the oldest go first) so that a one-off
-/// large pass does not pin memory forever.
-fn give_pooled(pool: &Mutex<Vec<Arc<wgpu::Buffer>>>, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>, cap: usize) {
-    let mut pool = pool.lock().unwrap();
-    pool.extend(bufs);
-    let excess = pool.len().saturating_sub(cap);
-    pool.drain(..excess);
-}
 
 #[cfg(test)]
 mod tests {

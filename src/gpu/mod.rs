@@ -1,16 +1,20 @@
 //! The GPU runtime: adapter and device ([`context`]), shader sources and pipeline cache
 //! ([`shaders`]), and planned forward passes ([`graph`], [`plan`], [`pass`]).
 
+mod adapter;
 pub mod choice;
 pub mod context;
 mod fuse;
 pub mod graph;
 pub mod pass;
 pub mod plan;
+mod pool;
 pub mod shaders;
+mod textures;
 pub mod weights;
 
 pub use choice::{Choices, OpClass, Variant};
+pub use adapter::list_adapters;
 pub use context::{Gpu, KernelFamily};
 pub use graph::{BufRef, GTensor, Graph};
 pub use pass::PassCacheStats;

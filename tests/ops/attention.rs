@@ -26,7 +26,7 @@ fn compare(label: &str, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: S
     // Both kernels where the adapter has 8-lane subgroups (lavapipe): per-query invocations and
     // the subgroup variant (head dims 32 and 64).
     let mut variants = vec![KernelFamily::Portable];
-    if (gpu_backend(WeightDType::F32).gpu.lanes != 0) {
+    if gpu_backend(WeightDType::F32).gpu.lanes != 0 {
         variants.push(KernelFamily::Subgroup);
     }
     for family in variants {

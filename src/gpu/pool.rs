@@ -1,0 +1,129 @@
+//! Reusable device memory of passes: a pool of intermediate buffers, readback staging buffers,
+//! and the last pass's device objects for the next pass of the same structure.
+
+use super::pass::{PassCacheStats, Prepared};
+use super::textures::TextureUploads;
+use super::Gpu;
+use crate::error::{Error, Result};
+use std::sync::{Arc, Mutex};
+
+impl Gpu {
+    /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).
+    pub(crate) fn take_buffer(&self, size: u64) -> Result<Arc<wgpu::Buffer>> {
+        let size = size.max(16).next_multiple_of(256);
+        if size > self.max_binding() {
+            return Err(Error::Gpu(format!(
+                "an intermediate of {size} bytes exceeds this adapter's max storage binding ({} bytes); use a smaller batch",
+                self.max_binding()
+            )));
+        }
+        if let Some(b) = take_pooled(&self.pool, size) {
+            return Ok(b);
+        }
+        Ok(Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("intermediate"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        })))
+    }
+
+    /// A mappable readback buffer of at least `size` bytes, from the staging pool.
+    pub(crate) fn take_staging(&self, size: u64) -> Arc<wgpu::Buffer> {
+        let size = size.max(4).next_multiple_of(4);
+        if let Some(b) = take_pooled(&self.staging, size) {
+            return b;
+        }
+        Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        }))
+    }
+
+    /// Gives an unmapped readback buffer back to the staging pool (a few are kept).
+    pub(crate) fn give_staging(&self, buf: Arc<wgpu::Buffer>) {
+        give_pooled(&self.staging, [buf], 4);
+    }
+
+    /// Gives intermediate buffers back to the pool.
+    pub(crate) fn recycle(&self, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>) {
+        give_pooled(&self.pool, bufs, 64);
+    }
+
+    /// Drops every pooled intermediate buffer and the cached device objects of the last pass
+    /// (which also hold on to the persistent buffers that pass bound).
+    pub fn trim(&self) {
+        self.forget_cached_pass();
+        self.pool.lock().unwrap().clear();
+        self.staging.lock().unwrap().clear();
+    }
+
+    /// Takes the last pass's device objects out of the cache (another thread's pass meanwhile
+    /// prepares its own).
+    pub(crate) fn take_prepared(&self) -> Option<Prepared> {
+        // Uploads are over once passes run.
+        *self.texture_upload.lock().unwrap() = TextureUploads::default();
+        self.prepared.lock().unwrap().take()
+    }
+
+    /// Caches a pass's device objects for the next pass; a pass cached meanwhile by another
+    /// thread gives its intermediates back to the pool.
+    pub(crate) fn keep_prepared(&self, p: Prepared) {
+        let old = self.prepared.lock().unwrap().replace(p);
+        self.retire(old);
+    }
+
+    /// Gives a no longer cached pass's intermediates back to the pool; the rest is dropped.
+    pub(crate) fn retire(&self, old: Option<Prepared>) {
+        if let Some(old) = old {
+            self.recycle(old.slots);
+        }
+    }
+
+    /// Drops the cached device objects of the last pass (its intermediates go back to the pool).
+    pub fn forget_cached_pass(&self) {
+        self.retire(self.take_prepared());
+    }
+
+    /// Whether the last pass's device objects are cached (and with them the buffers it bound).
+    pub fn has_cached_pass(&self) -> bool {
+        self.prepared.lock().unwrap().is_some()
+    }
+
+    pub(crate) fn count_pass(&self, reused: bool) {
+        let mut s = self.pass_stats.lock().unwrap();
+        if reused {
+            s.reused += 1;
+        } else {
+            s.prepared += 1;
+        }
+    }
+
+    /// How many passes reused the previous pass's device objects, and how many prepared their own.
+    pub fn pass_cache_stats(&self) -> PassCacheStats {
+        *self.pass_stats.lock().unwrap()
+    }
+}
+
+/// The smallest pooled buffer of `size` to `2 * size` bytes, taken out of `pool`.
+fn take_pooled(pool: &Mutex<Vec<Arc<wgpu::Buffer>>>, size: u64) -> Option<Arc<wgpu::Buffer>> {
+    let mut pool = pool.lock().unwrap();
+    let best = pool
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.size() >= size && b.size() <= size * 2)
+        .min_by_key(|(_, b)| b.size())
+        .map(|(i, _)| i)?;
+    Some(pool.swap_remove(best))
+}
+
+/// Puts buffers back into `pool`, keeping at most `cap` (the oldest go first) so that a one-off
+/// large pass does not pin memory forever.
+fn give_pooled(pool: &Mutex<Vec<Arc<wgpu::Buffer>>>, bufs: impl IntoIterator<Item = Arc<wgpu::Buffer>>, cap: usize) {
+    let mut pool = pool.lock().unwrap();
+    pool.extend(bufs);
+    let excess = pool.len().saturating_sub(cap);
+    pool.drain(..excess);
+}
