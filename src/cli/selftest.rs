@@ -66,10 +66,11 @@ pub fn run_selftest(args: &SelftestArgs) -> anyhow::Result<()> {
     }
     let failed = outcomes.iter().filter(|o| !o.pass).count();
     if args.json {
-        let j = serde_json::json!({ "adapter": gpu.describe(), "runs": diag::tune::describe(&diag::tune::choices_for(&gpu, None)?), "pass": failed == 0, "operators": outcomes });
+        let j = serde_json::json!({ "adapter": gpu.describe(), "subgroups": diag::tune::describe_lanes(&gpu), "runs": diag::tune::describe(&diag::tune::choices_for(&gpu, None)?), "pass": failed == 0, "operators": outcomes });
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         println!("adapter: {}", gpu.describe());
+        println!("{}", diag::tune::describe_lanes(&gpu));
         println!("runs: {}", diag::tune::describe(&diag::tune::choices_for(&gpu, None)?));
         print!("{}", diag::table(&outcomes, None));
         println!("{} operators, {} passed, {} failed", outcomes.len(), outcomes.len() - failed, failed);
@@ -87,6 +88,7 @@ pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let copy_gbps = copy.gbps;
     if !args.json {
         println!("adapter: {}", gpu.describe());
+        println!("{}", diag::tune::describe_lanes(&gpu));
         println!("runs: {}", diag::tune::describe(&diag::tune::choices_for(&gpu, None)?));
         println!("copy bandwidth (WGSL copy kernel, 32 MiB): {:.2} GB/s", copy_gbps.unwrap_or(0.0));
     }
@@ -106,7 +108,7 @@ pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
         e2e = crate::diag::e2e::run(&gpu, args.f16, args.codes, &args.batches, !args.json)?;
     }
     if args.json {
-        let j = serde_json::json!({ "adapter": gpu.describe(), "runs": diag::tune::describe(&diag::tune::choices_for(&gpu, None)?), "copy_gbps": copy_gbps, "kernels": outcomes, "end_to_end": e2e });
+        let j = serde_json::json!({ "adapter": gpu.describe(), "subgroups": diag::tune::describe_lanes(&gpu), "runs": diag::tune::describe(&diag::tune::choices_for(&gpu, None)?), "copy_gbps": copy_gbps, "kernels": outcomes, "end_to_end": e2e });
         println!("{}", serde_json::to_string_pretty(&j)?);
     }
     Ok(())
