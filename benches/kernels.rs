@@ -13,7 +13,7 @@ fn main() -> attt2m::Result<()> {
     println!("copy bandwidth (WGSL copy kernel, 32 MiB): {:.2} GB/s", copy.gbps.unwrap_or(0.0));
     let mut out = Vec::new();
     for c in &cases::full() {
-        // The portable kernel and, where the adapter has 8-lane subgroups, the subgroup variant.
+        // The portable kernel and, where the adapter has fixed-width subgroups, the subgroup variant.
         for variant in diag::variants(c, &gpu) {
             out.push(diag::run_case(c, &gpu, 10, true, variant)?);
         }

@@ -75,7 +75,7 @@ impl GpuBackend {
 
     /// Picks the kernel family of later passes (to compare or test them; by default the device's
     /// own, see [`Gpu`]). `Subgroup` falls back to the portable kernels where the adapter's
-    /// subgroups are not 8 lanes wide. The 32-byte-word kernels belong to the subgroup family:
+    /// subgroups have no fixed width. The 32-byte-word kernels belong to the subgroup family:
     /// they are on with it where [`Gpu::wide`], off with the others.
     pub fn use_kernel_family(&mut self, family: KernelFamily) {
         let wide = family == KernelFamily::Subgroup && self.gpu.wide;

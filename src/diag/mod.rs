@@ -88,7 +88,7 @@ pub struct Outcome {
     pub shape: String,
     /// Weight dtype on the device.
     pub dtype: String,
-    /// Kernel family: `portable`, `coalesced` (GPU-shaped) or `subgroup` (8-lane subgroups).
+    /// Kernel family: `portable`, `coalesced` (GPU-shaped) or `subgroup` (fixed-width subgroups).
     pub kernels: String,
     /// Largest |gpu - ref| (None when not checked).
     pub max_abs_err: Option<f32>,
@@ -121,7 +121,7 @@ fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, variant: Variant) -> Resul
 
 pub use crate::gpu::KernelFamily as Family;
 
-/// Ops with an 8-lane subgroup kernel variant beside the portable one.
+/// Ops with a subgroup kernel variant beside the portable one.
 pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "kv attention", "codebook", "layernorm"];
 /// Ops with a coalesced kernel variant beside the portable one.
 pub const COALESCED_OPS: &[&str] = &["matmul", "gemv", "layernorm", "codebook"];
@@ -152,7 +152,7 @@ pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
 }
 
 /// Runs a case with one kernel variant (subgroup falls back to portable where the device has no
-/// 8-lane subgroups): device result and time, optionally the reference and the check.
+/// fixed-width subgroups): device result and time, optionally the reference and the check.
 pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: Variant) -> Result<Outcome> {
     let variant = if variant.family == Family::Subgroup && !(gpu.lanes != 0) { Variant::PORTABLE } else { variant };
     let (got, gpu_ms) = time_gpu(case, gpu, reps, variant)?;

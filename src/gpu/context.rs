@@ -91,7 +91,7 @@ pub enum KernelFamily {
     Portable,
     /// Neighbouring invocations read neighbouring addresses (what GPUs run best).
     Coalesced,
-    /// 8-lane subgroup broadcasts (llvmpipe).
+    /// Subgroup broadcasts, built for the adapter's fixed subgroup width (llvmpipe: 4, 8 or 16 lanes).
     Subgroup,
 }
 

@@ -22,7 +22,7 @@ impl WeightDType {
     }
 }
 
-/// Rows per group of the interleaved layout (a subgroup of `gemv_wide`: 8 lanes x 8 columns).
+/// Rows per group of the interleaved layout (8 `gemv_wide` lanes x 8 columns; a subgroup of any width streams whole or half groups).
 pub const INTERLEAVE_ROWS: usize = 64;
 /// Values per interleaved block (one 32-byte f16 word, two f32 words).
 pub const INTERLEAVE_BLOCK: usize = 16;

@@ -1,5 +1,5 @@
 //! Linear layers: register-blocked matmul (`shaders/matmul.wgsl`) for many rows, a streaming GEMV
-//! (`shaders/gemv.wgsl`, `gemv_sg.wgsl` / `gemv_wide.wgsl` with 8-lane subgroups, or
+//! (`shaders/gemv.wgsl`, `gemv_sg.wgsl` / `gemv_wide.wgsl` with fixed-width subgroups, or
 //! `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a decode step.
 
 use super::variant::{InputRead, WeightRead, WeightWords};
@@ -21,12 +21,12 @@ pub enum LinearKernel {
     /// 32x64 tiles, one per workgroup, staged in workgroup memory with coalesced loads (the
     /// coalesced family: GPUs of any subgroup size).
     MatmulWorkgroup,
-    /// 8x16 tiles (up to 8 rows) or 16x16 tiles, one per 8-lane subgroup, input rows shared by
+    /// 8 x 2·LANES tiles (up to 8 rows) or 16 x 2·LANES tiles, one per subgroup, input rows shared by
     /// subgroup broadcast; weights in 32-byte words where the graph allows wide loads and k is a
     /// multiple of 16.
     MatmulSubgroup,
     /// The device's best GEMV: [`LinearKernel::GemvWide`] where the graph allows wide loads and
-    /// the shape fits, else [`LinearKernel::GemvSubgroup`] where subgroups are 8 lanes wide, else
+    /// the shape fits, else [`LinearKernel::GemvSubgroup`] in the subgroup family, else
     /// [`LinearKernel::GemvCooperative`] in the coalesced family (GPUs), else
     /// [`LinearKernel::GemvColumns`]. Interleaved weights always take the wide kernels.
     Gemv,

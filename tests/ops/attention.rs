@@ -1,4 +1,4 @@
-//! Attention (per-query kernel and, on 8-lane subgroups, the subgroup kernel, or for one query
+//! Attention (per-query kernel and, on fixed-width subgroups, the subgroup kernel, or for one query
 //! row of head dim 64 the decode kernel): body-part (additive mask, packed QKV view), motion-word cross-attention and causal
 //! self-attention over a KV cache at an offset. Tolerance: atol 1e-5 + rtol 1e-4.
 
@@ -23,7 +23,7 @@ fn run<B: Backend>(b: &mut B, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides,
 fn compare(label: &str, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: Strides, spec: &AttnSpec, mask: Option<&Tensor>) {
     let (want, want_w) = run(&mut cpu(), q, qs, kv, ks, vs, spec, mask);
     let _g = lock();
-    // Both kernels where the adapter has 8-lane subgroups (lavapipe): per-query invocations and
+    // Both kernels where the adapter has fixed-width subgroups (lavapipe): per-query invocations and
     // the subgroup variant (head dims 32 and 64).
     let mut variants = vec![KernelFamily::Portable];
     if gpu_backend(WeightDType::F32).gpu.lanes != 0 {

@@ -1,4 +1,4 @@
-//! Conv1d (portable and, on 8-lane subgroups, subgroup kernels): kernel 1/3/4, stride 1/2, dilation 1/3/9, padding, fused upsampling, input ReLU,
+//! Conv1d (portable and, on fixed-width subgroups, subgroup kernels): kernel 1/3/4, stride 1/2, dilation 1/3/9, padding, fused upsampling, input ReLU,
 //! output ReLU, residual; odd channel counts. Tolerance: atol 1e-5 * sqrt(cin k) + rtol 1e-4.
 
 use crate::harness::*;

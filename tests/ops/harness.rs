@@ -23,7 +23,7 @@ pub fn gpu_backend(dtype: WeightDType) -> GpuBackend {
 }
 
 /// One backend per kernel family the adapter can run: the portable kernels, the coalesced ones
-/// (GPU-shaped, run here too), and where subgroups are 8 lanes wide (lavapipe) the subgroup
+/// (GPU-shaped, run here too), and where subgroups have a fixed width (lavapipe: 4, 8 or 16 lanes) the subgroup
 /// variants; f16 weights both as 32-bit pairs and, where shaders have 64-bit integers, as 64-bit
 /// words; and in the subgroup family the kernels with 32-byte weight words (`gemv_wide`,
 /// `W_WIDE`, f32 and f16), on row-major and on interleaved weights. Each is tagged

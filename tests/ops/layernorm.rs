@@ -1,4 +1,4 @@
-//! LayerNorm: one invocation per row, one subgroup per row (8-lane subgroups; in 32-byte words where
+//! LayerNorm: one invocation per row, one subgroup per row (fixed-width subgroups; in 32-byte words where
 //! rows are 8-aligned and shaders have 64-bit integers) and one workgroup per row (coalesced
 //! family). Tolerance: atol 1e-5 + rtol 1e-5.
 

@@ -1,4 +1,4 @@
-//! Linear: matmul (4x4 register tiles, and 8x16 subgroup tiles where subgroups are 8 lanes) and GEMV paths
+//! Linear: matmul (4x4 register tiles, and 8 x 2·LANES subgroup tiles where subgroups have a fixed width) and GEMV paths
 //! (row-streaming, cooperative with coalesced reads, subgroup, subgroup with 32-byte weight words),
 //! f32 and f16 weights, bias, fused
 //! activations, input ReLU and residual. Tolerance f32: atol 1e-5 + rtol 1e-4 (scaled by sqrt k);
