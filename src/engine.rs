@@ -166,11 +166,6 @@ impl<B: Backend> Engine<B> {
         &self.tokenizer
     }
 
-    /// Frames per second of the dataset the model was trained on.
-    pub fn fps(&self) -> f32 {
-        if self.vqvae.config().channels == 251 { 12.5 } else { 20.0 }
-    }
-
     /// The motion-word cross-attention maps of a generated motion: one `[codes, 77]` map per
     /// cross-attention block, averaged over heads, with the token strings for the rows.
     pub fn attention_maps(&mut self, g: &Generated) -> Result<(Vec<Tensor>, Vec<String>)> {

@@ -1,8 +1,10 @@
 //! attt2m: AttT2M text-to-motion inference on handwritten WGSL compute kernels.
 //!
-//! Layout: [`gpu`] is the runtime (device, pipeline cache, planned graphs), [`ops`] the kernel
-//! launchers (one per `shaders/*.wgsl`), [`reference`] the scalar CPU reference of every op,
-//! [`model`] the paper's stages, [`io`] files in and out.
+//! Layout: [`gpu`] is the runtime (device, kernel choice, pipeline cache, planned graphs),
+//! [`ops`] the kernel launchers (one module per operator, each dispatching the `shaders/*.wgsl`
+//! kernels and variants of its op), [`mod@reference`] the scalar CPU reference of every op,
+//! [`backend`] both behind one trait, [`model`] the paper's stages, [`io`] files in and out,
+//! [`diag`] selftest, bench and the tuner.
 
 pub mod backend;
 pub mod cli;

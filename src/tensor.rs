@@ -12,6 +12,11 @@ pub struct Tensor {
 }
 
 impl Tensor {
+    /// Every value rounded to the nearest f16 (what f16 weight storage keeps), as f32.
+    pub fn rounded_to_f16(&self) -> Tensor {
+        Tensor { shape: self.shape.clone(), data: self.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() }
+    }
+
     /// Builds a tensor, checking that `data` fits `shape`.
     pub fn new(shape: Vec<usize>, data: Vec<f32>) -> Result<Self> {
         let n: usize = shape.iter().product();

@@ -124,6 +124,14 @@ fn bad_input_is_a_clear_error_and_writes_nothing() {
     assert!(left.iter().all(|f| !f.starts_with('x') && !f.contains(".tmp")), "outputs left behind: {left:?}");
 }
 
+/// A kernel's defines split into its base variant's and its epilogue's, each sorted.
+fn split_epilogue(d: &[&'static str]) -> (Vec<&'static str>, Vec<&'static str>) {
+    let (mut ep, mut base): (Vec<&'static str>, Vec<&'static str>) = d.iter().partition(|x| attt2m::ops::EPILOGUE_DEFINES.contains(x));
+    base.sort();
+    ep.sort();
+    (base, ep)
+}
+
 #[test]
 fn library_api_gives_the_same_greedy_codes_on_gpu_and_reference() {
     let store = WeightStore::open(bundle()).unwrap();
@@ -138,6 +146,21 @@ fn library_api_gives_the_same_greedy_codes_on_gpu_and_reference() {
         assert_eq!(g.codes, w.codes, "prompt {}", g.prompt);
         let err = g.motion.joints.data.iter().zip(&w.motion.joints.data).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
         assert!(err < 1e-3, "joints differ by {err}");
+    }
+    // Every kernel variant the engine compiled is one that tests/shaders.rs validates with naga:
+    // its base variant is listed, and so is its epilogue on its shader.
+    let (mut bases, mut epis) = (std::collections::HashSet::new(), std::collections::HashSet::new());
+    for k in attt2m::ops::all_kernels() {
+        let (b, ep) = split_epilogue(k.defines);
+        bases.insert((k.shader, k.entry, b));
+        epis.insert((k.shader, ep));
+    }
+    let compiled = e.backend.gpu.compiled_kernels();
+    assert!(compiled.len() > 10, "a generation compiles its kernels: {compiled:?}");
+    for k in compiled {
+        let (b, ep) = split_epilogue(k.defines);
+        assert!(bases.contains(&(k.shader, k.entry, b)), "{k:?}: its base variant is not in ops::all_kernels");
+        assert!(epis.contains(&(k.shader, ep)), "{k:?}: its epilogue is not in ops::all_kernels");
     }
     let (maps, tokens) = e.attention_maps(&got.motions[0]).unwrap();
     assert_eq!(maps.len(), 2);

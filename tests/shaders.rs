@@ -34,3 +34,4 @@ fn tile_constants_are_read_from_the_shaders() {
     assert!(const_u32("matmul", "MM_TM") >= 1 && const_u32("matmul", "MM_TN") == 4);
     assert!(const_u32("gemv", "GEMV_MAX_M") >= 1);
 }
+

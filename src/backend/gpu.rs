@@ -154,12 +154,6 @@ impl GpuBackend {
         }
     }
 
-    /// Peak intermediate bytes the recorded pass would need.
-    pub fn planned_peak(&self, outputs: &[&GpuTensor]) -> u64 {
-        let outs: Vec<&GTensor> = outputs.iter().map(|t| self.get(t)).collect();
-        self.graph.plan(&outs).peak_bytes()
-    }
-
     /// Whether `t` lives in a texture (a KV cache from [`Backend::kv_cache`] on CPU devices).
     pub fn in_texture(&self, t: &GpuTensor) -> bool {
         matches!(t.t.buf, BufRef::Texture(..))

@@ -34,7 +34,7 @@ pub struct BenchArgs {
     /// Skip the scalar reference timings.
     #[arg(long)]
     pub no_reference: bool,
-    /// Only kernels whose name contains this.
+    /// Only operators whose name (or kernel group: matmul, gemv, conv1d, attention, ...) contains this.
     #[arg(long)]
     pub filter: Option<String>,
     /// Also run text-to-motion end to end on synthetic weights of the released shapes.
@@ -94,7 +94,7 @@ pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
     }
     let mut outcomes = Vec::new();
     if !args.e2e_only {
-        for c in cases::full().iter().filter(|c| args.filter.as_deref().is_none_or(|f| c.op.contains(f))) {
+        for c in cases::full().iter().filter(|c| args.filter.as_deref().is_none_or(|f| c.op.contains(f) || c.kernel.contains(f))) {
             for variant in diag::variants(c, &gpu) {
                 outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference, variant)?);
             }

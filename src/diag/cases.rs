@@ -7,13 +7,8 @@ use crate::ops::{Act, AttnSpec, ConvOpts, ConvSpec, LinearOpts, MaskKind, Sample
 use crate::reference::gather::gather_index;
 use crate::{on_backend, Result, Tensor};
 
-fn f16_round(mut t: Tensor, dtype: WeightDType) -> Tensor {
-    if dtype == WeightDType::F16 {
-        for v in &mut t.data {
-            *v = half::f16::from_f32(*v).to_f32();
-        }
-    }
-    t
+fn f16_round(t: Tensor, dtype: WeightDType) -> Tensor {
+    if dtype == WeightDType::F16 { t.rounded_to_f16() } else { t }
 }
 
 fn ids_tensor(ids: Vec<u32>) -> Tensor {
@@ -33,6 +28,7 @@ pub(crate) fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act:
     let wbytes = (n * k * if dtype == WeightDType::F16 { 2 } else { 4 }) as f64;
     Case {
         op: if gemv { "gemv" } else { "matmul" },
+        kernel: if gemv { "gemv" } else { "matmul" },
         shape: format!("{m}x{k} -> {n}"),
         dtype,
         atol: 1e-5 * (k as f32).sqrt(),
@@ -53,7 +49,8 @@ pub(crate) fn conv_case(t: usize, cin: usize, cout: usize, spec: ConvSpec, dtype
     let bias = rand(6, &[cout], 0.1);
     let flops = 2.0 * (spec.t_out(t) * cout * cin * spec.ksize) as f64;
     Case {
-        op: "conv1d",
+        op: "temporal conv",
+        kernel: "conv1d",
         shape: format!("{cin}->{cout} T{t} k{} s{} d{}", spec.ksize, spec.stride, spec.dil),
         dtype,
         atol: 1e-5 * ((cin * spec.ksize) as f32).sqrt(),
@@ -72,6 +69,7 @@ pub(crate) fn layernorm_case(rows: usize, c: usize) -> Case {
     let (x, g, bt) = (rand(7, &[rows, c], 2.0), rand(8, &[c], 1.0), rand(9, &[c], 1.0));
     Case {
         op: "layernorm",
+        kernel: "layernorm",
         shape: format!("{rows}x{c}"),
         dtype: WeightDType::F32,
         atol: 1e-5,
@@ -114,11 +112,24 @@ fn attention_inputs(spec: &AttnSpec, kv_rows: usize) -> (Tensor, Tensor) {
 }
 
 /// An attention-shaped case: its shape text, tolerance and FLOP count from `spec`.
-fn attention_like(op: &'static str, name: &str, spec: &AttnSpec, run: Box<dyn Fn(&mut dyn DynRun, usize) -> Result<(Tensor, f64)>>) -> Case {
+/// `name`: the attention ("body-part", "clip", "cross", "decode", "cross decode", "prefill") as
+/// the model's operator and its variant.
+fn attention_like(kernel: &'static str, name: &str, spec: &AttnSpec, run: super::CaseRun) -> Case {
     let flops = 4.0 * (spec.batch * spec.heads * spec.q_len * spec.kv_len * spec.head_dim) as f64;
+    let (op, variant) = match name {
+        "body-part" => ("body-part attention", ""),
+        "clip" => ("causal self-attention", "CLIP "),
+        "cross" => ("cross-attention", "prefill "),
+        "cross decode" => ("cross-attention", "decode "),
+        "decode" => ("causal self-attention", "decode "),
+        "prefill" => ("causal self-attention", "prefill "),
+        other => panic!("no attention case `{other}`"),
+    };
+    let cache = if kernel == "kv attention" { "KV cache " } else { "" };
     Case {
         op,
-        shape: format!("{name} b{} q{} kv{} h{}x{}", spec.batch, spec.q_len, spec.kv_len, spec.heads, spec.head_dim),
+        kernel,
+        shape: format!("{variant}{cache}b{} q{} kv{} h{}x{}", spec.batch, spec.q_len, spec.kv_len, spec.heads, spec.head_dim),
         dtype: WeightDType::F32,
         atol: 1e-5,
         rtol: 1e-4,
@@ -147,7 +158,9 @@ pub(crate) fn kv_attention_case(name: &str, spec: AttnSpec, kv_rows: usize) -> C
 fn unary<B: Backend>(b: &mut B, which: &str, x: &Tensor, y: &Tensor, reps: usize) -> Result<(Tensor, f64)> {
     let (xt, yt) = (b.input(x), b.input(y));
     match which {
-        "activation" => repeat(b, reps, |b| b.activation(&xt, Act::Gelu)),
+        "GELU" => repeat(b, reps, |b| b.activation(&xt, Act::Gelu)),
+        "QuickGELU" => repeat(b, reps, |b| b.activation(&xt, Act::QuickGelu)),
+        "ReLU" => repeat(b, reps, |b| b.activation(&xt, Act::Relu)),
         "softmax" => repeat(b, reps, |b| b.softmax(&xt)),
         "elementwise" => repeat(b, reps, |b| b.axpby(&xt, &yt, 11.3, 1.0)),
         "upsample" => {
@@ -164,8 +177,11 @@ fn unary<B: Backend>(b: &mut B, which: &str, x: &Tensor, y: &Tensor, reps: usize
 
 fn unary_case(op: &'static str, rows: usize, c: usize, bytes_per: f64) -> Case {
     let (x, y) = (rand(12, &[rows, c], 3.0), rand(13, &[c], 1.0));
+    // The activations share one kernel.
+    let kernel = if matches!(op, "GELU" | "QuickGELU" | "ReLU") { "activation" } else { op };
     Case {
         op,
+        kernel,
         shape: format!("{rows}x{c}"),
         dtype: WeightDType::F32,
         atol: 1e-6,
@@ -215,7 +231,8 @@ fn indexing<B: Backend>(b: &mut B, which: &str, x: &Tensor, table: &Tensor, map:
 
 fn indexing_case(op: &'static str, x: Tensor, table: Tensor, map: Vec<u32>, shape: String, work: Work) -> Case {
     Case {
-        op,
+        op: if op == "codebook" { "codebook nearest-neighbour" } else { op },
+        kernel: op,
         shape,
         dtype: WeightDType::F32,
         atol: 0.0,
@@ -275,7 +292,9 @@ pub fn full() -> Vec<Case> {
         kv_attention_case("decode", att(8, 1, 51, 16, 64, MaskKind::Causal, 50), 51),
         kv_attention_case("prefill", att(8, 12, 12, 16, 64, MaskKind::Causal, 0), 51),
         kv_attention_case("cross decode", att(8, 1, 77, 16, 64, MaskKind::Causal, 49), 77),
-        unary_case("activation", 51, 4096, 8.0),
+        unary_case("GELU", 51, 4096, 8.0),
+        unary_case("QuickGELU", 77, 2048, 8.0),
+        unary_case("ReLU", 49, 512, 8.0),
         unary_case("softmax", 8, 513, 8.0),
         unary_case("elementwise", 196 * 23, 128, 12.0),
         unary_case("upsample", 100, 512, 12.0),
@@ -304,9 +323,12 @@ pub fn quick() -> Vec<Case> {
         conv_case(17, 13, 11, spec(3, 1, 3, 3), F32),
         layernorm_case(7, 129),
         attention_case("body-part", att(3, 28, 28, 4, 8, MaskKind::Additive, 0), 28),
+        attention_case("cross", att(2, 3, 7, 2, 8, MaskKind::Causal, 0), 7),
         attention_case("decode", att(2, 1, 9, 3, 16, MaskKind::Causal, 8), 9),
         kv_attention_case("decode", att(2, 1, 9, 3, 64, MaskKind::Causal, 8), 9),
-        unary_case("activation", 3, 50, 8.0),
+        unary_case("GELU", 3, 50, 8.0),
+        unary_case("QuickGELU", 5, 7, 8.0),
+        unary_case("ReLU", 2, 9, 8.0),
         unary_case("softmax", 3, 17, 8.0),
         unary_case("copy", 7, 33, 8.0),
         codebook_case(5, 12, 31),

@@ -22,8 +22,11 @@ pub enum Work {
 
 /// One operator at one shape.
 pub struct Case {
-    /// Operator name (matches the shader).
+    /// Operator, in the model's terms ("body-part attention", "GELU", ...).
     pub op: &'static str,
+    /// The kernel group that computes it ("matmul", "attention", "kv attention", ...): which
+    /// variants apply ([`SUBGROUP_OPS`] and the other lists).
+    pub kernel: &'static str,
     /// Shape, human-readable.
     pub shape: String,
     /// Weight storage on the device.
@@ -36,8 +39,11 @@ pub struct Case {
     pub work: Work,
     /// Records the op `reps` times on a backend; returns the last output and the seconds the
     /// pass took to run (setup excluded).
-    pub run: Box<dyn Fn(&mut dyn DynRun, usize) -> Result<(Tensor, f64)>>,
+    pub run: CaseRun,
 }
+
+/// A case's body: records the op `reps` times, returns the last output and the seconds it took.
+pub type CaseRun = Box<dyn Fn(&mut dyn DynRun, usize) -> Result<(Tensor, f64)>>;
 
 /// Object-safe face of the two backends, so a case is written once for both.
 pub trait DynRun {
@@ -121,7 +127,7 @@ fn time_gpu(case: &Case, gpu: &Arc<Gpu>, reps: usize, variant: Variant) -> Resul
 
 pub use crate::gpu::KernelFamily as Family;
 
-/// Ops with a subgroup kernel variant beside the portable one.
+/// Kernel groups with a subgroup variant beside the portable one.
 pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "kv attention", "codebook", "layernorm"];
 /// Ops with a coalesced kernel variant beside the portable one.
 pub const COALESCED_OPS: &[&str] = &["matmul", "gemv", "layernorm", "codebook"];
@@ -136,16 +142,16 @@ pub use crate::gpu::Variant;
 /// texture where they apply (coalesced runs on any device, so CPU devices check it too).
 pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
     let mut v = vec![Variant::PORTABLE];
-    if COALESCED_OPS.contains(&case.op) {
+    if COALESCED_OPS.contains(&case.kernel) {
         v.push(Variant { family: Family::Coalesced, wide: false, texture: false });
     }
-    if (gpu.lanes != 0) && SUBGROUP_OPS.contains(&case.op) {
+    if (gpu.lanes != 0) && SUBGROUP_OPS.contains(&case.kernel) {
         v.push(Variant { family: Family::Subgroup, wide: false, texture: false });
     }
-    if gpu.wide && WIDE_OPS.contains(&case.op) {
+    if gpu.wide && WIDE_OPS.contains(&case.kernel) {
         v.push(Variant { family: Family::Subgroup, wide: true, texture: false });
     }
-    if gpu.textures && TEXTURE_OPS.contains(&case.op) {
+    if gpu.textures && TEXTURE_OPS.contains(&case.kernel) {
         v.push(Variant { family: Family::Subgroup, wide: true, texture: true });
     }
     v
@@ -154,7 +160,7 @@ pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
 /// Runs a case with one kernel variant (subgroup falls back to portable where the device has no
 /// fixed-width subgroups): device result and time, optionally the reference and the check.
 pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: Variant) -> Result<Outcome> {
-    let variant = if variant.family == Family::Subgroup && !(gpu.lanes != 0) { Variant::PORTABLE } else { variant };
+    let variant = if variant.family == Family::Subgroup && (gpu.lanes == 0) { Variant::PORTABLE } else { variant };
     let (got, gpu_ms) = time_gpu(case, gpu, reps, variant)?;
     let (mut max_abs_err, mut pass, mut cpu_ms) = (None, true, None);
     if check {
@@ -165,7 +171,8 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: 
         for (g, w) in got.data.iter().zip(&want.data) {
             let e = (g - w).abs();
             worst = worst.max(e);
-            if !(e <= case.atol + case.rtol * w.abs()) {
+            // NaN fails: not `e > tol`.
+            if !matches!(e.partial_cmp(&(case.atol + case.rtol * w.abs())), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)) {
                 pass = false;
             }
         }
@@ -195,7 +202,7 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: 
 pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let _ = writeln!(s, "{:<12} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9} {:>9} {:>14} {:>7}", "op", "shape", "w", "kernels", "max|err|", "tolerance", "ok", "gpu ms", "ref ms", "throughput", "%copy");
+    let _ = writeln!(s, "{:<22} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9} {:>9} {:>14} {:>7}", "op", "shape", "w", "kernels", "max|err|", "tolerance", "ok", "gpu ms", "ref ms", "throughput", "%copy");
     for o in outcomes {
         let tp = match (o.gflops, o.gbps) {
             (Some(g), _) => format!("{g:.2} GFLOP/s"),
@@ -208,7 +215,7 @@ pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
         };
         let _ = writeln!(
             s,
-            "{:<12} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9.3} {:>9} {:>14} {:>7}",
+            "{:<22} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9.3} {:>9} {:>14} {:>7}",
             o.op,
             o.shape,
             o.dtype,

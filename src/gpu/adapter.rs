@@ -66,7 +66,7 @@ pub(super) fn pick(want: Option<&str>) -> Result<wgpu::Adapter> {
 pub(super) fn fixed_lanes(info: &wgpu::AdapterInfo, features: wgpu::Features) -> u32 {
     let (min, max) = (info.subgroup_min_size, info.subgroup_max_size);
     let on = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
-    if on && min == max && crate::gpu::shaders::LANE_WIDTHS.contains(&min) && super::WG % min == 0 {
+    if on && min == max && crate::gpu::shaders::LANE_WIDTHS.contains(&min) && super::WG.is_multiple_of(min) {
         min
     } else {
         0

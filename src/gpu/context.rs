@@ -20,8 +20,6 @@ pub struct Gpu {
     pub info: wgpu::AdapterInfo,
     /// The limits we requested (the adapter's own).
     pub limits: wgpu::Limits,
-    /// Whether the device has `shader-f16` (f16 storage is also available without it, packed).
-    pub has_f16: bool,
     /// Whether wgpu injects bounds checks into the kernels (`ATTT2M_CHECKED=1`). Off by default:
     /// every launcher checks shapes before recording, and the checks cost throughput on CPUs.
     pub checked: bool,
@@ -78,7 +76,7 @@ pub struct Gpu {
     /// The upload buffers of [`Gpu::weight_texture`]; dropped when a pass runs.
     pub(super) texture_upload: Mutex<TextureUploads>,
     /// The input textures of [`Gpu::input_texture`] and their sizes.
-    pub(super) input_textures: Mutex<[Option<(Arc<wgpu::TextureView>, u64)>; 2]>,
+    pub(super) input_textures: Mutex<[Option<super::textures::SizedView>; 2]>,
 }
 
 
@@ -117,13 +115,13 @@ impl Gpu {
         let info = adapter.get_info();
         let limits = adapter.limits();
         let features = adapter.features();
-        let has_f16 = features.contains(wgpu::Features::SHADER_F16);
         // Storage buffers that are also mappable live in host-visible memory: only CPU devices,
         // where all memory is, get them.
         let direct_upload = info.device_type == wgpu::DeviceType::Cpu
             && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS)
             && std::env::var("ATTT2M_DIRECT_UPLOAD").map(|v| v != "0").unwrap_or(true);
-        let mut wanted = wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
+        // f16 weights are unpacked from u32 pairs, so `shader-f16` is not needed.
+        let mut wanted = wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
         if direct_upload {
             wanted |= wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
         }
@@ -153,7 +151,7 @@ impl Gpu {
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, has_f16, checked, lanes, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
+            device, queue, info, limits, checked, lanes, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
@@ -204,14 +202,14 @@ impl Gpu {
         Ok(p)
     }
 
-    /// Number of pipelines compiled so far.
-    pub fn pipeline_count(&self) -> usize {
-        self.pipelines.lock().unwrap().len()
+    /// The kernels compiled so far (each variant once).
+    pub fn compiled_kernels(&self) -> Vec<Kernel> {
+        self.pipelines.lock().unwrap().keys().copied().collect()
     }
 
     /// Largest storage binding the device accepts, in bytes.
     pub fn max_binding(&self) -> u64 {
-        self.limits.max_storage_buffer_binding_size as u64
+        self.limits.max_storage_buffer_binding_size
     }
 
     /// A storage buffer initialised with `bytes` (size rounded up to 4).
@@ -284,7 +282,7 @@ impl Gpu {
     /// Uploads a `[rows, cols]` weight matrix in the interleaved layout of the 32-byte-word
     /// kernels (see [`GpuWeight::interleaved`]); `cols` must be a multiple of 32.
     pub fn weight_interleaved(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
-        assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
+        assert!(cols.is_multiple_of(32), "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
         let len = (rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) * cols * dtype.bytes()) as u64;
         let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, cols, dtype, true, out))?;
         Ok(GpuWeight { store: WeightStore::Buffer(buf), rows, cols, stride: cols, dtype, interleaved: true })

@@ -36,6 +36,8 @@ impl Graph {
             }
         }
         let mut removed = vec![false; self.dispatches.len()];
+        // Indexed: the body rewrites other dispatches than the one at j.
+        #[allow(clippy::needless_range_loop)]
         for j in 0..self.dispatches.len() {
             let Fusion::InputTextureCopy(t) = self.dispatches[j].fusion else { continue };
             let &[i, jj] = users[t].as_slice() else { continue };

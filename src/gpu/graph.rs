@@ -205,7 +205,8 @@ impl Graph {
         });
     }
 
-    /// Notes that the dispatch just recorded has an `OUT_TEX` variant (see [`Fusion::TextureOutput`]).
+    /// Notes that the dispatch just recorded has an `OUT_TEX` variant that
+    /// [`Graph::fuse_texture_outputs`] may switch it to.
     pub fn texture_output_capable(&mut self) {
         let d = self.dispatches.last_mut().expect("a dispatch to mark");
         d.fusion = Fusion::TextureOutput;

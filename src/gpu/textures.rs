@@ -7,6 +7,9 @@ use super::Gpu;
 use crate::error::{Error, Result};
 use std::sync::Arc;
 
+/// A texture view and its size in bytes.
+pub(super) type SizedView = (Arc<wgpu::TextureView>, u64);
+
 /// Two upload buffers used in turn, so that one matrix is written while the previous one is
 /// copied into its texture: reused (their memory is touched once, not once per matrix), each with
 /// the submission of its last copy.
@@ -22,7 +25,7 @@ impl Gpu {
     /// written into an upload buffer (kept for the next matrix) and copied into the texture on
     /// the device.
     pub fn weight_texture(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
-        assert!(cols % 32 == 0, "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
+        assert!(cols.is_multiple_of(32), "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
         self.texture_rows(label, data, rows, cols, cols, dtype, true)
     }
 

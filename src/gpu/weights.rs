@@ -114,11 +114,11 @@ impl GpuWeight {
 /// assembled in a scratch group with its rows' blocks at their interleaved places and written out
 /// in one piece.
 pub fn write_rows(data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool, mut out: wgpu::WriteOnly<'_, [u8]>) {
-    assert!(stride >= cols && stride % 4 == 0);
+    assert!(stride >= cols && stride.is_multiple_of(4));
     assert_eq!(data.len(), rows * cols);
     let row_bytes = stride * dtype.bytes();
     let stored_rows = if interleaved { rows.next_multiple_of(INTERLEAVE_ROWS) } else { rows };
-    assert!(!interleaved || stride % INTERLEAVE_BLOCK == 0);
+    assert!(!interleaved || stride.is_multiple_of(INTERLEAVE_BLOCK));
     assert_eq!(out.len(), stored_rows * row_bytes);
     let block_bytes = INTERLEAVE_BLOCK * dtype.bytes();
     let group_bytes = INTERLEAVE_ROWS * row_bytes;

@@ -77,8 +77,8 @@ pub fn render_png(maps: &[Tensor], tokens: &[String], caption: &str) -> Result<V
         for r in 0..rows {
             let label = tokens.get(r).map(String::as_str).filter(|s| !s.is_empty()).unwrap_or("<pad>");
             c.text(x0 + 2, TOP + r * CELL_H + 1, label, LABEL_W / 6 - 1);
-            for j in 0..k {
-                let v = m.data[j * words + r] / col_max[j];
+            for (j, &max) in col_max.iter().enumerate() {
+                let v = m.data[j * words + r] / max;
                 c.fill(x0 + LABEL_W + j * CELL_W, TOP + r * CELL_H, CELL_W - 1, CELL_H - 1, ramp(v));
             }
         }

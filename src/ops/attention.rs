@@ -8,7 +8,7 @@ use crate::gpu::{groups_for, BufRef, GTensor, Graph, Kernel};
 
 fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
     let max_hd = 4 * const_u32("attention", "ATT_MAX_HD4") as usize;
-    assert!(spec.head_dim % 4 == 0 && spec.head_dim <= max_hd, "attention: head dim {} must be a multiple of 4 up to {max_hd}", spec.head_dim);
+    assert!(spec.head_dim.is_multiple_of(4) && spec.head_dim <= max_hd, "attention: head dim {} must be a multiple of 4 up to {max_hd}", spec.head_dim);
     let mode = match spec.mask {
         MaskKind::None => 0,
         MaskKind::Causal => 1,

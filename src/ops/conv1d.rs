@@ -22,7 +22,7 @@ pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: u
             }
         }
     }
-    let mut gw = if texture && gpu.wide && cin % 16 == 0 {
+    let mut gw = if texture && gpu.wide && cin.is_multiple_of(16) {
         gpu.weight_texture_row_major(label, &perm, cout, ksize * cin4, dtype)?
     } else {
         gpu.weight(label, &perm, cout, ksize * cin4, dtype)?
@@ -78,10 +78,10 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         (WeightWords::Wide, if x_tex { InputRead::Texture } else { InputRead::Vec4 })
     } else if !f.subgroups {
         (short, InputRead::Scalar)
-    } else if f.wide && g.int64 && cin % 16 == 0 {
+    } else if f.wide && g.int64 && cin.is_multiple_of(16) {
         (WeightWords::Wide, InputRead::Vec4)
     } else {
-        (short, if cin % 4 == 0 { InputRead::Vec4 } else { InputRead::Scalar })
+        (short, if cin.is_multiple_of(4) { InputRead::Vec4 } else { InputRead::Scalar })
     };
     let defines = WeightRead::of(w, words, input, residual.is_some()).defines();
     // The input ReLU and the activation are compiled in (defines).

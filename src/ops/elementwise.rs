@@ -6,7 +6,7 @@ use crate::gpu::{groups_for, GTensor, Graph, Kernel};
 /// `alpha * a[i] + beta * b[i % len(b)]`, shaped like `a`.
 pub fn axpby(g: &mut Graph, a: &GTensor, b: &GTensor, alpha: f32, beta: f32) -> GTensor {
     let n = a.numel();
-    assert!(b.numel() > 0 && n % b.numel() == 0, "axpby: {} elements do not broadcast over {n}", b.numel());
+    assert!(b.numel() > 0 && n.is_multiple_of(b.numel()), "axpby: {} elements do not broadcast over {n}", b.numel());
     let out = g.temp("axpby", &a.shape);
     let k = Kernel { shader: "elementwise", entry: "main", defines: &[] };
     g.dispatch(

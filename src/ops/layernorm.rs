@@ -14,7 +14,7 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
     // The subgroup variant reads vec4s: channels (and so the contiguous rows) must be 4-aligned.
     let f = g.class(crate::gpu::OpClass::Norm);
-    let (shader, groups) = if f.subgroups && c % 4 == 0 {
+    let (shader, groups) = if f.subgroups && c.is_multiple_of(4) {
         // A subgroup per row, the rows dealt round-robin over at least LN_MIN_GROUPS groups.
         let per_group = (crate::gpu::WG / g.lanes) as usize;
         let groups = rows.div_ceil(per_group).max(rows.min(const_u32("layernorm_sg", "LN_MIN_GROUPS") as usize));
@@ -25,7 +25,7 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
         ("layernorm", groups_for(rows))
     };
     // With 64-bit integers and 8-aligned rows, the subgroup variant reads and writes 32-byte words.
-    let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.int64 && c % 8 == 0 { &["LN_X8"] } else { &[] };
+    let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.int64 && c.is_multiple_of(8) { &["LN_X8"] } else { &[] };
     let defines = if shader == "layernorm_sg" { g.lanes_variant(defines) } else { defines };
     let k = Kernel { shader, entry: "main", defines };
     g.dispatch(

@@ -8,37 +8,37 @@ use crate::gpu::graph::Access;
 use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
 use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
 
-/// Which kernel computes a linear layer.
+/// Which kind of kernel a caller asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LinearKernel {
-    /// Pick by row count.
+    /// By row count: a GEMV for one row, a tiled matmul from two (the tiled matmuls beat the
+    /// GEMVs from two rows up, measured on llvmpipe).
     Auto,
-    /// The device's best tiled matmul: [`LinearKernel::MatmulSubgroup`] in the subgroup family,
-    /// [`LinearKernel::MatmulWorkgroup`] in the coalesced one, else [`LinearKernel::Matmul4x4`].
+    /// A tiled matmul even for one row (the codebook search).
     Matmul,
-    /// 4x4 register-blocked tiles, one per invocation.
+}
+
+/// The kernel a request resolves to on a graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Resolved {
+    /// 4x4 register-blocked tiles, one per invocation (portable).
     Matmul4x4,
     /// 32x64 tiles, one per workgroup, staged in workgroup memory with coalesced loads (the
     /// coalesced family: GPUs of any subgroup size).
     MatmulWorkgroup,
-    /// 8 x 2·LANES tiles (up to 8 rows) or 16 x 2·LANES tiles, one per subgroup, input rows shared by
-    /// subgroup broadcast; weights in 32-byte words where the graph allows wide loads and k is a
-    /// multiple of 16.
+    /// 8 x 2·LANES tiles (up to 8 rows) or 16 x 2·LANES tiles, one per subgroup, input rows shared
+    /// by subgroup broadcast; weights in 32-byte words where the graph allows wide loads and k is
+    /// a multiple of 16.
     MatmulSubgroup,
-    /// The device's best GEMV: [`LinearKernel::GemvWide`] where the graph allows wide loads and
-    /// the shape fits, else [`LinearKernel::GemvSubgroup`] in the subgroup family, else
-    /// [`LinearKernel::GemvCooperative`] in the coalesced family (GPUs), else
-    /// [`LinearKernel::GemvColumns`]. Interleaved weights always take the wide kernels.
-    Gemv,
     /// Each invocation streams a few weight rows (output columns) once per input row.
     GemvColumns,
     /// As `GemvColumns`, with the input shared by subgroup broadcast.
     GemvSubgroup,
-    /// As `GemvSubgroup`, reading the weights 32 bytes per load (needs 64-bit integers, k a
-    /// multiple of 32, 4-aligned input rows; the launcher falls back to `GemvSubgroup` otherwise).
+    /// As `GemvSubgroup`, reading the weights 32 bytes per load (64-bit integers, k whole
+    /// chunks, 4-aligned input rows; `GemvSubgroup` otherwise). Interleaved weights always take it.
     GemvWide,
     /// A workgroup per few output columns, its invocations striding along k (coalesced reads),
-    /// partial sums reduced in workgroup memory.
+    /// partial sums reduced in workgroup memory (after `subgroupAdd` where there are subgroups).
     GemvCooperative,
 }
 
@@ -74,7 +74,7 @@ pub struct SplitView {
 /// 32-byte-word kernels read that layout, and the wide GEMV takes the input in chunks of
 /// `GEMV_WIDE_CHUNK` (4 lanes' quads per 16-value block).
 pub fn interleavable(g: &Graph, k: usize) -> bool {
-    g.lanes != 0 && k % 32 == 0 && k % gemv_wide_chunk(g) == 0
+    g.lanes != 0 && k.is_multiple_of(32) && k.is_multiple_of(gemv_wide_chunk(g))
 }
 
 /// Inputs per chunk of the wide GEMV at this graph's subgroup width (k must be a multiple; with
@@ -108,57 +108,45 @@ pub fn linear_into(
     let k = w.cols;
     assert_eq!(out2.is_some(), views.split.is_some(), "a split output needs its second destination, and only it");
     assert!(views.split.is_none() || residual.is_none(), "split outputs take no residual");
-    let gemv_max = const_u32("gemv", "GEMV_MAX_M") as usize;
-    let kernel = match kernel {
-        // The tiled matmuls beat the GEMVs from two rows up (measured on llvmpipe).
-        LinearKernel::Auto if m == 1 => LinearKernel::Gemv,
-        LinearKernel::Auto => LinearKernel::Matmul,
-        k => k,
-    };
+    let gemv = kernel == LinearKernel::Auto && m == 1;
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
-    let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
+    let x4 = k.is_multiple_of(4) && views.x_offset.is_multiple_of(4) && xs % 4 == 0;
     // Interleaved weights are read by the 32-byte-word kernels only (which run wherever weights
     // are made so); an input that is not 4-aligned (8-aligned for the matmuls) is first copied
     // into one that is.
     if w.interleaved {
         assert!(interleavable(g, k) && w.stride == k, "interleaved weights have k % 32 == 0, whole GEMV chunks and unpadded rows");
-        let gemv = !matches!(kernel, LinearKernel::Matmul | LinearKernel::Matmul4x4 | LinearKernel::MatmulSubgroup | LinearKernel::MatmulWorkgroup) && m <= gemv_max;
-        let x8 = views.x_offset % 8 == 0 && xs % 8 == 0;
+        let x8 = views.x_offset.is_multiple_of(8) && xs % 8 == 0;
         if !x4 || (!gemv && !x8) {
             let xc = g.temp("linear input", &[m, k]);
             let (src, dst) = (Strides { offset: views.x_offset, row_stride: xs, batch_stride: 0 }, Strides { offset: 0, row_stride: k, batch_stride: 0 });
             super::copy::copy_strided(g, x, src, &xc, dst, 1, m, k);
             return linear_into(g, &xc, m, w, bias, opts, residual, out, out2, RowViews { x_offset: 0, x_stride: k, ..views }, kernel);
         }
-        let kernel = if gemv { LinearKernel::GemvWide } else { LinearKernel::MatmulSubgroup };
+        let kernel = if gemv { Resolved::GemvWide } else { Resolved::MatmulSubgroup };
         return record(g, x, m, w, bias, opts, residual, out, out2, views, kernel, true);
     }
     // 32-byte weight words: rows start on 16-value blocks, the input is 4-aligned, and k is whole
     // blocks (the GEMV: whole 32-input chunks).
     let f = g.class(crate::gpu::OpClass::Linear);
-    let wide_blocks = x4 && k % 16 == 0 && w.stride % 16 == 0 && g.int64;
-    let wide_fits = wide_blocks && f.subgroups && k % gemv_wide_chunk(g) == 0;
-    let kernel = match kernel {
-        LinearKernel::Gemv if f.subgroups && f.wide && wide_fits => LinearKernel::GemvWide,
-        LinearKernel::GemvWide if f.subgroups && wide_fits => LinearKernel::GemvWide,
-        LinearKernel::Gemv | LinearKernel::GemvWide if f.subgroups => LinearKernel::GemvSubgroup,
-        LinearKernel::GemvWide => LinearKernel::GemvColumns,
-        LinearKernel::Gemv if f.coalesced => LinearKernel::GemvCooperative,
-        LinearKernel::Gemv => LinearKernel::GemvColumns,
-        LinearKernel::Matmul if f.subgroups => LinearKernel::MatmulSubgroup,
-        LinearKernel::Matmul if f.coalesced => LinearKernel::MatmulWorkgroup,
-        LinearKernel::Matmul => LinearKernel::Matmul4x4,
-        k => k,
+    let wide_blocks = x4 && k.is_multiple_of(16) && w.stride.is_multiple_of(16) && g.int64;
+    let wide_fits = wide_blocks && f.subgroups && k.is_multiple_of(gemv_wide_chunk(g));
+    let kernel = match (gemv, f.subgroups, f.coalesced) {
+        (true, true, _) if f.wide && wide_fits => Resolved::GemvWide,
+        (true, true, _) => Resolved::GemvSubgroup,
+        (true, false, true) => Resolved::GemvCooperative,
+        (true, false, false) => Resolved::GemvColumns,
+        (false, true, _) => Resolved::MatmulSubgroup,
+        (false, false, true) => Resolved::MatmulWorkgroup,
+        (false, false, false) => Resolved::Matmul4x4,
     };
-    let is_gemv = matches!(kernel, LinearKernel::GemvColumns | LinearKernel::GemvSubgroup | LinearKernel::GemvWide | LinearKernel::GemvCooperative);
-    assert!(!is_gemv || m <= gemv_max, "gemv handles at most {gemv_max} rows");
-    let wide = kernel == LinearKernel::GemvWide || (kernel == LinearKernel::MatmulSubgroup && f.wide && wide_blocks);
+    let wide = kernel == Resolved::GemvWide || (kernel == Resolved::MatmulSubgroup && f.wide && wide_blocks);
     record(g, x, m, w, bias, opts, residual, out, out2, views, kernel, wide);
 }
 
 /// Records one resolved kernel (`wide`: its 32-byte-word variant).
 #[allow(clippy::too_many_arguments)]
-fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>, out: &GTensor, out2: Option<&GTensor>, views: RowViews, kernel: LinearKernel, wide: bool) {
+fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>, out: &GTensor, out2: Option<&GTensor>, views: RowViews, kernel: Resolved, wide: bool) {
     let (n, k) = (w.rows, w.cols);
     // A split output into a texture (a KV cache, `Backend::kv_cache`) is stored whole texels at a
     // time by gemv_wide and the subgroup tiles (SPLIT_TEX); anything else writes a pass tensor
@@ -166,9 +154,9 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     let split_tex = out2.is_some_and(|d| matches!(d.buf, crate::gpu::BufRef::Texture(..)));
     if let (true, Some(s)) = (split_tex, views.split) {
         // Whole texels: a GEMV lane's 8 columns, a tile's 2 * LANES.
-        let cols = if kernel == LinearKernel::MatmulSubgroup { subgroup_tile_cols(g).max(16) } else { 16 };
+        let cols = if kernel == Resolved::MatmulSubgroup { subgroup_tile_cols(g).max(16) } else { 16 };
         let aligned = s.from % cols == 0 && n % cols == 0 && [s.at.offset, s.at.row_stride, s.at.batch_stride].iter().all(|v| v % 4 == 0);
-        if !(aligned && matches!(kernel, LinearKernel::GemvWide | LinearKernel::MatmulSubgroup)) {
+        if !(aligned && matches!(kernel, Resolved::GemvWide | Resolved::MatmulSubgroup)) {
             let (rows, cols) = (s.rows_per_batch, n - s.from);
             let packed = Strides { offset: 0, row_stride: cols, batch_stride: rows * cols };
             let tail = g.temp("kv rows", &[m / rows, rows, cols]);
@@ -178,16 +166,16 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         }
     }
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
-    let x4 = k % 4 == 0 && views.x_offset % 4 == 0 && xs % 4 == 0;
+    let x4 = k % 4 == 0 && views.x_offset.is_multiple_of(4) && xs % 4 == 0;
     // The wide matmuls read 8-aligned input rows as 32-byte words too, and so does the wide
     // GEMV where k is whole 64-input chunks.
-    let x8 = views.x_offset % 8 == 0
+    let x8 = views.x_offset.is_multiple_of(8)
         && xs % 8 == 0
-        && (kernel == LinearKernel::MatmulSubgroup || (kernel == LinearKernel::GemvWide && k % (2 * gemv_wide_chunk(g)) == 0));
+        && (kernel == Resolved::MatmulSubgroup || (kernel == Resolved::GemvWide && k % (2 * gemv_wide_chunk(g)) == 0));
     // A matmul on texture weights reads its input from the device's input texture, copied there
     // first: every input is read once per 16 output columns, and texture loads are what llvmpipe
     // does fast.
-    let x_tex = g.texture_inputs && wide && kernel == LinearKernel::MatmulSubgroup && w.is_texture() && w.interleaved && x8;
+    let x_tex = g.texture_inputs && wide && kernel == Resolved::MatmulSubgroup && w.is_texture() && w.interleaved && x8;
     let (x_offset, xs_read) = if x_tex {
         let from = Strides { offset: views.x_offset, row_stride: xs, batch_stride: 0 };
         super::copy::copy_to_input_texture(g, x, from, m, k);
@@ -222,19 +210,19 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     binds.push((&out2.unwrap_or(out).buf, Access::Write));
     let lanes = g.lanes as usize;
     let (shader, invocations) = match kernel {
-        LinearKernel::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
-        LinearKernel::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
-        LinearKernel::GemvWide => ("gemv_wide", n.div_ceil(const_u32("gemv_wide", "GEMV_WIDE_COLS") as usize)),
+        Resolved::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
+        Resolved::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
+        Resolved::GemvWide => ("gemv_wide", n.div_ceil(const_u32("gemv_wide", "GEMV_WIDE_COLS") as usize)),
         // One workgroup per column block.
-        LinearKernel::GemvCooperative => ("gemv_coop", n.div_ceil(const_u32("gemv_coop", "GEMV_COOP_COLS") as usize) * crate::gpu::WG as usize),
+        Resolved::GemvCooperative => ("gemv_coop", n.div_ceil(const_u32("gemv_coop", "GEMV_COOP_COLS") as usize) * crate::gpu::WG as usize),
         // One workgroup per tile.
-        LinearKernel::MatmulWorkgroup => {
+        Resolved::MatmulWorkgroup => {
             let (tm, tn) = (const_u32("matmul_wg", "MMW_TM") as usize, const_u32("matmul_wg", "MMW_TN") as usize);
             ("matmul_wg", m.div_ceil(tm) * n.div_ceil(tn) * crate::gpu::WG as usize)
         }
         // One subgroup per tile.
-        LinearKernel::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => ("matmul_sg", n.div_ceil(subgroup_tile_cols(g)) * lanes),
-        LinearKernel::MatmulSubgroup => {
+        Resolved::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => ("matmul_sg", n.div_ceil(subgroup_tile_cols(g)) * lanes),
+        Resolved::MatmulSubgroup => {
             let tm = const_u32("matmul_sg16", "MMS16_TM") as usize;
             ("matmul_sg16", m.div_ceil(tm) * n.div_ceil(subgroup_tile_cols(g)) * lanes)
         }

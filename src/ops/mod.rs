@@ -1,5 +1,6 @@
-//! Kernel launchers: shapes to uniforms and dispatch geometry, one module per `shaders/*.wgsl`.
-//! Each records into a [`Graph`](crate::gpu::Graph); its scalar twin is in [`crate::reference`].
+//! Kernel launchers: shapes to uniforms and dispatch geometry, one module per operator (each
+//! picks among its op's kernels and variants in `shaders/`). Each records into a
+//! [`Graph`](crate::gpu::Graph); its scalar twin is in [`crate::reference`].
 
 pub mod activation;
 pub mod attention;
@@ -21,11 +22,14 @@ pub use spec::*;
 
 use variant::WeightRead;
 
-/// Every kernel variant the engine can dispatch (validated by naga in `tests/shaders.rs`).
+/// The kernel variants the launchers dispatch (validated by naga in `tests/shaders.rs`): every
+/// valid [`WeightRead`] of each weight-reading shader, a listed set for the others, each with
+/// its compiled-in epilogues, texture outputs and (subgroup kernels) every subgroup width.
+/// `tests/cli_generate.rs` checks that what a generation compiles is among them.
 pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     use crate::gpu::Kernel;
     let mut v = Vec::new();
-    for shader in ["matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop", "conv1d", "conv1d_sg"] {
+    for shader in WEIGHT_SHADERS {
         for r in WeightRead::all().filter(|r| r.for_shader(shader)) {
             v.push(Kernel { shader, entry: "main", defines: r.defines() });
         }
@@ -70,26 +74,21 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     // gemv_coop's subgroup reduction (any subgroup size).
     let sg_reduce: Vec<Kernel> = v.iter().filter(|k| k.shader == "gemv_coop").map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["SG_REDUCE"]), ..*k }).collect();
     v.extend(sg_reduce);
-    // The compiled-in input ReLU and epilogues (bias, activation, split output), each activation
-    // in every linear and conv shader.
-    let epilogues: Vec<Kernel> = v
-        .iter()
-        .filter(|k| k.shader.starts_with("matmul") || k.shader.starts_with("gemv") || k.shader.starts_with("conv1d"))
-        .enumerate()
-        .map(|(i, k)| {
-            let act = ["ACT_RELU", "ACT_GELU", "ACT_QUICK_GELU"][i % 3];
-            let extra: &[&str] = if k.shader.starts_with("conv1d") { &["X_RELU", act] } else { &["X_RELU", "BIAS", act, "SPLIT"] };
-            Kernel { defines: crate::gpu::shaders::with_defines(k.defines, extra), ..*k }
-        })
-        .collect();
-    v.extend(epilogues);
-    // The split outputs into a texture (a KV cache) of gemv_wide and the subgroup matmuls.
-    let split_textures: Vec<Kernel> = v
-        .iter()
-        .filter(|k| matches!(k.shader, "gemv_wide" | "matmul_sg" | "matmul_sg16") && k.defines.contains(&"SPLIT") && !k.defines.contains(&"RESIDUAL"))
-        .map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["SPLIT_TEX"]), ..*k })
-        .collect();
-    v.extend(split_textures);
+    // The compiled-in epilogues: every base with one of them (in turn), and each shader's first
+    // base with all of them, so every epilogue define's code is validated on every shader (it does
+    // not depend on how the base loads its operands; tests/cli_generate.rs checks what a
+    // generation compiles against both halves).
+    let bases: Vec<Kernel> = v.iter().copied().filter(|k| WEIGHT_SHADERS.contains(&k.shader)).collect();
+    let mut first = std::collections::HashSet::new();
+    for (i, k) in bases.iter().enumerate() {
+        let all = epilogues(k);
+        let with = |e: &[&'static str]| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, e), ..*k };
+        if first.insert(k.shader) {
+            v.extend(all.iter().skip(1).map(|e| with(e)));
+        } else {
+            v.push(with(all[1 + i % (all.len() - 1)]));
+        }
+    }
     // Their twins that write the output into the input texture (gpu/fuse.rs).
     let texture_outputs: Vec<Kernel> = v.iter().filter(|k| has_texture_output(k)).map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["OUT_TEX"]), ..*k }).collect();
     v.extend(texture_outputs);
@@ -105,6 +104,37 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
 /// Whether a shader is a subgroup kernel, built per subgroup width (`LANES=N`; shaders/lanes.wgsl).
 pub fn is_subgroup_kernel(shader: &str) -> bool {
     matches!(shader, "gemv_sg" | "gemv_wide" | "matmul_sg" | "matmul_sg16" | "conv1d_sg" | "layernorm_sg" | "attention_sg" | "attention_dec")
+}
+
+/// The shaders that read a weight matrix ([`WeightRead`] variants, compiled-in epilogues).
+pub const WEIGHT_SHADERS: [&str; 10] = ["matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop", "conv1d", "conv1d_sg"];
+
+/// The defines of a compiled-in epilogue (input ReLU, bias, activation, split output).
+pub const EPILOGUE_DEFINES: [&str; 7] = ["X_RELU", "BIAS", "ACT_RELU", "ACT_GELU", "ACT_QUICK_GELU", "SPLIT", "SPLIT_TEX"];
+
+/// Every epilogue a weight-reading kernel variant can be built with, the empty one first: the
+/// convs take an input ReLU and an activation; the linear kernels also a bias and a split output
+/// (not with a residual), into a texture for `gemv_wide` and the subgroup tiles.
+pub fn epilogues(k: &crate::gpu::Kernel) -> Vec<&'static [&'static str]> {
+    let conv = k.shader.starts_with("conv1d");
+    let residual = k.defines.contains(&"RESIDUAL");
+    let splits = match (conv, residual || k.defines.contains(&"OUT_TEX"), matches!(k.shader, "gemv_wide" | "matmul_sg" | "matmul_sg16")) {
+        (true, _, _) | (false, true, _) => 1,
+        (false, false, false) => 2,
+        (false, false, true) => 3,
+    };
+    let mut v = Vec::new();
+    for x_relu in [false, true] {
+        for act in [None, Some("ACT_RELU"), Some("ACT_GELU"), Some("ACT_QUICK_GELU")] {
+            for bias in if conv { &[false][..] } else { &[false, true][..] } {
+                for split in 0..splits {
+                    let list: Vec<&'static str> = [x_relu.then_some("X_RELU"), bias.then_some("BIAS"), act, (split >= 1).then_some("SPLIT"), (split == 2).then_some("SPLIT_TEX")].into_iter().flatten().collect();
+                    v.push(crate::gpu::shaders::with_defines(&[], &list));
+                }
+            }
+        }
+    }
+    v
 }
 
 /// Whether a kernel variant has an `OUT_TEX` twin that writes its output into the input texture

@@ -4,6 +4,7 @@ use super::activation::activate;
 use crate::ops::LinearOpts;
 
 /// `x` is `[m, k]`, `w` is `[n, k]`, `bias` `[n]`, `residual` `[m, n]`; returns `[m, n]`.
+#[allow(clippy::too_many_arguments)] // the op's operands and shape, as the GPU launcher takes them
 pub fn linear(x: &[f32], m: usize, k: usize, w: &[f32], n: usize, bias: Option<&[f32]>, opts: LinearOpts, residual: Option<&[f32]>) -> Vec<f32> {
     assert_eq!(x.len(), m * k);
     assert_eq!(w.len(), n * k);

@@ -20,6 +20,7 @@ fn run<B: Backend>(b: &mut B, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides,
     (r.pop().unwrap(), w)
 }
 
+#[allow(clippy::too_many_arguments)] // one case: its operands, views and spec
 fn compare(label: &str, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: Strides, spec: &AttnSpec, mask: Option<&Tensor>) {
     let (want, want_w) = run(&mut cpu(), q, qs, kv, ks, vs, spec, mask);
     let _g = lock();

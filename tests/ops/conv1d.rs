@@ -70,7 +70,7 @@ fn f16_weights() {
         let sp = spec(3, 1, 1, 1, 1);
         let x = rng.tensor(&[1, t, cin], 1.0);
         let w = rng.tensor(&[cout, cin, 3], 0.2);
-        let w16 = Tensor { shape: w.shape.clone(), data: w.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let w16 = w.rounded_to_f16();
         let bias = rng.tensor(&[cout], 0.3);
         let want = run(&mut cpu(), &x, &w16, &bias, sp, ConvOpts::default(), None);
         let _g = lock();
@@ -96,7 +96,7 @@ fn conv_weights_with_whole_blocks_go_to_textures() {
     let mut rng = Rng::new(3);
     for (cin, texture) in [(32, true), (12, false)] {
         let w = rng.tensor(&[24, cin, 3], 0.2);
-        let w = Tensor { shape: w.shape.clone(), data: w.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let w = w.rounded_to_f16();
         let wt = b.conv_weight("w", &w).unwrap();
         assert_eq!(wt.is_texture(), texture, "conv weight with {cin} input channels");
         let (x, bias) = (rng.tensor(&[1, 9, cin], 1.0), rng.tensor(&[24], 0.1));

@@ -19,9 +19,6 @@ struct Layer {
     ffn2: Tensor,
 }
 
-fn round_f16(t: Tensor) -> Tensor {
-    Tensor { shape: t.shape.clone(), data: t.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() }
-}
 
 fn plus_one(t: Tensor) -> Tensor {
     Tensor { shape: t.shape.clone(), data: t.data.iter().map(|v| v + 1.0).collect() }
@@ -63,10 +60,10 @@ fn kernels_feeding_a_matmul_write_its_input_texture() {
     let s = 1.0 / (c as f32).sqrt();
     let l = Layer {
         ln: [plus_one(rng.tensor(&[c], 0.2)), rng.tensor(&[c], 0.1), plus_one(rng.tensor(&[c], 0.2)), rng.tensor(&[c], 0.1)],
-        qkv: round_f16(rng.tensor(&[3 * c, c], s)),
-        proj: round_f16(rng.tensor(&[c, c], s)),
-        ffn1: round_f16(rng.tensor(&[4 * c, c], s)),
-        ffn2: round_f16(rng.tensor(&[c, 4 * c], 0.5 * s)),
+        qkv: rng.tensor(&[3 * c, c], s).rounded_to_f16(),
+        proj: rng.tensor(&[c, c], s).rounded_to_f16(),
+        ffn1: rng.tensor(&[4 * c, c], s).rounded_to_f16(),
+        ffn2: rng.tensor(&[c, 4 * c], 0.5 * s).rounded_to_f16(),
     };
     // One query per sequence (attention_dec, matmul_sg), 3 (attention_sg) and 9 (matmul_sg16).
     for (batch, q_len) in [(2, 1), (2, 3), (2, 9)] {
@@ -107,7 +104,7 @@ fn no_rewrite_where_the_output_is_read_elsewhere_or_the_texture_is_busy() {
     let (m, c) = (4, 64);
     let mut rng = Rng::new(5);
     let (g, bt) = (rng.tensor(&[c], 1.0), rng.tensor(&[c], 0.1));
-    let w: Vec<Tensor> = (0..3).map(|_| round_f16(rng.tensor(&[c, c], 0.1))).collect();
+    let w: Vec<Tensor> = (0..3).map(|_| rng.tensor(&[c, c], 0.1).rounded_to_f16()).collect();
     let x = rng.tensor(&[m, c], 1.0);
     fn go<B: Backend>(b: &mut B, x: &Tensor, g: &Tensor, bt: &Tensor, w: &[Tensor]) -> Vec<Tensor> {
         let (gt, btt) = (b.constant("g", g).unwrap(), b.constant("b", bt).unwrap());

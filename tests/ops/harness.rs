@@ -40,7 +40,7 @@ pub fn gpu_variants(dtype: WeightDType, coalesced: bool, wide_op: bool) -> Vec<(
                 (true, false) => b.gpu.int64 && dtype == WeightDType::F16,
                 (true, true) => wide_op && family == KernelFamily::Subgroup && b.gpu.wide,
             };
-            if !runs || (family == KernelFamily::Subgroup && !(b.gpu.lanes != 0)) || (tex && !b.gpu.textures) {
+            if !runs || (family == KernelFamily::Subgroup && (b.gpu.lanes == 0)) || (tex && !b.gpu.textures) {
                 continue;
             }
             b.use_kernel_family(family);

@@ -19,16 +19,14 @@ fn run<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, opt
     b.read(&[&y]).unwrap().remove(0)
 }
 
-fn round_f16(t: &Tensor) -> Tensor {
-    Tensor { shape: t.shape.clone(), data: t.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() }
-}
 
+#[allow(clippy::too_many_arguments)] // one case: shape, dtype, epilogue and seed
 fn check(m: usize, k: usize, n: usize, dtype: WeightDType, opts: LinearOpts, with_bias: bool, with_res: bool, seed: u64) {
     let mut rng = Rng::new(seed);
     let x = rng.tensor(&[m, k], 1.0);
     let mut w = rng.tensor(&[n, k], 1.0 / (k as f32).sqrt());
     if dtype == WeightDType::F16 {
-        w = round_f16(&w);
+        w = w.rounded_to_f16();
     }
     let bias = with_bias.then(|| rng.tensor(&[n], 0.5));
     let res = with_res.then(|| rng.tensor(&[m, n], 1.0));
@@ -91,7 +89,7 @@ fn strided_input_views() {
     for (offset, xs) in [(3, 70), (4, 68)] {
         let mut rng = Rng::new(9);
         let xbig = rng.tensor(&[m * xs + offset], 1.0);
-        let w = round_f16(&rng.tensor(&[n, k], 0.1));
+        let w = rng.tensor(&[n, k], 0.1).rounded_to_f16();
         let x = Tensor::new(vec![m, k], (0..m).flat_map(|r| xbig.data[offset + r * xs..offset + r * xs + k].to_vec()).collect()).unwrap();
         let want = run(&mut cpu(), &x, &w, None, LinearOpts::default(), None);
         let _g = lock();
@@ -142,7 +140,7 @@ fn split_output_into_a_cache() {
         for dtype in [WeightDType::F32, WeightDType::F16] {
             let mut rng = Rng::new(40 + i as u64);
             let x = rng.tensor(&[batch, rows, k], 1.0);
-            let w = round_f16(&rng.tensor(&[n, k], 1.0 / (k as f32).sqrt()));
+            let w = rng.tensor(&[n, k], 1.0 / (k as f32).sqrt()).rounded_to_f16();
             let bias = rng.tensor(&[n], 0.5);
             let (pos, stride) = (7 - rows, n - split + 3);
             let want = split_run(&mut cpu(), &x, &w, &bias, split, pos, stride);
@@ -222,7 +220,7 @@ fn matmuls_share_the_input_texture() {
     // Where weights are textures (llvmpipe), a matmul copies its input rows into the device's
     // input texture and reads them from there; every matmul of a pass uses the same texture.
     let mut rng = Rng::new(21);
-    let (w1, w2, w3) = (round_f16(&rng.tensor(&[96, 64], 0.1)), round_f16(&rng.tensor(&[40, 96], 0.1)), round_f16(&rng.tensor(&[32, 64], 0.1)));
+    let (w1, w2, w3) = (rng.tensor(&[96, 64], 0.1).rounded_to_f16(), rng.tensor(&[40, 96], 0.1).rounded_to_f16(), rng.tensor(&[32, 64], 0.1).rounded_to_f16());
     for m in [2, 5, 37] {
         let x = rng.tensor(&[m, 64], 1.0);
         let (want_y, want_z) = chain(&mut cpu(), &x, &w1, &w2, &w3);

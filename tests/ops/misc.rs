@@ -61,7 +61,7 @@ fn embedding_from_interleaved_tables() {
     let table = Rng::new(7).tensor(&[70, 64], 1.0);
     let ids = [0u32, 63, 64, 69, 8, 9, 17, 3];
     for dtype in [WeightDType::F32, WeightDType::F16] {
-        let table = Tensor { shape: table.shape.clone(), data: table.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let table = table.rounded_to_f16();
         let mut c = cpu();
         let (tw, it) = (c.matrix("table", &table).unwrap(), c.input_ids(&ids));
         let e = c.embedding(&tw, &it, 0, ids.len());
@@ -92,7 +92,7 @@ fn data_movement_is_exact() {
     map[17] = GATHER_ZERO;
     for dtype in [WeightDType::F32, WeightDType::F16] {
         let table = rng.tensor(&[9, 13], 1.0);
-        let table = Tensor { shape: table.shape.clone(), data: table.data.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect() };
+        let table = table.rounded_to_f16();
         let ids = [3, 0, 8, 5, 5, 2];
         let want = run(&mut cpu(), &a, &bb, &c, &map, &table, &ids);
         let _g = lock();
