@@ -1,4 +1,5 @@
-//! Every WGSL kernel variant the engine can dispatch parses and validates with naga, so a broken
+//! Every WGSL kernel variant `ops::all_kernels` lists parses and validates with naga (a generation's
+//! compiled kernels are checked against that list in `tests/cli_generate.rs`), so a broken
 //! shader fails here rather than on a user's device.
 
 use attt2m::gpu::shaders::{expand, SNIPPETS, SOURCES};

@@ -248,7 +248,9 @@ pub struct WeightStore {
 
 impl WeightStore {
     /// Reads a safetensors file. A bad header or offsets that do not match the data give
-    /// [`Error::Format`] naming the file.
+    /// [`Error::Format`] naming the file. The file is memory-mapped: its tensors are views of the
+    /// mapping, so the file must not be modified or truncated while the store (or a tensor
+    /// borrowed from it) is alive; doing so changes what is read or ends the process with SIGBUS.
     pub fn open(path: &Path) -> Result<Self> {
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
@@ -258,9 +260,10 @@ impl WeightStore {
         // Mapped rather than read: the tensors are ranges of the mapping, and a weight is read
         // straight from the page cache when it is packed for the device (a read would first
         // copy the whole file into fresh memory).
-        // SAFETY: the mapping is read-only. A file changed or truncated by another process while
-        // its store is alive changes or faults those reads, as with any reader of a mapped file;
-        // model loading keeps a store only for the duration of the load.
+        // SAFETY: the mapping is read-only. Nothing stops another process from changing or
+        // truncating the file while a store (or a tensor view of it) is alive: reads then see the
+        // new bytes or fault (SIGBUS), as with any reader of a mapped file. The engine keeps a store
+        // only while it loads; callers that keep one longer take on that risk (see `open`).
         let map = std::sync::Arc::new(unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?);
         Self::parse(path, &map, Some(&map))
     }
