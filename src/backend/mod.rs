@@ -73,7 +73,7 @@ pub trait Backend {
     /// into `dst` at `at` (row i of batch entry b at `at.offset + b * at.batch_stride + i *
     /// at.row_stride`): the K|V part of a fused Q|K|V projection, written into the KV cache.
     /// Returns the first `split` columns, `[batch, rows, split]`.
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
     fn linear_split(&mut self, x: &Self::T, w: &Self::W, b: Option<&Self::T>, opts: LinearOpts, split: usize, dst: &Self::T, at: Strides) -> Self::T {
         let sh = self.shape(x);
         let (batch, rows) = (sh[0], sh[1]);
@@ -108,13 +108,13 @@ pub trait Backend {
     fn sample(&mut self, logits: &Self::T, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec) -> Self::T;
     /// [`Backend::sample`] into the persistent `[rows]` id tensor `dst` (a state), which a later
     /// pass can embed without the ids visiting the host (pipelined decoding).
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
     fn sample_into(&mut self, logits: &Self::T, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, dst: &Self::T) {
         let ids = self.sample(logits, rows, vocab, offset, stride, spec);
         self.copy_into(&ids, strides(0, rows, rows), dst, strides(0, rows, rows), 1, 1, rows);
     }
     /// Copies a strided block into `dst` in place.
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
     fn copy_into(&mut self, src: &Self::T, ss: Strides, dst: &Self::T, ds: Strides, batch: usize, rows: usize, cols: usize);
     /// A new `[batch, rows, cols]` tensor from a strided block of `src`.
     fn select(&mut self, src: &Self::T, ss: Strides, batch: usize, rows: usize, cols: usize) -> Self::T;

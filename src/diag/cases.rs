@@ -79,7 +79,7 @@ pub(crate) fn layernorm_case(rows: usize, c: usize) -> Case {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 fn attention<B: Backend>(b: &mut B, q: &Tensor, kv: &Tensor, qs: Strides, ks: Strides, vs: Strides, spec: AttnSpec, mask: &Option<Tensor>, reps: usize) -> Result<(Tensor, f64)> {
     let (qt, kvt) = (b.input(q), b.input(kv));
     let mt = match mask {

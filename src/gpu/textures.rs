@@ -35,7 +35,7 @@ impl Gpu {
         self.texture_rows(label, data, rows, cols, cols.next_multiple_of(super::weights::INTERLEAVE_BLOCK), dtype, false)
     }
 
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
     fn texture_rows(&self, label: &str, data: &[f32], rows: usize, cols: usize, stride: usize, dtype: WeightDType, interleaved: bool) -> Result<GpuWeight> {
         let stored_rows = if interleaved { rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) } else { rows };
         let len = stored_rows * stride * dtype.bytes();

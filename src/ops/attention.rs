@@ -32,7 +32,7 @@ pub fn reads_kv_texture(g: &Graph, head_dim: usize) -> bool {
 
 /// Attention output `[batch, q_len, heads * head_dim]`. `mask` is required for
 /// [`MaskKind::Additive`] (a `[q_len, kv_len]` tensor).
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strides, v: &GTensor, vs: Strides, spec: &AttnSpec, mask: Option<&GTensor>) -> GTensor {
     let out = g.temp("attention", &[spec.batch, spec.q_len, spec.heads * spec.head_dim]);
     let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| g.placeholder().buf);

@@ -10,7 +10,7 @@ use crate::Result;
 /// Uploads PyTorch's `[cout, cin, k]` conv weight as `[cout, k, cin4]` (cin padded to 4); into a
 /// texture with `texture` where cin % 16 == 0 (rows of whole 16-value blocks, which only the
 /// 32-byte-word subgroup kernel reads; see [`crate::gpu::Gpu::textures`]).
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: usize, cin: usize, ksize: usize, dtype: WeightDType, texture: bool) -> Result<GpuWeight> {
     assert_eq!(w.len(), cout * cin * ksize);
     let cin4 = cin.next_multiple_of(4);
@@ -32,7 +32,7 @@ pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: u
 }
 
 /// Records a convolution of `x` (`[batch, t_in, cin]`) with a weight from [`upload_conv_weight`].
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTensor, spec: ConvSpec, opts: ConvOpts, residual: Option<&GTensor>) -> GTensor {
     let (batch, t_in) = (x.shape[0], x.shape[1]);
     assert_eq!(x.shape[2], cin, "conv1d: input channels");

@@ -19,7 +19,7 @@ fn run_length(rows: usize, cols: usize) -> usize {
 }
 
 /// Copies `batch x rows x cols` elements of `src` (at `ss`) into `dst` (at `ds`), in place.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds: Strides, batch: usize, rows: usize, cols: usize) {
     // 8-aligned blocks are copied in 32-byte words where shaders have 64-bit integers, 4-aligned
     // ones in vec4s; into a texture (a KV cache, see `Gpu::state_texture`) always in words.

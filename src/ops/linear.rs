@@ -91,7 +91,7 @@ fn subgroup_tile_cols(g: &Graph) -> usize {
 }
 
 /// Records `out = act(x W^T + b) (+ residual)` for `m` rows of `x`, writing into `out`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn linear_into(
     g: &mut Graph,
     x: &GTensor,
@@ -145,7 +145,7 @@ pub fn linear_into(
 }
 
 /// Records one resolved kernel (`wide`: its 32-byte-word variant).
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>, out: &GTensor, out2: Option<&GTensor>, views: RowViews, kernel: Resolved, wide: bool) {
     let (n, k) = (w.rows, w.cols);
     // A split output into a texture (a KV cache, `Backend::kv_cache`) is stored whole texels at a
@@ -270,7 +270,7 @@ pub fn linear(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>,
 /// [`linear`] of `x` `[batch, rows, k]` whose columns `split..` go into `dst` at `at` (row i of
 /// batch entry b at `at.offset + b * at.batch_stride + i * at.row_stride`) in the same dispatch;
 /// returns the first `split` columns, `[batch, rows, split]`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn linear_split(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, split: usize, dst: &GTensor, at: Strides) -> GTensor {
     let (batch, rows, k) = (x.shape[0], x.shape[1], x.shape[2]);
     assert_eq!(k, w.cols, "linear: input has {k} features, weight expects {}", w.cols);

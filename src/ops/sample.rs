@@ -12,7 +12,7 @@ pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset
 }
 
 /// [`sample`] into `out` (at least `rows` elements; a persistent state for pipelined decoding).
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn sample_into(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, out: &GTensor) {
     assert!(out.numel() >= rows, "sample_into: {rows} ids do not fit a tensor of {}", out.numel());
     let params = [

@@ -45,7 +45,7 @@ pub fn attention_weights(q: &[f32], qs: Strides, k: &[f32], ks: Strides, spec: &
 }
 
 /// Attention output `[batch, q_len, heads * head_dim]`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn attention(q: &[f32], qs: Strides, k: &[f32], ks: Strides, v: &[f32], vs: Strides, spec: &AttnSpec, mask: Option<&[f32]>) -> Vec<f32> {
     let probs = attention_weights(q, qs, k, ks, spec, mask);
     let (hd, kv, c) = (spec.head_dim, spec.kv_len, spec.heads * spec.head_dim);

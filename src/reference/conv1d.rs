@@ -4,7 +4,7 @@ use super::activation::activate;
 use crate::ops::{ConvOpts, ConvSpec};
 
 /// `x` is `[batch, t_in, cin]`; returns `[batch, t_out, cout]`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn conv1d(x: &[f32], batch: usize, t_in: usize, cin: usize, w: &[f32], cout: usize, bias: &[f32], spec: ConvSpec, opts: ConvOpts, residual: Option<&[f32]>) -> Vec<f32> {
     assert_eq!(x.len(), batch * t_in * cin);
     assert_eq!(w.len(), cout * cin * spec.ksize);

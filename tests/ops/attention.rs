@@ -8,7 +8,7 @@ use attt2m::gpu::{KernelFamily, WeightDType};
 use attt2m::ops::{AttnSpec, MaskKind, Strides};
 use attt2m::{Rng, Tensor};
 
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 fn run<B: Backend>(b: &mut B, q: &Tensor, qs: Strides, kv: &Tensor, ks: Strides, vs: Strides, spec: &AttnSpec, mask: Option<&Tensor>) -> (Tensor, Tensor) {
     let qt = b.input(q);
     let kvt = b.input(kv);

@@ -16,7 +16,7 @@ fn run<B: Backend>(b: &mut B, x: &Tensor, w: &Tensor, bias: &Tensor, spec: ConvS
     b.read(&[&y]).unwrap().remove(0)
 }
 
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 fn check(batch: usize, t: usize, cin: usize, cout: usize, spec: ConvSpec, opts: ConvOpts, with_res: bool, seed: u64) {
     let mut rng = Rng::new(seed);
     let x = rng.tensor(&[batch, t, cin], 1.0);

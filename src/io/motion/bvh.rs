@@ -78,7 +78,7 @@ pub struct BvhRig {
 
 /// Eigen-decomposition of a symmetric 4×4 matrix by cyclic Jacobi rotations.
 /// Returns (eigenvalues, eigenvectors as columns `v[row][col]`).
-#[allow(clippy::needless_range_loop)]
+#[allow(clippy::needless_range_loop)] // matrix algebra reads clearest with row and column indices
 fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
     let mut v = [[0.0; 4]; 4];
     for (i, row) in v.iter_mut().enumerate() {
@@ -128,7 +128,7 @@ fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
 
 /// The rotation `q` minimising `Σ |q·src_i − dst_i|²` (Horn 1987, closed form by quaternions).
 /// Pairs with a zero vector are ignored; with no usable pair the identity is returned.
-#[allow(clippy::needless_range_loop)]
+#[allow(clippy::needless_range_loop)] // matrix algebra reads clearest with row and column indices
 pub fn fit_rotation(src: &[DVec3], dst: &[DVec3]) -> DQuat {
     let mut s = [[0.0f64; 3]; 3]; // s[i][j] = Σ src_i · dst_j
     for (a, b) in src.iter().zip(dst) {

@@ -207,7 +207,7 @@ impl<B: Backend> Transformer<B> {
     /// Records rows `pos0..pos0 + n` of a batch: the sentence token first when `sentence` is
     /// given (then `pos0 == 0`), then the codes `ids` (`batch * k`, batch-major). Returns the
     /// logits `[batch, n or 1, classes]` of every row or only the last.
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
     fn record(&self, b: &mut B, word_kv: &[B::T], words: usize, sentence: Option<&B::T>, ids: Codes<B>, batch: usize, pos0: usize, kv: &[KvSource<B>], all_rows: bool) -> B::T {
         let c = self.config.embed_dim;
         let k = match ids {
