@@ -130,7 +130,7 @@ pub use crate::gpu::KernelFamily as Family;
 /// Kernel groups with a subgroup variant beside the portable one.
 pub const SUBGROUP_OPS: &[&str] = &["matmul", "gemv", "conv1d", "attention", "kv attention", "codebook", "layernorm"];
 /// Ops with a coalesced kernel variant beside the portable one.
-pub const COALESCED_OPS: &[&str] = &["matmul", "gemv", "layernorm", "codebook"];
+pub const COALESCED_OPS: &[&str] = &["matmul", "gemv", "conv1d", "layernorm", "codebook"];
 /// Ops with a subgroup variant that reads weights 32 bytes per load (`gemv_wide`, `W_WIDE`).
 pub const WIDE_OPS: &[&str] = &["matmul", "gemv", "conv1d", "codebook"];
 /// Ops whose weights (or KV cache) can be in a texture (see [`Gpu::textures`]).

@@ -48,6 +48,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("gemv_coop", include_str!("../../shaders/gemv_coop.wgsl")),
     ("conv1d", include_str!("../../shaders/conv1d.wgsl")),
     ("conv1d_sg", include_str!("../../shaders/conv1d_sg.wgsl")),
+    ("conv1d_wg", include_str!("../../shaders/conv1d_wg.wgsl")),
     ("layernorm_io", include_str!("../../shaders/layernorm_io.wgsl")),
     ("layernorm", include_str!("../../shaders/layernorm.wgsl")),
     ("layernorm_coop", include_str!("../../shaders/layernorm_coop.wgsl")),

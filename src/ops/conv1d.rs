@@ -1,4 +1,6 @@
-//! 1-D temporal convolution (`shaders/conv1d.wgsl`).
+//! 1-D temporal convolution: register-blocked (`shaders/conv1d.wgsl`), subgroup tiles
+//! (`conv1d_sg.wgsl`, any fixed subgroup width) or workgroup tiles (`conv1d_wg.wgsl`, the coalesced
+//! family for GPUs).
 
 use super::variant::{InputRead, WeightRead, WeightWords};
 use super::{ConvOpts, ConvSpec, Strides};
@@ -67,6 +69,10 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         // One subgroup per tile.
         let (tt, tn) = (const_u32("conv1d_sg", "CVS_TT") as usize, const_u32_for("conv1d_sg", "CVS_TN", g.lanes_variant(&[])) as usize);
         ("conv1d_sg", batch * t_out.div_ceil(tt) * cout.div_ceil(tn) * g.lanes as usize)
+    } else if f.coalesced {
+        // One workgroup per tile.
+        let (tt, tn) = (const_u32("conv1d_wg", "CVW_TT") as usize, const_u32("conv1d_wg", "CVW_TN") as usize);
+        ("conv1d_wg", batch * t_out.div_ceil(tt) * cout.div_ceil(tn) * crate::gpu::WG as usize)
     } else {
         let (tt, tn) = (const_u32("conv1d", "CV_TT") as usize, const_u32("conv1d", "CV_TN") as usize);
         ("conv1d", batch * t_out.div_ceil(tt) * cout.div_ceil(tn))
@@ -76,7 +82,7 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     let short = if g.int64 { WeightWords::U64 } else { WeightWords::Plain };
     let (words, input) = if texture {
         (WeightWords::Wide, if x_tex { InputRead::Texture } else { InputRead::Vec4 })
-    } else if !f.subgroups {
+    } else if shader == "conv1d" {
         (short, InputRead::Scalar)
     } else if f.wide && g.int64 && cin.is_multiple_of(16) {
         (WeightWords::Wide, InputRead::Vec4)

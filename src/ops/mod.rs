@@ -107,7 +107,7 @@ pub fn is_subgroup_kernel(shader: &str) -> bool {
 }
 
 /// The shaders that read a weight matrix ([`WeightRead`] variants, compiled-in epilogues).
-pub const WEIGHT_SHADERS: [&str; 10] = ["matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop", "conv1d", "conv1d_sg"];
+pub const WEIGHT_SHADERS: [&str; 11] = ["matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop", "conv1d", "conv1d_sg", "conv1d_wg"];
 
 /// The defines of a compiled-in epilogue (input ReLU, bias, activation, split output).
 pub const EPILOGUE_DEFINES: [&str; 7] = ["X_RELU", "BIAS", "ACT_RELU", "ACT_GELU", "ACT_QUICK_GELU", "SPLIT", "SPLIT_TEX"];

@@ -121,7 +121,7 @@ impl WeightRead {
         match shader {
             // The portable conv reads its input per element.
             "conv1d" => !wide && self.input == InputRead::Scalar,
-            "matmul" | "matmul_wg" | "gemv" | "gemv_sg" | "gemv_coop" => !wide && matches!(self.input, InputRead::Scalar | InputRead::Vec4),
+            "matmul" | "matmul_wg" | "gemv" | "gemv_sg" | "gemv_coop" | "conv1d_wg" => !wide && matches!(self.input, InputRead::Scalar | InputRead::Vec4),
             // Conv weights are row-major; a texture one may have its input in a texture too.
             "conv1d_sg" if wide => !self.interleaved && matches!(self.input, InputRead::Vec4) || (self.texture && self.input == InputRead::Texture),
             "conv1d_sg" => matches!(self.input, InputRead::Scalar | InputRead::Vec4),

@@ -26,7 +26,7 @@ fn check(batch: usize, t: usize, cin: usize, cout: usize, spec: ConvSpec, opts: 
     let res = with_res.then(|| rng.tensor(&[batch, t_out, cout], 1.0));
     let want = run(&mut cpu(), &x, &w, &bias, spec, opts, res.as_ref());
     let _g = lock();
-    for (variant, mut b) in gpu_variants(WeightDType::F32, false, true) {
+    for (variant, mut b) in gpu_variants(WeightDType::F32, true, true) {
         let got = run(&mut b, &x, &w, &bias, spec, opts, res.as_ref());
         assert_close(&format!("conv {batch}x{t}x{cin}->{cout} {spec:?} {opts:?} {variant}"), &got, &want, 1e-5 * ((cin * spec.ksize) as f32).sqrt(), 1e-4);
     }
@@ -74,7 +74,7 @@ fn f16_weights() {
         let bias = rng.tensor(&[cout], 0.3);
         let want = run(&mut cpu(), &x, &w16, &bias, sp, ConvOpts::default(), None);
         let _g = lock();
-        for (variant, mut b) in gpu_variants(WeightDType::F16, false, true) {
+        for (variant, mut b) in gpu_variants(WeightDType::F16, true, true) {
             let got = run(&mut b, &x, &w, &bias, sp, ConvOpts::default(), None);
             assert_close(&format!("conv f16 cin {cin} {variant}"), &got, &want, 1e-5 * (cin as f32 / 10.0).sqrt(), 1e-4);
         }
