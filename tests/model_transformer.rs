@@ -281,6 +281,14 @@ fn bad_inputs_are_errors() {
     missing.tensors.remove("trans_base.cross_att.1.attn.proj.weight");
     let e = Transformer::load(b, &missing).err().unwrap().to_string();
     assert!(e.contains("trans_base.cross_att.1.attn.proj.weight"), "{e}");
+    // A head count whose head dim the attention kernels cannot take is refused at load, by
+    // name, on both backends (it used to panic in the GPU launcher).
+    let mut heads = f.weights.clone();
+    heads.metadata.insert("n_head".into(), "64".into());
+    let e = Transformer::load(b, &heads).err().unwrap().to_string();
+    assert!(e.contains("n_head 64") && e.contains("head dim 2"), "{e}");
+    let e = Transformer::load(&mut gpu_backend(WeightDType::F32), &heads).err().unwrap().to_string();
+    assert!(e.contains("multiple of 4"), "{e}");
 }
 
 /// Full released size (embed 1024, 9+9 blocks, 2 cross, 513 classes, 16 heads) with random

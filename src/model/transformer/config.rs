@@ -68,6 +68,14 @@ impl TransformerConfig {
         if n_head == 0 || embed_dim % n_head != 0 {
             return Err(Error::invalid(format!("{}: n_head {n_head} does not divide embed_dim {embed_dim}", store.path.display())));
         }
+        // The attention kernels take head dims that are whole quads, up to 128 (as the schema).
+        let hd = embed_dim / n_head;
+        if !hd.is_multiple_of(4) || hd > 128 {
+            return Err(Error::invalid(format!(
+                "{}: n_head {n_head} gives head dim {hd} (embed_dim {embed_dim}); attention needs a head dim that is a multiple of 4 up to 128",
+                store.path.display()
+            )));
+        }
         if hidden % embed_dim != 0 {
             return Err(Error::Shape { name: mlp.into(), expected: format!("rows a multiple of {embed_dim}"), got: format!("{hidden}") });
         }
