@@ -35,3 +35,24 @@ fn a_full_device_is_an_error() {
     assert!(err.contains("writing to standard output") && err.contains("No space left"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn size_arguments_are_bounded_before_anything_is_allocated() {
+    for args in [
+        &["plan", "--batch", "18446744073709551615"][..],
+        &["plan", "--batch", "1000000000"],
+        &["plan", "--batch", "0"],
+        &["bench", "--reps", "0"],
+        &["bench", "--e2e-only", "--batches", "1,0"],
+        &["generate", "--samples", "100000", "--text", "x", "--out", "never.bvh"],
+    ] {
+        let out = bin().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        // clap names the flag; the parser says what is allowed.
+        let flag = args.iter().find(|a| a.starts_with("--") && ["--batch", "--reps", "--batches", "--samples"].contains(a)).unwrap();
+        assert!(err.contains(flag) && err.contains("is outside"), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(!std::path::Path::new("never.bvh").exists());
+}

@@ -47,8 +47,8 @@ pub struct GenerateArgs {
     /// Also write the code ids (.json).
     #[arg(long)]
     pub codes_out: Option<PathBuf>,
-    /// Samples per prompt.
-    #[arg(long, default_value_t = 1)]
+    /// Samples per prompt (1 to 1024).
+    #[arg(long, default_value_t = 1, value_parser = super::batch_size)]
     pub samples: usize,
     /// Seed of the multinomial draws (the same seed gives the same files).
     #[arg(long, default_value_t = 0)]

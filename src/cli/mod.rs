@@ -60,6 +60,26 @@ pub enum Command {
     Adapters,
 }
 
+/// Parses a count argument in `lo..=hi` (clap value parser): sizes from the command line are
+/// bounded before anything is allocated from them.
+fn count_in(s: &str, lo: usize, hi: usize) -> Result<usize, String> {
+    let v: usize = s.trim().parse().map_err(|_| format!("`{s}` is not a whole number"))?;
+    if v < lo || v > hi {
+        return Err(format!("{v} is outside {lo}..={hi}"));
+    }
+    Ok(v)
+}
+
+/// A batch size: 1 to 1024 sequences.
+pub(crate) fn batch_size(s: &str) -> Result<usize, String> {
+    count_in(s, 1, 1024)
+}
+
+/// A repetition count: 1 to 100000.
+pub(crate) fn repetitions(s: &str) -> Result<usize, String> {
+    count_in(s, 1, 100_000)
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {

@@ -34,8 +34,8 @@ pub struct PlanArgs {
     /// The step to plan.
     #[arg(long, value_enum, default_value_t = Stage::Step)]
     pub stage: Stage,
-    /// Sequences (or texts) in the batch.
-    #[arg(long, default_value_t = 1)]
+    /// Sequences (or texts) in the batch (1 to 1024).
+    #[arg(long, default_value_t = 1, value_parser = super::batch_size)]
     pub batch: usize,
     /// Store weights as f16.
     #[arg(long)]

@@ -29,7 +29,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
     /// Repetitions per kernel measurement.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::repetitions)]
     pub reps: usize,
     /// Skip the scalar reference timings.
     #[arg(long)]
@@ -47,7 +47,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 50)]
     pub codes: usize,
     /// Batch sizes of the end-to-end runs.
-    #[arg(long, value_delimiter = ',', default_values_t = vec![1, 8])]
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1, 8], value_parser = super::batch_size)]
     pub batches: Vec<usize>,
     /// Store weights as f16 in the end-to-end runs.
     #[arg(long)]
