@@ -45,6 +45,11 @@ pub struct ConvertArgs {
 
 /// Runs `convert` and prints a summary.
 pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
+    let inputs: Vec<_> = [("--vqvae", &args.vqvae), ("--transformer", &args.transformer), ("--clip", &args.clip), ("--mean", &args.mean), ("--std", &args.std)]
+        .into_iter()
+        .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
+        .collect();
+    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
     let opts = ConvertOptions {
         vqvae: args.vqvae.clone(),
         transformer: args.transformer.clone(),

@@ -116,11 +116,23 @@ fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
             bail!("{}: unknown output format `.{ext}` (supported: {})", o.display(), SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", "));
         }
     }
-    let mut all: Vec<&PathBuf> = args.out.iter().collect();
-    all.extend(args.features_out.iter());
-    all.extend(args.codes_out.iter());
-    all.extend(args.attention_png.iter());
-    for o in all {
+    let mut outputs: Vec<super::paths::Named> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
+    for (f, p) in [("--features-out", &args.features_out), ("--codes-out", &args.codes_out), ("--attention-png", &args.attention_png)] {
+        outputs.extend(p.as_deref().map(|p| (f, p)));
+    }
+    // Side outputs have one format each.
+    for (flag, p, ext) in [("--features-out", &args.features_out, "npy"), ("--codes-out", &args.codes_out, "json"), ("--attention-png", &args.attention_png, "png")] {
+        if let Some(p) = p.as_deref().filter(|p| !p.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext))) {
+            bail!("{}: {flag} writes a `.{ext}` file; give it a `.{ext}` name", p.display());
+        }
+    }
+    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
+    let mut inputs: Vec<super::paths::Named> = Vec::new();
+    for (f, p) in [("--weights", &weights), ("--prompts", &args.prompts), ("--tokenizer", &args.tokenizer)] {
+        inputs.extend(p.as_deref().map(|p| (f, p)));
+    }
+    super::paths::check_distinct(&inputs, &outputs)?;
+    for (_, o) in outputs {
         let dir = o.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
             bail!("{}: cannot write here: {} is not a directory", o.display(), dir.display());

@@ -46,6 +46,10 @@ fn parse_dataset(s: &str) -> Result<Dataset, String> {
 /// and writes every output. Output extensions are checked before anything is computed or
 /// written; each file is written atomically.
 pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
+    let mut inputs = vec![("--features", args.features.as_path())];
+    inputs.extend([("--mean", args.mean.as_deref()), ("--std", args.std.as_deref())].into_iter().filter_map(|(f, p)| p.map(|p| (f, p))));
+    let outputs: Vec<_> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
+    super::paths::check_distinct(&inputs, &outputs)?;
     for out in &args.out {
         let ext = out
             .extension()

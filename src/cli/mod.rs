@@ -5,6 +5,7 @@ pub mod convert;
 pub mod generate;
 pub mod inspect;
 pub mod joints;
+pub mod paths;
 pub mod plan;
 pub mod sample;
 pub mod selftest;

@@ -72,6 +72,11 @@ pub struct SampleArgs {
 
 /// Runs `attt2m sample`.
 pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
+    let mut inputs = vec![("--transformer", args.transformer.as_path())];
+    for (f, p) in [("--word-features", &args.word_features), ("--sentence-feature", &args.sentence_feature), ("--clip", &args.clip), ("--tokenizer", &args.tokenizer), ("--vqvae", &args.vqvae)] {
+        inputs.extend(p.as_deref().map(|p| (f, p)));
+    }
+    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
     let store = WeightStore::open(&args.transformer)?;
     let ids = if args.cpu {
         let mut b = CpuBackend::new();

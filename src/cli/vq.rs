@@ -38,6 +38,13 @@ pub struct StatsArgs {
     pub std: Option<PathBuf>,
 }
 
+impl StatsArgs {
+    /// The statistics files given, with their flags.
+    pub fn named(&self) -> Vec<super::paths::Named<'_>> {
+        [("--mean", self.mean.as_deref()), ("--std", self.std.as_deref())].into_iter().filter_map(|(f, p)| p.map(|p| (f, p))).collect()
+    }
+}
+
 /// `attt2m encode`: motion features to code ids.
 #[derive(clap::Args, Debug, Clone)]
 pub struct EncodeArgs {
@@ -209,6 +216,9 @@ impl Job for Reconstruct {
 
 /// `attt2m encode`: writes the code ids of the motion as a JSON array.
 pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
+    let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--motion", args.motion.as_path())];
+    inputs.extend(args.stats.named());
+    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
     let stats = load_stats(&args.stats)?;
     let motion = load_motion(&args.motion, &stats)?;
     let codes = dispatch(&args.device, &args.vqvae, Encode(motion))?;
@@ -219,6 +229,9 @@ pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
 
 /// `attt2m decode`: writes the decoded features (4L, C).
 pub fn run_decode(args: &DecodeArgs) -> anyhow::Result<()> {
+    let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--codes", args.codes.as_path())];
+    inputs.extend(args.stats.named());
+    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
     let stats = load_stats(&args.stats)?;
     let codes = read_codes(&args.codes)?;
     let out = dispatch(&args.device, &args.vqvae, Decode(codes))?;
@@ -258,6 +271,10 @@ pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<ReconstructReport> 
 
 /// `attt2m reconstruct`: prints the reconstruction error and writes the optional outputs.
 pub fn run_reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
+    let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--motion", args.motion.as_path())];
+    inputs.extend(args.stats.named());
+    let outputs: Vec<_> = [("--out", args.out.as_deref()), ("--codes-out", args.codes_out.as_deref())].into_iter().filter_map(|(f, p)| p.map(|p| (f, p))).collect();
+    super::paths::check_distinct(&inputs, &outputs)?;
     let r = reconstruct(args)?;
     if let Some(p) = &args.codes_out {
         write_codes(p, &r.codes)?;
