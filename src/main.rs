@@ -10,7 +10,26 @@ fn stdout_failure(payload: &(dyn std::any::Any + Send)) -> Option<&str> {
     msg.starts_with("failed printing to stdout").then_some(msg)
 }
 
+/// Mesa's drivers print "XDG_RUNTIME_DIR is invalid or not set" where it is unset, which reads
+/// as a failure: give them a private one (per user, mode 0700) before any device is opened.
+fn ensure_runtime_dir() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|p| std::path::Path::new(&p).is_dir()) {
+        return;
+    }
+    let user = std::env::var("USER").unwrap_or_else(|_| "user".into());
+    let dir = std::env::temp_dir().join(format!("attt2m-runtime-{user}"));
+    let mut b = std::fs::DirBuilder::new();
+    b.recursive(true);
+    #[cfg(unix)]
+    std::os::unix::fs::DirBuilderExt::mode(&mut b, 0o700);
+    if b.create(&dir).is_ok() {
+        // Single-threaded here: nothing else reads the environment yet.
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
+    }
+}
+
 fn main() -> ExitCode {
+    ensure_runtime_dir();
     // A failed write to stdout is not a bug: no panic message for it (others keep theirs).
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {

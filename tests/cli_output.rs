@@ -56,3 +56,49 @@ fn size_arguments_are_bounded_before_anything_is_allocated() {
     }
     assert!(!std::path::Path::new("never.bvh").exists());
 }
+
+#[test]
+fn no_driver_noise_without_a_runtime_dir() {
+    // Mesa complains about an unset XDG_RUNTIME_DIR on every run; the binary gives it one.
+    let out = bin().arg("adapters").env_remove("XDG_RUNTIME_DIR").output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+}
+
+#[test]
+fn inputs_that_are_not_files_are_named() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("cli-output-fifo");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("f.npy");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success(), "mkfifo");
+    // A FIFO would block a reader forever; a directory is not "no such device".
+    for (args, needle) in [
+        (vec!["inspect", fifo.to_str().unwrap()], "not a regular file"),
+        (vec!["joints", "--features", fifo.to_str().unwrap(), "--out", "x.bvh"], "not a regular file"),
+        (vec!["inspect", dir.to_str().unwrap()], "is a directory"),
+        (vec!["generate", "--weights", dir.to_str().unwrap(), "--text", "x", "--out", "x.bvh"], "is a directory"),
+    ] {
+        let mut child = bin().args(&args).current_dir(&dir).stderr(Stdio::piped()).spawn().unwrap();
+        let t0 = std::time::Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            if t0.elapsed() > std::time::Duration::from_secs(20) {
+                let _ = child.kill();
+                panic!("{args:?} blocked");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(!status.success(), "{args:?}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    let pth = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/official/trans.pth");
+    let out = bin().args(["generate", "--weights", pth, "--text", "x", "--out", "x.bvh"]).current_dir(&dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("attt2m convert"), "a .pth given as weights: {err}");
+}

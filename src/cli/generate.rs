@@ -86,7 +86,7 @@ pub struct GenerateArgs {
 pub fn prompts(args: &GenerateArgs) -> anyhow::Result<Vec<String>> {
     let mut v = args.text.clone();
     if let Some(p) = &args.prompts {
-        let s = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read prompts file", p.display()))?;
+        let s = crate::io::read_text(p).with_context(|| format!("{}: cannot read the prompts file", p.display()))?;
         let lines: Vec<String> = s.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect();
         if lines.is_empty() {
             bail!("{}: the prompts file has no prompts (one per line)", p.display());

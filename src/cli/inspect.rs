@@ -27,7 +27,7 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
 fn open_any(path: &Path) -> crate::Result<WeightStore> {
     let mut head = [0u8; 4];
     let n = std::io::Read::read(
-        &mut std::fs::File::open(path).map_err(|e| crate::Error::io(path, e))?,
+        &mut crate::io::open_file(path)?,
         &mut head,
     )
     .map_err(|e| crate::Error::io(path, e))?;

@@ -145,7 +145,7 @@ pub fn read_codes(path: &Path) -> anyhow::Result<Vec<u32>> {
     let raw: Vec<i64> = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
         read_npy_ids(path)?
     } else {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text = crate::io::read_text(path)?;
         let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
         let arr = match &v {
             serde_json::Value::Array(a) if a.len() == 1 && a[0].is_array() => a[0].as_array().unwrap(),

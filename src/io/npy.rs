@@ -28,7 +28,7 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Parsed> {
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| Error::io(path, e))
+    crate::io::read_file(path.as_ref())
 }
 
 fn shape_usize(path: &Path, h: &NpyHeader) -> Result<Vec<usize>> {

@@ -246,13 +246,22 @@ pub struct WeightStore {
     pub metadata: BTreeMap<String, String>,
 }
 
+/// Why `bytes` did not parse as safetensors, recognising the files people give by mistake.
+fn not_safetensors(bytes: &[u8], e: impl std::fmt::Display) -> String {
+    // torch.save's zip archive, or a legacy pickle (protocol 2+).
+    if bytes.starts_with(b"PK\x03\x04") || bytes.starts_with(&[0x80, 0x02]) {
+        return "is a PyTorch checkpoint (.pth), not safetensors: convert it with `attt2m convert` (see README, \"With the released weights\")".into();
+    }
+    format!("not a valid safetensors file: {e}")
+}
+
 impl WeightStore {
     /// Reads a safetensors file. A bad header or offsets that do not match the data give
     /// [`Error::Format`] naming the file. The file is memory-mapped: its tensors are views of the
     /// mapping, so the file must not be modified or truncated while the store (or a tensor
     /// borrowed from it) is alive; doing so changes what is read or ends the process with SIGBUS.
     pub fn open(path: &Path) -> Result<Self> {
-        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let file = crate::io::open_file(path)?;
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
         if len == 0 {
             return Self::from_bytes(path, &[]);
@@ -279,8 +288,7 @@ impl WeightStore {
         let path = path_for_errors.to_path_buf();
         // The crate checks the header length, JSON, contiguous offsets, shape×dtype sizes
         // (with overflow checks) and that the data ends exactly where the header says.
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| Error::format(&path, format!("not a valid safetensors file: {e}")))?;
+        let st = SafeTensors::deserialize(bytes).map_err(|e| Error::format(&path, not_safetensors(bytes, e)))?;
         let (_, meta) = SafeTensors::read_metadata(bytes)
             .map_err(|e| Error::format(&path, format!("not a valid safetensors file: {e}")))?;
         let metadata: BTreeMap<String, String> =
