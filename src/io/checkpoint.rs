@@ -22,7 +22,7 @@ const MAX_DEFLATE_RATIO: u64 = 1100;
 /// transformer). With `None`, the root itself is used if it is a state_dict, else its only
 /// entry holding one. A missing key gives an error listing the keys present.
 pub fn load_checkpoint(path: &Path, key: Option<&str>) -> Result<BTreeMap<String, StoredTensor>> {
-    let bytes = crate::io::read_file(path.as_ref())?;
+    let bytes = crate::io::read_file(path)?;
     load_checkpoint_bytes(path, &bytes, key)
 }
 
@@ -41,7 +41,7 @@ pub fn load_checkpoint_preferring(
     path: &Path,
     key: &str,
 ) -> Result<BTreeMap<String, StoredTensor>> {
-    let bytes = crate::io::read_file(path.as_ref())?;
+    let bytes = crate::io::read_file(path)?;
     load_checkpoint_bytes_preferring(path, &bytes, key)
 }
 

@@ -209,7 +209,7 @@ fn resolve_dataset(
 /// Reads one input (a torch zip checkpoint or safetensors, told apart by content) and returns
 /// the component's tensors with schema names, plus the file's sha256.
 pub fn load_component(path: &Path, c: Component) -> Result<(WeightStore, String)> {
-    let bytes = crate::io::read_file(path.as_ref())?;
+    let bytes = crate::io::read_file(path)?;
     let sha = hex(&Sha256::digest(&bytes));
     let store = if bytes.starts_with(b"PK\x03\x04") {
         let key = c.schema().checkpoint_key.as_deref().unwrap_or("state_dict");
@@ -316,7 +316,7 @@ pub fn cast_floats_f16(tensors: &mut BTreeMap<String, StoredTensor>, keep: impl 
 
 /// A 1-D f32 (or f64, narrowed) `.npy` array as a tensor, plus the file's sha256.
 fn read_npy_vector(path: &Path) -> Result<(StoredTensor, String)> {
-    let bytes = crate::io::read_file(path.as_ref())?;
+    let bytes = crate::io::read_file(path)?;
     let sha = hex(&Sha256::digest(&bytes));
     let bad = |m: String| Error::format(path, m);
     let open = || npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("not a .npy file: {e}")));

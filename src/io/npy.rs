@@ -28,7 +28,7 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Parsed> {
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>> {
-    crate::io::read_file(path.as_ref())
+    crate::io::read_file(path)
 }
 
 fn shape_usize(path: &Path, h: &NpyHeader) -> Result<Vec<usize>> {

@@ -34,7 +34,7 @@ impl ClipTokenizer {
 
     /// A HuggingFace `tokenizer.json` file (e.g. from `openai/clip-vit-base-patch32`).
     pub fn from_file(path: &Path) -> Result<Self> {
-        let bytes = crate::io::read_file(path.as_ref())?;
+        let bytes = crate::io::read_file(path)?;
         Self::from_bytes(path, &bytes)
     }
 

@@ -68,7 +68,7 @@ pub fn write_json(motion: &Motion, path: &Path, caption: &str) -> Result<()> {
 
 /// Reads a JSON export back.
 pub fn read_json(path: &Path) -> Result<MotionJson> {
-    let s = crate::io::read_text(path.as_ref())?;
+    let s = crate::io::read_text(path)?;
     serde_json::from_str(&s)
         .map_err(|e| Error::format(path, format!("not a motion JSON export: {e}")))
 }
