@@ -11,9 +11,10 @@ pub enum Error {
     /// A device-side failure (request_device, validation, out of memory, ...).
     #[error("GPU error: {0}")]
     Gpu(String),
-    /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    /// Reading or writing a file failed. (Not a `source` field: the message already carries the
+    /// OS error, and an error chain would print it twice.)
+    #[error("{}: {error}", path.display())]
+    Io { path: PathBuf, error: std::io::Error },
     /// A file exists but its content is not what was expected.
     #[error("{path}: {msg}")]
     Format { path: PathBuf, msg: String },
@@ -34,7 +35,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// Wraps an io error with the path it concerns.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io { path: path.into(), error: source }
     }
     /// A format error about `path`.
     pub fn format(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {

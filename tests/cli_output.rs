@@ -97,6 +97,10 @@ fn inputs_that_are_not_files_are_named() {
         assert!(!status.success(), "{args:?}");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
+    // A missing file: the OS error once, not twice.
+    let out = bin().args(["inspect", "no-such-file.safetensors"]).current_dir(&dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.matches("No such file").count() == 1, "{err}");
     let pth = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/official/trans.pth");
     let out = bin().args(["generate", "--weights", pth, "--text", "x", "--out", "x.bvh"]).current_dir(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
