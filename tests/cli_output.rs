@@ -106,3 +106,13 @@ fn inputs_that_are_not_files_are_named() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("attt2m convert"), "a .pth given as weights: {err}");
 }
+
+#[test]
+fn contradictory_sampling_options_are_refused() {
+    for flag in [["--temperature", "0.5"], ["--top-k", "5"]] {
+        let out = bin().args(["generate", "--greedy", flag[0], flag[1], "--text", "x", "--out", "never.bvh"]).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("--greedy") && err.contains(flag[0]), "{err}");
+    }
+}

@@ -275,6 +275,18 @@ fn bad_inputs_are_errors() {
     nan.data[100] = f32::NAN;
     let e = generate(b, &t, &[(nan, f.sentence.clone())], &opts).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
+    // Length options the model cannot honour are errors, not silent clamps.
+    let cap = t.config.block_size - 1;
+    let one = [(f.word.clone(), f.sentence.clone())];
+    for (o, needle) in [
+        (SampleOptions { max_tokens: Some(0), ..opts.clone() }, "at least 1".to_string()),
+        (SampleOptions { max_tokens: Some(cap + 1), ..opts.clone() }, format!("{} exceeds the model's {cap}", cap + 1)),
+        (SampleOptions { min_tokens: 5, max_tokens: Some(4), ..opts.clone() }, "min tokens (--min-tokens) 5".to_string()),
+        (SampleOptions { min_tokens: cap + 1, ..opts.clone() }, format!("{}", cap + 1)),
+    ] {
+        let e = generate(b, &t, &one, &o).unwrap_err().to_string();
+        assert!(e.contains(&needle), "{o:?}: {e}");
+    }
     let e = t.forward_full(b, &f.word, &f.sentence, &[66]).unwrap_err().to_string();
     assert!(e.contains("66"), "{e}");
     let mut missing = f.weights.clone();

@@ -56,11 +56,11 @@ pub struct GenerateArgs {
     /// Argmax instead of sampling.
     #[arg(long)]
     pub greedy: bool,
-    /// Softmax temperature.
-    #[arg(long, default_value_t = 1.0)]
+    /// Softmax temperature (multinomial only).
+    #[arg(long, default_value_t = 1.0, conflicts_with = "greedy")]
     pub temperature: f32,
-    /// Keep only the k most likely codes (0 = all, as the official sampler).
-    #[arg(long, default_value_t = 0)]
+    /// Keep only the k most likely codes (0 = all, as the official sampler; multinomial only).
+    #[arg(long, default_value_t = 0, conflicts_with = "greedy")]
     pub top_k: usize,
     /// END is masked until this many codes exist (the official code crashes on an early END).
     #[arg(long, default_value_t = 1)]
