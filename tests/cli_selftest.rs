@@ -24,3 +24,15 @@ fn selftest_json_names_the_models_operators() {
     }
     assert!(rows.iter().all(|r| r["pass"] == true));
 }
+
+#[test]
+fn bench_without_the_reference_claims_no_pass() {
+    let o = Command::new(env!("CARGO_BIN_EXE_attt2m")).args(["bench", "--no-reference", "--reps", "1", "--filter", "softmax", "--json"]).output().unwrap();
+    assert!(o.status.success(), "bench failed: {}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("bench --json prints JSON");
+    let rows = j["kernels"].as_array().unwrap();
+    assert!(!rows.is_empty());
+    for r in rows {
+        assert!(r["pass"].is_null() && r["max_abs_err"].is_null(), "an unchecked row must not say pass: {r}");
+    }
+}

@@ -64,7 +64,8 @@ pub fn run_selftest(args: &SelftestArgs) -> anyhow::Result<()> {
             outcomes.push(diag::run_case(c, &gpu, 3, true, variant)?);
         }
     }
-    let failed = outcomes.iter().filter(|o| !o.pass).count();
+    // Every selftest case is checked: an unchecked one counts as failed.
+    let failed = outcomes.iter().filter(|o| o.pass != Some(true)).count();
     if args.json {
         let j = serde_json::json!({ "adapter": gpu.describe(), "subgroups": diag::tune::describe_lanes(&gpu), "runs": diag::tune::describe(&diag::tune::choices_for(&gpu, None)?), "pass": failed == 0, "operators": outcomes });
         println!("{}", serde_json::to_string_pretty(&j)?);

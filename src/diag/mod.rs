@@ -100,8 +100,8 @@ pub struct Outcome {
     pub max_abs_err: Option<f32>,
     /// Tolerance description.
     pub tolerance: String,
-    /// Whether every element was within tolerance.
-    pub pass: bool,
+    /// Whether every element was within tolerance (None: not checked, `bench --no-reference`).
+    pub pass: Option<bool>,
     /// Device time per run, milliseconds.
     pub gpu_ms: f64,
     /// Reference time per run, milliseconds (None when not run).
@@ -162,20 +162,21 @@ pub fn variants(case: &Case, gpu: &Gpu) -> Vec<Variant> {
 pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: Variant) -> Result<Outcome> {
     let variant = if variant.family == Family::Subgroup && (gpu.lanes == 0) { Variant::PORTABLE } else { variant };
     let (got, gpu_ms) = time_gpu(case, gpu, reps, variant)?;
-    let (mut max_abs_err, mut pass, mut cpu_ms) = (None, true, None);
+    let (mut max_abs_err, mut pass, mut cpu_ms) = (None, None, None);
     if check {
         let (want, secs) = (case.run)(&mut OnCpu(CpuBackend::new()), 1)?;
         cpu_ms = Some(secs * 1e3);
         let mut worst = 0f32;
-        pass = got.shape == want.shape;
+        let mut ok = got.shape == want.shape;
         for (g, w) in got.data.iter().zip(&want.data) {
             let e = (g - w).abs();
             worst = worst.max(e);
             // NaN fails: not `e > tol`.
             if !matches!(e.partial_cmp(&(case.atol + case.rtol * w.abs())), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)) {
-                pass = false;
+                ok = false;
             }
         }
+        pass = Some(ok);
         max_abs_err = Some(worst);
     }
     let secs = gpu_ms / 1e3;
@@ -222,7 +223,11 @@ pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
             o.kernels,
             o.max_abs_err.map_or("-".into(), |e| format!("{e:.2e}")),
             o.tolerance,
-            if o.pass { "pass" } else { "FAIL" },
+            match o.pass {
+                Some(true) => "pass",
+                Some(false) => "FAIL",
+                None => "-",
+            },
             o.gpu_ms,
             o.cpu_ms.map_or("-".into(), |t| format!("{t:.2}")),
             tp,

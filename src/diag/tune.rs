@@ -224,9 +224,9 @@ pub fn tune(gpu: &Arc<Gpu>, reps: usize, progress: bool) -> Result<TuneEntry> {
             for (case, weight) in &cases {
                 // Cases without this variant (e.g. no texture form) run what the variant falls back to.
                 let o = run_case(case, gpu, reps, true, v)?;
-                ok &= o.pass;
+                ok &= o.pass == Some(true);
                 cost += weight * o.gpu_ms;
-                measurements.push(Measurement { class, case: format!("{} {}", case.op, case.shape), variant: v, ms: o.gpu_ms, pass: o.pass });
+                measurements.push(Measurement { class, case: format!("{} {}", case.op, case.shape), variant: v, ms: o.gpu_ms, pass: o.pass == Some(true) });
             }
             if progress {
                 eprintln!("  {:<10} {:<10} {:>10.2} ms (weighted){}", class.label(), v.label(), cost, if ok { "" } else { "  (fails its check: out)" });
