@@ -116,3 +116,45 @@ fn contradictory_sampling_options_are_refused() {
         assert!(err.contains("--greedy") && err.contains(flag[0]), "{err}");
     }
 }
+
+/// A little-endian int64 `.npy` of `shape` holding `vals`.
+fn int64_npy(path: &std::path::Path, shape: &str, vals: &[i64]) {
+    let mut header = format!("{{'descr': '<i8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    for v in vals {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn empty_motions_and_batches_of_codes_are_refused() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("cli-output-empty");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // 0 frames of features: no 0-frame BVH (or any other format) is written.
+    attt2m::io::npy::write_npy_f32(dir.join("zero.npy"), &attt2m::Tensor::zeros(&[0, 263])).unwrap();
+    for out in ["z.bvh", "z.json", "z.npy"] {
+        let o = bin().args(["joints", "--features", "zero.npy", "--out", out]).current_dir(&dir).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("no frames"), "{out}: {err}");
+        assert!(!dir.join(out).exists(), "{out} was written");
+    }
+    // A (2, 3) array of codes is two sequences, not one to flatten.
+    int64_npy(&dir.join("codes.npy"), "(2, 3)", &[1, 2, 3, 4, 5, 6]);
+    let vq = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/official/vqvae_t2m.weights.safetensors");
+    let o = bin().args(["decode", "--vqvae", vq, "--codes", "codes.npy", "--out", "d.npy"]).current_dir(&dir).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("[2, 3]") && err.contains("one sequence"), "{err}");
+    assert!(!dir.join("d.npy").exists());
+    // (1, N) is one sequence.
+    int64_npy(&dir.join("one.npy"), "(1, 3)", &[1, 2, 3]);
+    let o = bin().args(["decode", "--vqvae", vq, "--codes", "one.npy", "--out", "d.npy"]).current_dir(&dir).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

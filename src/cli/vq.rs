@@ -5,7 +5,7 @@
 use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::motion::{denormalize, normalize};
-use crate::io::npy::{read_npy_f32, read_npy_ids, write_npy_f32};
+use crate::io::npy::{read_npy_f32, read_npy_ids_shaped, write_npy_f32};
 use crate::io::weights::WeightStore;
 use crate::model::vqvae::VqVae;
 use crate::Tensor;
@@ -143,7 +143,12 @@ fn load_motion(path: &Path, stats: &Option<(Tensor, Tensor)>) -> anyhow::Result<
 /// Reads code ids from a JSON array (or a one-row nested array) or an integer `.npy`.
 pub fn read_codes(path: &Path) -> anyhow::Result<Vec<u32>> {
     let raw: Vec<i64> = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
-        read_npy_ids(path)?
+        // One sequence: (N,) or (1, N); a batch of sequences is not one motion.
+        let (shape, ids) = read_npy_ids_shaped(path)?;
+        if !(shape.len() == 1 || (shape.len() == 2 && shape[0] == 1)) {
+            bail!("{}: codes of shape {shape:?}; expected one sequence, (N,) or (1, N)", path.display());
+        }
+        ids
     } else {
         let text = crate::io::read_text(path)?;
         let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;

@@ -165,6 +165,11 @@ pub fn read_npy_f32(path: impl AsRef<Path>) -> Result<Tensor> {
 /// Reads an integer array (signed or unsigned, 1 to 8 bytes; int32 and int64 are the usual ones)
 /// as a flat list of `i64` in row-major order. Unsigned 64-bit values above `i64::MAX` are an error.
 pub fn read_npy_ids(path: impl AsRef<Path>) -> Result<Vec<i64>> {
+    Ok(read_npy_ids_shaped(path)?.1)
+}
+
+/// [`read_npy_ids`] with the array's shape.
+pub fn read_npy_ids_shaped(path: impl AsRef<Path>) -> Result<(Vec<usize>, Vec<i64>)> {
     let path = path.as_ref();
     let bytes = read_bytes(path)?;
     let p = parse(path, &bytes)?;
@@ -221,11 +226,8 @@ pub fn read_npy_ids(path: impl AsRef<Path>) -> Result<Vec<i64>> {
             .collect::<Result<_>>()?,
         _ => return Err(bad()),
     };
-    Ok(if p.header.order() == Order::Fortran {
-        fortran_to_c(&shape, data)
-    } else {
-        data
-    })
+    let data = if p.header.order() == Order::Fortran { fortran_to_c(&shape, data) } else { data };
+    Ok((shape, data))
 }
 
 /// Encodes `t` as a little-endian f32 C-order `.npy` file in memory.

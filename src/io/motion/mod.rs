@@ -22,6 +22,9 @@ pub const SUPPORTED_EXTENSIONS: [&str; 4] = ["bvh", "npy", "json", "gif"];
 /// caption), `.gif` (stick figure with the caption). The file is written atomically, so a failure
 /// never leaves a half-written output; an unknown extension is an error listing the supported ones.
 pub fn export(motion: &Motion, path: &Path, caption: &str) -> Result<()> {
+    if motion.joints.shape.first() == Some(&0) {
+        return Err(Error::invalid(format!("{}: the motion has no frames; nothing to write (its features had 0 rows)", path.display())));
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
