@@ -10,8 +10,7 @@ const CVW_TN: u32 = 64u;
 
 #include conv_io
 
-var<workgroup> xs: array<vec4<f32>, 128>; // [time step][quad]: 32 x 4
-var<workgroup> ws: array<vec4<f32>, 256>; // [channel][quad]: 64 x 4
+#include workgroup_tile
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -49,16 +48,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             ws[q] = select(vec4<f32>(0.0), w4(co * p.w_stride4 + min(kq, kq_n - 1u)), kq < kq_n);
         }
         workgroupBarrier();
-        for (var k = 0u; k < 4u; k++) {
-            let x0 = xs[(4u * ty) * 4u + k];
-            let x1 = xs[(4u * ty + 1u) * 4u + k];
-            let x2 = xs[(4u * ty + 2u) * 4u + k];
-            let x3 = xs[(4u * ty + 3u) * 4u + k];
-            for (var j = 0u; j < 8u; j++) {
-                let w = ws[(tx + 8u * j) * 4u + k];
-                acc[j] += vec4<f32>(dot(x0, w), dot(x1, w), dot(x2, w), dot(x3, w));
-            }
-        }
+        acc = tile_step(acc, ty, tx);
         // The next step overwrites the staged tiles.
         workgroupBarrier();
     }

@@ -12,8 +12,7 @@ const MMW_TK: u32 = 16u;
 
 #include linear_io
 
-var<workgroup> xs: array<vec4<f32>, 128>; // [row][quad]: 32 rows x 4 quads
-var<workgroup> ws: array<vec4<f32>, 256>; // [col][quad]: 64 columns x 4 quads
+#include workgroup_tile
 
 @compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -44,16 +43,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             ws[q] = select(vec4<f32>(0.0), w4(col * p.w_stride4 + min(kb, kb_n - 1u)), kb < kb_n);
         }
         workgroupBarrier();
-        for (var kq = 0u; kq < 4u; kq++) {
-            let x0 = xs[(4u * ty) * 4u + kq];
-            let x1 = xs[(4u * ty + 1u) * 4u + kq];
-            let x2 = xs[(4u * ty + 2u) * 4u + kq];
-            let x3 = xs[(4u * ty + 3u) * 4u + kq];
-            for (var j = 0u; j < 8u; j++) {
-                let w = ws[(tx + 8u * j) * 4u + kq];
-                acc[j] += vec4<f32>(dot(x0, w), dot(x1, w), dot(x2, w), dot(x3, w));
-            }
-        }
+        acc = tile_step(acc, ty, tx);
         // The next step overwrites the staged tiles.
         workgroupBarrier();
     }

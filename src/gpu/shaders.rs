@@ -38,6 +38,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("linear_io", include_str!("../../shaders/linear_io.wgsl")),
     ("conv_io", include_str!("../../shaders/conv_io.wgsl")),
     ("subgroup_tile", include_str!("../../shaders/subgroup_tile.wgsl")),
+    ("workgroup_tile", include_str!("../../shaders/workgroup_tile.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
     ("matmul_sg16", include_str!("../../shaders/matmul_sg16.wgsl")),
@@ -95,7 +96,7 @@ fn shader_dir_override(stem: &str) -> Option<&'static str> {
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
-pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attention_out", "lanes", "linear_io", "conv_io", "subgroup_tile", "layernorm_io"];
+pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attention_out", "lanes", "linear_io", "conv_io", "subgroup_tile", "workgroup_tile", "layernorm_io"];
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
 /// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`
