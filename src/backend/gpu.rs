@@ -86,9 +86,7 @@ impl GpuBackend {
     /// Runs later passes (and stores later uploads) with each operator class's variant from
     /// `choices` (what `gpu` can run of it, [`crate::gpu::Variant::clamp`]).
     pub fn use_choices(&mut self, choices: &crate::gpu::Choices) {
-        for c in crate::gpu::OpClass::ALL {
-            self.graph.classes[c as usize] = choices.of(c).clamp(&self.gpu);
-        }
+        self.graph.classes = choices.on(&self.gpu);
     }
 
     /// The variant each operator class runs now.

@@ -45,10 +45,13 @@ pub struct ConvertArgs {
 
 /// Runs `convert` and prints a summary.
 pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
-    let inputs: Vec<_> = [("--vqvae", &args.vqvae), ("--transformer", &args.transformer), ("--clip", &args.clip), ("--mean", &args.mean), ("--std", &args.std)]
-        .into_iter()
-        .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
-        .collect();
+    let inputs = super::paths::given(&[
+        ("--vqvae", args.vqvae.as_deref()),
+        ("--transformer", args.transformer.as_deref()),
+        ("--clip", args.clip.as_deref()),
+        ("--mean", args.mean.as_deref()),
+        ("--std", args.std.as_deref()),
+    ]);
     super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
     let opts = ConvertOptions {
         vqvae: args.vqvae.clone(),

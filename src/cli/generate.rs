@@ -117,9 +117,7 @@ fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
         }
     }
     let mut outputs: Vec<super::paths::Named> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
-    for (f, p) in [("--features-out", &args.features_out), ("--codes-out", &args.codes_out), ("--attention-png", &args.attention_png)] {
-        outputs.extend(p.as_deref().map(|p| (f, p)));
-    }
+    outputs.extend(super::paths::given(&[("--features-out", args.features_out.as_deref()), ("--codes-out", args.codes_out.as_deref()), ("--attention-png", args.attention_png.as_deref())]));
     // Side outputs have one format each.
     for (flag, p, ext) in [("--features-out", &args.features_out, "npy"), ("--codes-out", &args.codes_out, "json"), ("--attention-png", &args.attention_png, "png")] {
         if let Some(p) = p.as_deref().filter(|p| !p.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext))) {
@@ -127,10 +125,7 @@ fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
         }
     }
     let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
-    let mut inputs: Vec<super::paths::Named> = Vec::new();
-    for (f, p) in [("--weights", &weights), ("--prompts", &args.prompts), ("--tokenizer", &args.tokenizer)] {
-        inputs.extend(p.as_deref().map(|p| (f, p)));
-    }
+    let inputs = super::paths::given(&[("--weights", weights.as_deref()), ("--prompts", args.prompts.as_deref()), ("--tokenizer", args.tokenizer.as_deref())]);
     super::paths::check_distinct(&inputs, &outputs)?;
     for (_, o) in outputs {
         let dir = o.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));

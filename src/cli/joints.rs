@@ -47,7 +47,7 @@ fn parse_dataset(s: &str) -> Result<Dataset, String> {
 /// written; each file is written atomically.
 pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--features", args.features.as_path())];
-    inputs.extend([("--mean", args.mean.as_deref()), ("--std", args.std.as_deref())].into_iter().filter_map(|(f, p)| p.map(|p| (f, p))));
+    inputs.extend(super::paths::given(&[("--mean", args.mean.as_deref()), ("--std", args.std.as_deref())]));
     let outputs: Vec<_> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
     super::paths::check_distinct(&inputs, &outputs)?;
     for out in &args.out {

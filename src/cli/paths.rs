@@ -8,6 +8,11 @@ use std::path::{Path, PathBuf};
 /// A file argument and the flag it came from.
 pub type Named<'a> = (&'a str, &'a Path);
 
+/// The file arguments that were given, of `(flag, optional path)` pairs.
+pub fn given<'a>(args: &[(&'a str, Option<&'a Path>)]) -> Vec<Named<'a>> {
+    args.iter().filter_map(|&(f, p)| p.map(|p| (f, p))).collect()
+}
+
 /// The file `p` as one spelling: its parent directory canonicalized, then its name.
 fn spelled(p: &Path) -> PathBuf {
     let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));

@@ -72,10 +72,14 @@ pub struct SampleArgs {
 
 /// Runs `attt2m sample`.
 pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
-    let mut inputs = vec![("--transformer", args.transformer.as_path())];
-    for (f, p) in [("--word-features", &args.word_features), ("--sentence-feature", &args.sentence_feature), ("--clip", &args.clip), ("--tokenizer", &args.tokenizer), ("--vqvae", &args.vqvae)] {
-        inputs.extend(p.as_deref().map(|p| (f, p)));
-    }
+    let inputs = super::paths::given(&[
+        ("--transformer", Some(args.transformer.as_path())),
+        ("--word-features", args.word_features.as_deref()),
+        ("--sentence-feature", args.sentence_feature.as_deref()),
+        ("--clip", args.clip.as_deref()),
+        ("--tokenizer", args.tokenizer.as_deref()),
+        ("--vqvae", args.vqvae.as_deref()),
+    ]);
     super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
     let store = WeightStore::open(&args.transformer)?;
     let ids = if args.cpu {

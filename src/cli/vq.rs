@@ -41,7 +41,7 @@ pub struct StatsArgs {
 impl StatsArgs {
     /// The statistics files given, with their flags.
     pub fn named(&self) -> Vec<super::paths::Named<'_>> {
-        [("--mean", self.mean.as_deref()), ("--std", self.std.as_deref())].into_iter().filter_map(|(f, p)| p.map(|p| (f, p))).collect()
+        super::paths::given(&[("--mean", self.mean.as_deref()), ("--std", self.std.as_deref())])
     }
 }
 
@@ -278,7 +278,7 @@ pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<ReconstructReport> 
 pub fn run_reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--motion", args.motion.as_path())];
     inputs.extend(args.stats.named());
-    let outputs: Vec<_> = [("--out", args.out.as_deref()), ("--codes-out", args.codes_out.as_deref())].into_iter().filter_map(|(f, p)| p.map(|p| (f, p))).collect();
+    let outputs = super::paths::given(&[("--out", args.out.as_deref()), ("--codes-out", args.codes_out.as_deref())]);
     super::paths::check_distinct(&inputs, &outputs)?;
     let r = reconstruct(args)?;
     if let Some(p) = &args.codes_out {

@@ -62,11 +62,11 @@ pub(super) fn pick(want: Option<&str>) -> Result<wgpu::Adapter> {
 }
 
 /// The subgroup width of [`Gpu::lanes`]: the adapter's, where it is fixed at a width the subgroup
-/// kernels are built for and divides the workgroup size; else 0.
-pub(super) fn fixed_lanes(info: &wgpu::AdapterInfo, features: wgpu::Features) -> u32 {
+/// kernels are built for and divides the workgroup size, where shaders have subgroup operations
+/// (`subgroup_ops`, [`Gpu::subgroup_ops`]); else 0.
+pub(super) fn fixed_lanes(info: &wgpu::AdapterInfo, subgroup_ops: bool) -> u32 {
     let (min, max) = (info.subgroup_min_size, info.subgroup_max_size);
-    let on = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
-    if on && min == max && crate::gpu::shaders::LANE_WIDTHS.contains(&min) && super::WG.is_multiple_of(min) {
+    if subgroup_ops && min == max && crate::gpu::shaders::LANE_WIDTHS.contains(&min) && super::WG.is_multiple_of(min) {
         min
     } else {
         0

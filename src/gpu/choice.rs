@@ -146,6 +146,11 @@ impl Choices {
         }
     }
 
+    /// Each class's variant as `gpu` runs it (in [`OpClass::ALL`] order; [`Variant::clamp`]).
+    pub fn on(&self, gpu: &Gpu) -> [Variant; 4] {
+        OpClass::ALL.map(|c| self.of(c).clamp(gpu))
+    }
+
     /// The variant of `class`.
     pub fn of(&self, class: OpClass) -> Variant {
         self.by_class[class as usize].for_class(class)

@@ -136,8 +136,8 @@ impl Gpu {
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
         let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
-        let lanes = super::adapter::fixed_lanes(&info, features);
         let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
+        let lanes = super::adapter::fixed_lanes(&info, subgroup_ops);
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
         let wide = lanes != 0 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
         let interleave = wide && std::env::var("ATTT2M_INTERLEAVE").map(|v| v != "0").unwrap_or(true);

@@ -130,7 +130,7 @@ impl Graph {
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { lanes: gpu.lanes, classes: super::Choices::for_gpu(gpu).by_class, subgroup_ops: gpu.subgroup_ops, int64: gpu.int64, texture_inputs: gpu.textures, ..Self::default() }
+        Graph { lanes: gpu.lanes, classes: super::Choices::for_gpu(gpu).on(gpu), subgroup_ops: gpu.subgroup_ops, int64: gpu.int64, texture_inputs: gpu.textures, ..Self::default() }
     }
 
     /// Number of dispatches recorded.
