@@ -1,13 +1,13 @@
 // Token sampling, one invocation per batch row, over logits rows read at offset + row * stride.
 // Greedy: argmax, first index on ties. Otherwise a multinomial draw from softmax(logits / T)
 // restricted to the top-k (0 = all), with uniform u from a counter-based hash of
-// (seed, row, step): the same draw on any device and in the CPU reference. `mask_id` (or
+// (seed, first_row + row, step): the same draw on any device and in the CPU reference. `mask_id` (or
 // 0xffffffff for none) is excluded, e.g. END before the minimum length.
 
 struct Params {
     rows: u32, vocab: u32, offset: u32, stride: u32,
     seed_lo: u32, seed_hi: u32, step: u32, greedy: u32,
-    inv_temp: f32, top_k: u32, mask_id: u32,
+    inv_temp: f32, top_k: u32, mask_id: u32, first_row: u32,
 }
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> logits: array<f32>;
@@ -20,7 +20,7 @@ fn pcg(x: u32) -> u32 {
 }
 
 fn uniform01(row: u32) -> f32 {
-    let h = pcg(p.seed_lo ^ pcg(p.seed_hi ^ pcg(p.step ^ pcg(row))));
+    let h = pcg(p.seed_lo ^ pcg(p.seed_hi ^ pcg(p.step ^ pcg(row + p.first_row))));
     return f32(h >> 8u) * (1.0 / 16777216.0);
 }
 

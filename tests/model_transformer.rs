@@ -223,7 +223,7 @@ fn pipelined_decode_gives_the_same_codes_gpu() {
     for pipelined in [true, false] {
         b.pipelined = pipelined;
         let mut step_done = vec![Duration::ZERO; 9];
-        let ids = generate_timed(&mut b, &te, &[(f.word.clone(), f.sentence.clone())], &end_opts, &mut step_done).unwrap().remove(0);
+        let ids = generate_timed(&mut b, &te, &[(f.word.clone(), f.sentence.clone())], &end_opts, 0, &mut step_done).unwrap().remove(0);
         assert_eq!(ids.len(), 3, "{ids:?}");
         // One time per step that reached the host: three codes and END.
         assert_eq!(step_done.len(), 4, "pipelined {pipelined}: {step_done:?}");

@@ -181,6 +181,10 @@ impl Backend for GpuBackend {
     type T = GpuTensor;
     type W = GpuWeight;
 
+    fn memory_bounds(&self) -> super::MemoryBounds {
+        super::MemoryBounds { available: self.gpu.available_memory(), max_binding: Some(self.gpu.max_binding()) }
+    }
+
     fn describe(&self) -> String {
         self.gpu.describe()
     }

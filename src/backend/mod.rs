@@ -149,4 +149,19 @@ pub trait Backend {
     fn pipelines_decode(&self) -> bool {
         false
     }
+
+    /// What bounds the rows of one batch on this backend: the memory it can still give and its
+    /// largest single buffer, each where known (None: unbounded, e.g. the CPU reference).
+    fn memory_bounds(&self) -> MemoryBounds {
+        MemoryBounds::default()
+    }
+}
+
+/// See [`Backend::memory_bounds`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MemoryBounds {
+    /// Bytes the device can still allocate.
+    pub available: Option<u64>,
+    /// Bytes of the largest buffer one binding may hold.
+    pub max_binding: Option<u64>,
 }

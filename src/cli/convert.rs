@@ -52,7 +52,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
         ("--mean", args.mean.as_deref()),
         ("--std", args.std.as_deref()),
     ]);
-    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
     let opts = ConvertOptions {
         vqvae: args.vqvae.clone(),
         transformer: args.transformer.clone(),

@@ -50,6 +50,10 @@ pub struct GenerateArgs {
     /// Samples per prompt (1 to 1024).
     #[arg(long, default_value_t = 1, value_parser = super::batch_size)]
     pub samples: usize,
+    /// Motions (prompt × sample) per device batch, 1 to 1024 (default: as many as the device's
+    /// free memory allows, at most 64). The files do not depend on it.
+    #[arg(long, value_parser = super::batch_size)]
+    pub batch_size: Option<usize>,
     /// Seed of the multinomial draws (the same seed gives the same files).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -110,14 +114,18 @@ pub fn numbered(base: &Path, many: bool, prompt: usize, sample: usize) -> PathBu
 }
 
 fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
-    for o in &args.out {
-        let ext = o.extension().and_then(|e| e.to_str()).map(str::to_lowercase).unwrap_or_default();
-        if !SUPPORTED_EXTENSIONS.contains(&ext.as_str()) {
-            bail!("{}: unknown output format `.{ext}` (supported: {})", o.display(), SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", "));
-        }
-    }
     let mut outputs: Vec<super::paths::Named> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
     outputs.extend(super::paths::given(&[("--features-out", args.features_out.as_deref()), ("--codes-out", args.codes_out.as_deref()), ("--attention-png", args.attention_png.as_deref())]));
+    for o in &args.out {
+        if o.is_dir() {
+            crate::io::check_destination(o).map_err(|e| anyhow::anyhow!("--out: {e}"))?;
+        }
+        let ext = o.extension().and_then(|e| e.to_str()).map(str::to_lowercase).unwrap_or_default();
+        if !SUPPORTED_EXTENSIONS.contains(&ext.as_str()) {
+            let what = if ext.is_empty() { "no extension".to_string() } else { format!("unknown output format `.{ext}`") };
+            bail!("{}: --out has {what} (supported: {})", o.display(), SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", "));
+        }
+    }
     // Side outputs have one format each.
     for (flag, p, ext) in [("--features-out", &args.features_out, "npy"), ("--codes-out", &args.codes_out, "json"), ("--attention-png", &args.attention_png, "png")] {
         if let Some(p) = p.as_deref().filter(|p| !p.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext))) {
@@ -126,14 +134,17 @@ fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
     }
     let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
     let inputs = super::paths::given(&[("--weights", weights.as_deref()), ("--prompts", args.prompts.as_deref()), ("--tokenizer", args.tokenizer.as_deref())]);
-    super::paths::check_distinct(&inputs, &outputs)?;
-    for (_, o) in outputs {
-        let dir = o.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        if !dir.is_dir() {
-            bail!("{}: cannot write here: {} is not a directory", o.display(), dir.display());
-        }
+    super::paths::check_outputs(&inputs, &outputs)
+}
+
+/// A progress bar over the request's motions (hidden for one batch, where the spinner shows).
+fn progress(hidden: bool, rows: u64) -> ProgressBar {
+    if hidden {
+        return ProgressBar::hidden();
     }
-    Ok(())
+    let pb = ProgressBar::new(rows);
+    pb.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} motions {elapsed} (eta {eta})").unwrap());
+    pb
 }
 
 fn spinner(quiet: bool, msg: &str) -> ProgressBar {
@@ -168,37 +179,58 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         min_tokens: args.min_tokens,
         max_tokens: args.max_tokens,
     };
-    let pb = spinner(args.quiet, &format!("generating {} motion(s)", texts.len() * args.samples));
-    let gen = engine.generate(&texts, &GenerateOptions { sampling, samples: args.samples })?;
+    let opts = GenerateOptions { sampling, samples: args.samples, batch_size: args.batch_size };
+    let batches = engine.batches(texts.len(), &opts)?;
+    let rows = batches.last().map_or(0, |b| b.end);
+    let many = rows > 1;
+    let pb = progress(args.quiet || batches.len() == 1, rows as u64);
+    let mut times = crate::engine::PhaseTimes::default();
+    let mut summary = Vec::with_capacity(rows.min(1 << 16));
+    let mut all_codes: Vec<Vec<u32>> = Vec::new();
+    let one = spinner(args.quiet || batches.len() > 1, &format!("generating {rows} motion(s)"));
+    // All outputs or none: every file goes to a temporary as its batch finishes (so memory
+    // holds one batch), and all are renamed into place once every batch has been written.
+    crate::io::staged(|| {
+        for range in &batches {
+            let gen = engine.generate_rows(&texts, &opts, range.clone())?;
+            times.add(&gen.times);
+            for g in gen.motions.iter().filter(|g| g.truncated && g.sample == 0) {
+                pb.suspend(|| eprintln!("warning: prompt {} was longer than CLIP's 77 tokens and was truncated", g.prompt));
+            }
+            for g in &gen.motions {
+                for o in &args.out {
+                    export(&g.motion, &numbered(o, many, g.prompt, g.sample), &g.text)?;
+                }
+                if let Some(a) = &args.attention_png {
+                    let (maps, tokens) = engine.attention_maps(g)?;
+                    crate::io::attention_map::write_png(&numbered(a, many, g.prompt, g.sample), &maps, &tokens, &g.text)?;
+                }
+                if let Some(f) = &args.features_out {
+                    let feats = g.motion.features.as_ref().expect("generated motions carry features");
+                    crate::io::npy::write_npy_f32(numbered(f, many, g.prompt, g.sample), feats)?;
+                }
+                summary.push((g.prompt, g.sample, g.codes.len(), g.motion.num_frames()));
+                if args.codes_out.is_some() {
+                    all_codes.push(g.codes.clone());
+                }
+            }
+            pb.inc(range.len() as u64);
+        }
+        if let Some(c) = &args.codes_out {
+            let json = if many { serde_json::to_string(&all_codes)? } else { serde_json::to_string(&all_codes[0])? };
+            crate::io::write_atomic(c, json.as_bytes())?;
+        }
+        anyhow::Ok(())
+    })?;
     pb.finish_and_clear();
-    let many = gen.motions.len() > 1;
-    for g in &gen.motions {
-        if g.truncated && g.sample == 0 {
-            eprintln!("warning: prompt {} was longer than CLIP's 77 tokens and was truncated", g.prompt);
-        }
-        for o in &args.out {
-            export(&g.motion, &numbered(o, many, g.prompt, g.sample), &g.text)?;
-        }
-        if let Some(a) = &args.attention_png {
-            let (maps, tokens) = engine.attention_maps(g)?;
-            crate::io::attention_map::write_png(&numbered(a, many, g.prompt, g.sample), &maps, &tokens, &g.text)?;
-        }
-        if let Some(f) = &args.features_out {
-            let feats = g.motion.features.as_ref().expect("generated motions carry features");
-            crate::io::npy::write_npy_f32(numbered(f, many, g.prompt, g.sample), feats)?;
-        }
-    }
-    if let Some(c) = &args.codes_out {
-        let all: Vec<&Vec<u32>> = gen.motions.iter().map(|g| &g.codes).collect();
-        let json = if many { serde_json::to_string(&all)? } else { serde_json::to_string(all[0])? };
-        crate::io::write_atomic(c, json.as_bytes())?;
-    }
+    one.finish_and_clear();
     if !args.quiet {
-        let t = &gen.times;
+        let t = &times;
         let per = t.sample.as_secs_f64() * 1e3 / t.steps.max(1) as f64;
         eprintln!(
-            "{} motion(s) on {}: load {:.2}s, tokenize {:.1}ms, CLIP {:.1}ms, sampling {:.2}s ({} steps, {:.1} ms/step), decode {:.1}ms, joints {:.1}ms",
-            gen.motions.len(),
+            "{} motion(s) in {} batch(es) on {}: load {:.2}s, tokenize {:.1}ms, CLIP {:.1}ms, sampling {:.2}s ({} steps, {:.1} ms/step), decode {:.1}ms, joints {:.1}ms",
+            rows,
+            batches.len(),
             engine.backend.gpu.info.name,
             engine.load_time.as_secs_f64(),
             t.tokenize.as_secs_f64() * 1e3,
@@ -209,8 +241,11 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             t.decode.as_secs_f64() * 1e3,
             t.joints.as_secs_f64() * 1e3
         );
-        for g in &gen.motions {
-            eprintln!("  prompt {} sample {}: {} codes, {} frames", g.prompt, g.sample, g.codes.len(), g.motion.num_frames());
+        for (prompt, sample, codes, frames) in summary.iter().take(20) {
+            eprintln!("  prompt {prompt} sample {sample}: {codes} codes, {frames} frames");
+        }
+        if summary.len() > 20 {
+            eprintln!("  … and {} more", summary.len() - 20);
         }
     }
     Ok(())

@@ -49,7 +49,7 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--features", args.features.as_path())];
     inputs.extend(super::paths::given(&[("--mean", args.mean.as_deref()), ("--std", args.std.as_deref())]));
     let outputs: Vec<_> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
-    super::paths::check_distinct(&inputs, &outputs)?;
+    super::paths::check_outputs(&inputs, &outputs)?;
     for out in &args.out {
         let ext = out
             .extension()
@@ -110,15 +110,15 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
         skeleton,
     };
     motion.validate().context("recovered joints")?;
+    // All outputs or none.
+    crate::io::staged(|| {
+        for out in &args.out {
+            export(&motion, out, &args.caption).with_context(|| format!("writing {}", out.display()))?;
+        }
+        anyhow::Ok(())
+    })?;
     for out in &args.out {
-        export(&motion, out, &args.caption)
-            .with_context(|| format!("writing {}", out.display()))?;
-        eprintln!(
-            "wrote {} ({} frames, {})",
-            out.display(),
-            motion.num_frames(),
-            dataset.name()
-        );
+        eprintln!("wrote {} ({} frames, {})", out.display(), motion.num_frames(), dataset.name());
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! Output paths checked against the inputs and each other before any work: an output that is an
 //! input file (the same inode, however it is spelled) or that another output of the same run also
-//! names is refused, naming both flags, so nothing is destroyed or silently overwritten.
+//! names is refused, naming both flags, so nothing is destroyed or silently overwritten; and every
+//! destination is checked writable before any work ([`crate::io::check_destination`]).
 
 use anyhow::{bail, Result};
 use std::path::{Path, PathBuf};
@@ -54,4 +55,13 @@ pub fn check_distinct(inputs: &[Named], outputs: &[Named]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// [`check_distinct`], then every output's destination ([`crate::io::check_destination`]): run
+/// before any work, so a run that would fail to write fails before computing.
+pub fn check_outputs(inputs: &[Named], outputs: &[Named]) -> Result<()> {
+    for (flag, o) in outputs {
+        crate::io::check_destination(o).map_err(|e| anyhow::anyhow!("{flag}: {e}"))?;
+    }
+    check_distinct(inputs, outputs)
 }

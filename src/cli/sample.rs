@@ -80,7 +80,7 @@ pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
         ("--tokenizer", args.tokenizer.as_deref()),
         ("--vqvae", args.vqvae.as_deref()),
     ]);
-    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
     let store = WeightStore::open(&args.transformer)?;
     let ids = if args.cpu {
         let mut b = CpuBackend::new();

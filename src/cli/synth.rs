@@ -30,6 +30,7 @@ pub struct SynthArgs {
 
 /// Generates, validates and writes the bundle.
 pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
+    super::paths::check_outputs(&[], &[("--out", &args.out)])?;
     let (mut tensors, mut meta) = synth_bundle(args.dataset, args.seed, args.small);
     if args.dtype == FloatDType::F16 {
         cast_floats_f16(&mut tensors, keeps_f32);

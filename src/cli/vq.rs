@@ -223,7 +223,7 @@ impl Job for Reconstruct {
 pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--motion", args.motion.as_path())];
     inputs.extend(args.stats.named());
-    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
     let stats = load_stats(&args.stats)?;
     let motion = load_motion(&args.motion, &stats)?;
     let codes = dispatch(&args.device, &args.vqvae, Encode(motion))?;
@@ -236,7 +236,7 @@ pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
 pub fn run_decode(args: &DecodeArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--codes", args.codes.as_path())];
     inputs.extend(args.stats.named());
-    super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
     let stats = load_stats(&args.stats)?;
     let codes = read_codes(&args.codes)?;
     let out = dispatch(&args.device, &args.vqvae, Decode(codes))?;
@@ -279,14 +279,17 @@ pub fn run_reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--motion", args.motion.as_path())];
     inputs.extend(args.stats.named());
     let outputs = super::paths::given(&[("--out", args.out.as_deref()), ("--codes-out", args.codes_out.as_deref())]);
-    super::paths::check_distinct(&inputs, &outputs)?;
+    super::paths::check_outputs(&inputs, &outputs)?;
     let r = reconstruct(args)?;
-    if let Some(p) = &args.codes_out {
-        write_codes(p, &r.codes)?;
-    }
-    if let Some(p) = &args.out {
-        write_npy_f32(p, &r.motion)?;
-    }
+    crate::io::staged(|| {
+        if let Some(p) = &args.codes_out {
+            write_codes(p, &r.codes)?;
+        }
+        if let Some(p) = &args.out {
+            write_npy_f32(p, &r.motion)?;
+        }
+        anyhow::Ok(())
+    })?;
     let space = if args.stats.mean.is_some() { "raw features" } else { "normalised features" };
     println!(
         "{} frames -> {} codes -> {} frames; over the first {} frames ({space}): MSE {:.6e}, max abs {:.6e}",

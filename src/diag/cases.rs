@@ -217,7 +217,7 @@ fn indexing<B: Backend>(b: &mut B, which: &str, x: &Tensor, table: &Tensor, map:
             let rows = x.shape[0];
             let vocab = x.shape[1];
             let t = std::time::Instant::now();
-            let spec = SampleSpec { greedy: false, seed: 7, step: 3, temperature: 1.0, top_k: 0, mask_id: Some(vocab as u32 - 1) };
+            let spec = SampleSpec { greedy: false, seed: 7, step: 3, temperature: 1.0, top_k: 0, mask_id: Some(vocab as u32 - 1), first_row: 0 };
             let mut last = b.sample(&xt, rows, vocab, 0, vocab, &spec);
             for _ in 1..reps {
                 last = b.sample(&xt, rows, vocab, 0, vocab, &spec);

@@ -77,6 +77,8 @@ pub struct Gpu {
     pub(super) texture_upload: Mutex<TextureUploads>,
     /// The input textures of [`Gpu::input_texture`] and their sizes.
     pub(super) input_textures: Mutex<[Option<super::textures::SizedView>; 2]>,
+    /// Device loss and errors no scope caught ([`Gpu::check_health`]).
+    pub(super) faults: Arc<Mutex<super::memory::Faults>>,
 }
 
 
@@ -135,6 +137,7 @@ impl Gpu {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
+        let faults = super::memory::watch(&device);
         let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
         let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
         let lanes = super::adapter::fixed_lanes(&info, subgroup_ops);
@@ -159,6 +162,7 @@ impl Gpu {
             texture_upload: Mutex::new(TextureUploads::default()),
             input_textures: Mutex::new([None, None]),
             pass_stats: Mutex::new(PassCacheStats::default()),
+            faults,
         })
     }
 
@@ -231,12 +235,14 @@ impl Gpu {
         }
         let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
         if self.direct_upload {
-            let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage: usage | wgpu::BufferUsages::MAP_WRITE,
-                mapped_at_creation: true,
-            });
+            let buf = self.allocate(label, size, || {
+                self.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size,
+                    usage: usage | wgpu::BufferUsages::MAP_WRITE,
+                    mapped_at_creation: true,
+                })
+            })?;
             {
                 // Mapped at creation, the buffer reads as zeros until written.
                 let mut view =
@@ -246,7 +252,7 @@ impl Gpu {
             buf.unmap();
             return Ok(Arc::new(buf));
         }
-        let buf = self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false });
+        let buf = self.allocate(label, size, || self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false }))?;
         {
             let mut view = self
                 .queue

@@ -170,6 +170,7 @@ impl Graph {
     /// next pass.
     pub fn submit(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Submitted> {
         let t0 = std::time::Instant::now();
+        gpu.check_health()?;
         let (structure, fixed) = self.structure(outputs);
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let cached = gpu.take_prepared();
@@ -221,7 +222,7 @@ impl Graph {
             }
         }
         let total: u64 = p.out_sizes.iter().sum();
-        let staging = (total > 0).then(|| gpu.take_staging(total));
+        let staging = if total > 0 { Some(gpu.take_staging(total)?) } else { None };
         let mut off = 0;
         for (o, &sz) in outputs.iter().zip(&p.out_sizes) {
             let buf = match &o.buf {
@@ -238,6 +239,8 @@ impl Graph {
         let index = gpu.queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             gpu.keep_prepared(p);
+            // A lost device rejects everything: say that, not what it rejected.
+            gpu.explain_failure()?;
             return Err(Error::Gpu(format!("forward pass rejected: {e}")));
         }
         let out_sizes = p.out_sizes.clone();
@@ -261,6 +264,13 @@ pub struct Submitted {
 impl Submitted {
     /// Waits for this pass (not for any submitted after it) and reads its outputs back.
     pub fn wait(self, gpu: &Gpu) -> Result<Vec<Vec<u8>>> {
+        let result = self.read(gpu);
+        // A device lost (or an error no scope caught) meanwhile makes the readback meaningless.
+        gpu.check_health()?;
+        result
+    }
+
+    fn read(self, gpu: &Gpu) -> Result<Vec<Vec<u8>>> {
         let until = wgpu::PollType::Wait { submission_index: Some(self.index.clone()), timeout: None };
         let result = match &self.staging {
             None => {

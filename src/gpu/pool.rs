@@ -13,33 +13,39 @@ impl Gpu {
         let size = size.max(16).next_multiple_of(256);
         if size > self.max_binding() {
             return Err(Error::Gpu(format!(
-                "an intermediate of {size} bytes exceeds this adapter's max storage binding ({} bytes); use a smaller batch",
+                "an intermediate of {size} bytes exceeds this adapter's max storage binding ({} bytes); run fewer sequences at once (generate --batch-size)",
                 self.max_binding()
             )));
         }
         if let Some(b) = take_pooled(&self.pool, size) {
             return Ok(b);
         }
-        Ok(Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("intermediate"),
-            size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        })))
+        let buf = self.allocate("an intermediate buffer", size, || {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("intermediate"),
+                size,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        })?;
+        Ok(Arc::new(buf))
     }
 
     /// A mappable readback buffer of at least `size` bytes, from the staging pool.
-    pub(crate) fn take_staging(&self, size: u64) -> Arc<wgpu::Buffer> {
+    pub(crate) fn take_staging(&self, size: u64) -> Result<Arc<wgpu::Buffer>> {
         let size = size.max(4).next_multiple_of(4);
         if let Some(b) = take_pooled(&self.staging, size) {
-            return b;
+            return Ok(b);
         }
-        Arc::new(self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        }))
+        let buf = self.allocate("a readback buffer", size, || {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        })?;
+        Ok(Arc::new(buf))
     }
 
     /// Gives an unmapped readback buffer back to the staging pool (a few are kept).

@@ -60,12 +60,14 @@ impl Gpu {
                     .map_err(|e| Error::Gpu(format!("`{label}`: mapping the texture upload buffer: {e}")))?;
                 buf
             }
-            _ => self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("texture upload"),
-                size: bytes,
-                usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: true,
-            }),
+            _ => self.allocate("a texture upload buffer", bytes, || {
+                self.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("texture upload"),
+                    size: bytes,
+                    usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: true,
+                })
+            })?,
         };
         {
             let mut view = src.slice(..bytes).get_mapped_range_mut().map_err(|e| Error::Gpu(format!("`{label}`: mapping: {e:?}")))?;
@@ -103,7 +105,7 @@ impl Gpu {
                 return Ok(view.clone());
             }
         }
-        let texture = self.rgba32_texture("matmul and conv input (use a smaller batch)", bytes, wgpu::TextureUsages::STORAGE_BINDING)?;
+        let texture = self.rgba32_texture("matmul and conv input (run fewer sequences at once: generate --batch-size)", bytes, wgpu::TextureUsages::STORAGE_BINDING)?;
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
         *cur = Some((view.clone(), texture.width() as u64 * 16 * texture.height() as u64));
         Ok(view)
@@ -130,7 +132,8 @@ impl Gpu {
                 self.limits.max_texture_dimension_2d
             )));
         }
-        Ok(self.device.create_texture(&wgpu::TextureDescriptor {
+        let texel_bytes = width as u64 * 16 * height;
+        self.allocate(what, texel_bytes, || self.device.create_texture(&wgpu::TextureDescriptor {
             label: Some(what),
             size: wgpu::Extent3d { width, height: height as u32, depth_or_array_layers: 1 },
             mip_level_count: 1,

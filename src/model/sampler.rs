@@ -59,12 +59,14 @@ pub fn stack_conditions<B: Backend>(t: &Transformer<B>, conds: &[(Tensor, Tensor
 /// stops at END or at the cap; finished sequences keep riding along in the batch with their
 /// output frozen, so a sequence gets the same greedy codes alone or in any batch.
 pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions) -> Result<Vec<Vec<u32>>> {
-    generate_timed(b, t, conds, opts, &mut Vec::new())
+    generate_timed(b, t, conds, opts, 0, &mut Vec::new())
 }
 
 /// [`generate`], recording when each step's ids reached the host (from the call's start, so the
 /// first entry includes the prefill): the cost of a step at each sequence length.
-pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions, step_done: &mut Vec<Duration>) -> Result<Vec<Vec<u32>>> {
+/// `first_row` is the request row of `conds[0]` (draws follow request rows: see
+/// [`SampleSpec::first_row`]).
+pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions, first_row: u32, step_done: &mut Vec<Duration>) -> Result<Vec<Vec<u32>>> {
     let start = Instant::now();
     step_done.clear();
     let cfg = t.config;
@@ -102,6 +104,7 @@ pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tenso
         top_k: opts.top_k,
         // All live sequences have `step` codes: END is masked for the whole batch alike.
         mask_id: ((step as usize) < opts.min_tokens).then_some(end),
+        first_row,
     };
     let mut codes = Codes { out: vec![Vec::new(); batch], done: vec![false; batch], end, max };
     if b.pipelines_decode() {

@@ -18,7 +18,7 @@ pub fn sample_into(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, o
     let params = [
         rows as u32, vocab as u32, offset as u32, stride as u32,
         spec.seed as u32, (spec.seed >> 32) as u32, spec.step, spec.greedy as u32,
-        (1.0 / spec.temperature).to_bits(), spec.top_k as u32, spec.mask_id.unwrap_or(u32::MAX),
+        (1.0 / spec.temperature).to_bits(), spec.top_k as u32, spec.mask_id.unwrap_or(u32::MAX), spec.first_row,
     ];
     let k = Kernel { shader: "sample", entry: "main", defines: &[] };
     g.dispatch(format!("sample {rows}x{vocab}"), k, &params, &[(&logits.buf, Access::Read), (&out.buf, Access::Write)], groups_for(rows));

@@ -127,4 +127,7 @@ pub struct SampleSpec {
     pub top_k: usize,
     /// A class never chosen (END before the minimum length).
     pub mask_id: Option<u32>,
+    /// The request row of the batch's row 0: row r draws from the stream of `(seed, first_row + r)`,
+    /// so a sequence draws the same whether its request runs in one batch or in chunks.
+    pub first_row: u32,
 }

@@ -9,10 +9,10 @@ fn pcg(x: u32) -> u32 {
     (w >> 22) ^ w
 }
 
-/// The uniform draw in [0, 1) for batch row `row` at `spec.step`.
+/// The uniform draw in [0, 1) for batch row `row` (request row `spec.first_row + row`) at `spec.step`.
 pub fn uniform01(spec: &SampleSpec, row: u32) -> f32 {
     let (lo, hi) = (spec.seed as u32, (spec.seed >> 32) as u32);
-    let h = pcg(lo ^ pcg(hi ^ pcg(spec.step ^ pcg(row))));
+    let h = pcg(lo ^ pcg(hi ^ pcg(spec.step ^ pcg(row.wrapping_add(spec.first_row)))));
     (h >> 8) as f32 * (1.0 / 16777216.0)
 }
 

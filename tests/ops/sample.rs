@@ -15,7 +15,7 @@ fn run<B: Backend>(b: &mut B, logits: &Tensor, rows: usize, vocab: usize, specs:
 }
 
 fn spec(seed: u64, step: u32) -> SampleSpec {
-    SampleSpec { greedy: false, seed, step, temperature: 1.0, top_k: 0, mask_id: None }
+    SampleSpec { greedy: false, seed, step, temperature: 1.0, top_k: 0, mask_id: None, first_row: 0 }
 }
 
 #[test]
@@ -64,4 +64,25 @@ fn multinomial_follows_the_softmax() {
     let chi2: f64 = counts.iter().zip(&probs).map(|(c, p)| (c - n * p).powi(2) / (n * p)).sum();
     // 5 degrees of freedom: P(chi2 > 20.5) = 0.001.
     assert!(chi2 < 20.5, "chi-square {chi2} with counts {counts:?}, probs {probs:?}");
+}
+
+#[test]
+fn draws_follow_request_rows_so_chunks_draw_as_one_batch() {
+    // Rows 3..8 of a batch, sampled as their own batch with first_row 3, draw what they drew in
+    // the whole batch (GPU and reference alike).
+    let (rows, vocab, first) = (8, 97, 3);
+    let logits = Rng::new(11).tensor(&[rows, vocab], 3.0);
+    let tail = Tensor::new(vec![rows - first, vocab], logits.data[first * vocab..].to_vec()).unwrap();
+    let specs: Vec<SampleSpec> = (0..16).map(|i| spec(99 + i, i as u32)).collect();
+    let shifted: Vec<SampleSpec> = specs.iter().map(|s| SampleSpec { first_row: first as u32, ..*s }).collect();
+    let whole = run(&mut cpu(), &logits, rows, vocab, &specs);
+    let part = run(&mut cpu(), &tail, rows - first, vocab, &shifted);
+    let _g = lock();
+    let part_gpu = run(&mut gpu_backend(WeightDType::F32), &tail, rows - first, vocab, &shifted);
+    let unshifted = run(&mut cpu(), &tail, rows - first, vocab, &specs);
+    for (w, p) in whole.iter().zip(&part) {
+        assert_eq!(&w[first..], &p[..]);
+    }
+    assert_eq!(part_gpu, part);
+    assert_ne!(unshifted, part, "first_row changes the streams");
 }

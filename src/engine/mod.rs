@@ -33,6 +33,9 @@ pub struct EngineOptions {
     pub tokenizer: Option<std::path::PathBuf>,
 }
 
+mod batch;
+pub use batch::DEFAULT_MAX_ROWS;
+
 /// How to generate.
 #[derive(Clone, Debug)]
 pub struct GenerateOptions {
@@ -40,11 +43,15 @@ pub struct GenerateOptions {
     pub sampling: SampleOptions,
     /// Samples per text (each its own draw stream).
     pub samples: usize,
+    /// Rows (prompt × sample) per device batch; None sizes batches from the device's free
+    /// memory ([`Engine::rows_per_batch`]). Results do not depend on it: row r draws from the
+    /// stream of (seed, r) in whichever batch it runs.
+    pub batch_size: Option<usize>,
 }
 
 impl Default for GenerateOptions {
     fn default() -> Self {
-        GenerateOptions { sampling: SampleOptions::default(), samples: 1 }
+        GenerateOptions { sampling: SampleOptions::default(), samples: 1, batch_size: None }
     }
 }
 
@@ -69,7 +76,7 @@ pub struct Generated {
     pub motion: Motion,
 }
 
-/// Wall time of each phase of a request.
+/// Wall time of each phase of a request (summed over its batches).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct PhaseTimes {
     /// Tokenization.
@@ -78,15 +85,29 @@ pub struct PhaseTimes {
     pub clip: Duration,
     /// Autoregressive sampling (all sequences in one batch).
     pub sample: Duration,
-    /// Sampling steps run (the longest sequence's length, plus the END step).
+    /// Sampling steps run (per batch the longest sequence's length plus the END step, summed).
     pub steps: usize,
-    /// When each sampling step's ids reached the host, from the start of sampling (the first
-    /// includes the prefill); differences give the cost of a step at each sequence length.
+    /// When each sampling step's ids reached the host, from the start of its batch's sampling
+    /// (the first includes the prefill); differences give the cost of a step at each sequence
+    /// length. The last batch's.
     pub step_done: Vec<Duration>,
     /// VQ decoder.
     pub decode: Duration,
     /// De-normalization and joint recovery.
     pub joints: Duration,
+}
+
+impl PhaseTimes {
+    /// Adds another batch's times (`step_done` becomes that batch's).
+    pub fn add(&mut self, o: &PhaseTimes) {
+        self.tokenize += o.tokenize;
+        self.clip += o.clip;
+        self.sample += o.sample;
+        self.steps += o.steps;
+        self.step_done.clone_from(&o.step_done);
+        self.decode += o.decode;
+        self.joints += o.joints;
+    }
 }
 
 /// The result of [`Engine::generate`].
@@ -173,19 +194,33 @@ impl<B: Backend> Engine<B> {
         Ok((maps, self.tokenizer.token_strings(&g.tokens)))
     }
 
-    /// Generates `opts.samples` motions for each text, all in one batch on the backend.
+    /// Generates `opts.samples` motions for each text, in batches of
+    /// [`Engine::rows_per_batch`] rows (all of them in one batch where they fit).
     pub fn generate<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions) -> Result<Generation> {
-        if texts.is_empty() {
-            return Err(Error::invalid("no prompts given"));
+        let mut all = Generation { motions: Vec::new(), times: PhaseTimes::default() };
+        for rows in self.batches(texts.len(), opts)? {
+            let g = self.generate_rows(texts, opts, rows)?;
+            all.times.add(&g.times);
+            all.motions.extend(g.motions);
         }
-        if opts.samples == 0 {
-            return Err(Error::invalid("--samples must be at least 1"));
+        Ok(all)
+    }
+
+    /// Generates request rows `rows` (row = prompt × `opts.samples` + sample) in one batch:
+    /// what [`Engine::generate`] gives for those rows, for callers that write each batch's
+    /// motions as it comes (see [`Engine::batches`]).
+    pub fn generate_rows<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions, rows: std::ops::Range<usize>) -> Result<Generation> {
+        let samples = opts.samples;
+        let total = texts.len().checked_mul(samples).ok_or_else(|| Error::invalid("too many motions in one request"))?;
+        if samples == 0 || rows.is_empty() || rows.end > total {
+            return Err(Error::invalid(format!("rows {rows:?} are not within the request's {total} rows")));
         }
+        let prompts = rows.start / samples..(rows.end - 1) / samples + 1;
         let mut times = PhaseTimes::default();
         let t = Instant::now();
-        let mut tokens = Vec::with_capacity(texts.len());
-        let mut truncated = Vec::with_capacity(texts.len());
-        for text in texts {
+        let mut tokens = Vec::with_capacity(prompts.len());
+        let mut truncated = Vec::with_capacity(prompts.len());
+        for text in &texts[prompts.clone()] {
             let (ids, cut) = self.tokenizer.encode(text.as_ref())?;
             tokens.push(ids);
             truncated.push(cut);
@@ -196,19 +231,17 @@ impl<B: Backend> Engine<B> {
         let (word, sentence) = self.clip.embed(&mut self.backend, &tokens)?;
         times.clip = t.elapsed();
 
-        // Batch rows are prompt-major: row = prompt * samples + sample.
         let (ctx, w) = (word.shape[1], word.shape[2]);
         let e = sentence.shape[1];
-        let mut conds = Vec::with_capacity(texts.len() * opts.samples);
-        for p in 0..texts.len() {
+        let mut conds = Vec::with_capacity(rows.len());
+        for row in rows.clone() {
+            let p = row / samples - prompts.start;
             let wp = Tensor::new(vec![ctx, w], word.data[p * ctx * w..(p + 1) * ctx * w].to_vec())?;
             let sp = Tensor::new(vec![e], sentence.data[p * e..(p + 1) * e].to_vec())?;
-            for _ in 0..opts.samples {
-                conds.push((wp.clone(), sp.clone()));
-            }
+            conds.push((wp, sp));
         }
         let t = Instant::now();
-        let codes = generate_timed(&mut self.backend, &self.transformer, &conds, &opts.sampling, &mut times.step_done)?;
+        let codes = generate_timed(&mut self.backend, &self.transformer, &conds, &opts.sampling, rows.start as u32, &mut times.step_done)?;
         times.sample = t.elapsed();
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
 
@@ -218,12 +251,12 @@ impl<B: Backend> Engine<B> {
 
         let t = Instant::now();
         let mut motions = Vec::with_capacity(codes.len());
-        for (row, (c, f)) in codes.into_iter().zip(feats).enumerate() {
-            let (prompt, sample) = (row / opts.samples, row % opts.samples);
+        for ((row, (c, f)), (word_features, _)) in rows.zip(codes.into_iter().zip(feats)).zip(conds) {
+            let (prompt, sample) = (row / samples, row % samples);
             let raw = denormalize(&f, &self.mean, &self.std)?;
             let motion = Motion::from_features(raw)?;
-            let word_features = conds[row].0.clone();
-            motions.push(Generated { text: texts[prompt].as_ref().to_string(), prompt, sample, truncated: truncated[prompt], codes: c, tokens: tokens[prompt].clone(), word_features, motion });
+            let k = prompt - prompts.start;
+            motions.push(Generated { text: texts[prompt].as_ref().to_string(), prompt, sample, truncated: truncated[k], codes: c, tokens: tokens[k].clone(), word_features, motion });
         }
         times.joints = t.elapsed();
         Ok(Generation { motions, times })

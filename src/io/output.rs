@@ -1,0 +1,215 @@
+//! Output files, all or nothing. Every output is written to a temporary file beside it and
+//! renamed into place; inside [`staged`] the renames wait until every output of the run has been
+//! written, so a failure (or a signal) leaves none of them. Every temporary alive is registered,
+//! so error paths and [`exit_removing_temporaries`] (the CLI's SIGINT/SIGTERM handler) can delete them.
+
+use crate::error::{Error, Result};
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Mutex;
+
+/// Temporaries that exist now. Renames happen under this lock, so a signal handler that takes it
+/// sees either every output of a commit in place or none.
+static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+/// Set by [`exit_removing_temporaries`]: no writer starts or commits after it.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// Makes temporaries of one process distinct (two outputs in one directory, or one path twice).
+static SERIAL: AtomicU64 = AtomicU64::new(0);
+
+thread_local! {
+    /// Open [`staged`] scopes on this thread, innermost last: (temporary, destination) pairs.
+    static STAGED: RefCell<Vec<Vec<(PathBuf, PathBuf)>>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Longest file name most file systems take (NAME_MAX on Linux, 255 UTF-16 units on NTFS).
+const NAME_MAX: usize = 255;
+
+fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    LIVE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn forget(tmp: &Path) {
+    live().retain(|p| p != tmp);
+}
+
+fn discard(tmp: &Path) {
+    let _ = std::fs::remove_file(tmp);
+    forget(tmp);
+}
+
+/// The directory `path` goes into (`.` for a bare name).
+fn dir_of(path: &Path) -> &Path {
+    path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
+/// A fresh temporary name beside `path` (hidden, short enough for the file system even where the
+/// destination's own name is at the limit).
+fn temp_path(path: &Path) -> Result<PathBuf> {
+    let name = path.file_name().ok_or_else(|| Error::invalid(format!("{}: not a file path", path.display())))?;
+    let mut stem: String = name.to_string_lossy().into_owned();
+    if stem.len() > 200 {
+        let mut cut = 200;
+        while !stem.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        stem.truncate(cut);
+    }
+    let n = SERIAL.fetch_add(1, Ordering::Relaxed);
+    Ok(dir_of(path).join(format!(".{stem}.{}-{n}.tmp", std::process::id())))
+}
+
+/// Fails unless `path` can be written: not a directory, a name the file system takes, in an
+/// existing directory where a file can be created (probed with a temporary). Run before any work,
+/// for every output of a command.
+pub fn check_destination(path: &Path) -> Result<()> {
+    if path.is_dir() {
+        return Err(Error::format(path, "is a directory; give a file name inside it (e.g. DIR/motion.bvh)"));
+    }
+    let Some(name) = path.file_name() else {
+        return Err(Error::format(path, "is not a file path; give a file name"));
+    };
+    if name.len() > NAME_MAX {
+        return Err(Error::format(path, format!("file name is {} bytes; file systems take at most {NAME_MAX}", name.len())));
+    }
+    let dir = dir_of(path);
+    match std::fs::metadata(dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(Error::format(path, format!("cannot write here: directory {} does not exist", dir.display())))
+        }
+        Err(e) => return Err(Error::format(path, format!("cannot write here: directory {}: {e}", dir.display()))),
+        Ok(m) if !m.is_dir() => {
+            return Err(Error::format(path, format!("cannot write here: {} is not a directory", dir.display())))
+        }
+        Ok(_) => {}
+    }
+    let probe = temp_path(path)?;
+    match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(Error::format(path, format!("cannot write in {}: {e}", dir.display()))),
+    }
+}
+
+/// Writes `bytes` to `path` atomically: a temporary beside it, then a rename, so a failure never
+/// leaves a half-written output (nor the temporary). Inside [`staged`] the rename waits for the
+/// scope to succeed.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    if INTERRUPTED.load(Ordering::SeqCst) {
+        return Err(Error::Interrupted);
+    }
+    let tmp = temp_path(path)?;
+    // Created and registered under the lock: a signal handler holding it sees the file or
+    // knows it will never be created.
+    let file = {
+        let mut live = live();
+        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+        live.push(tmp.clone());
+        file
+    };
+    if let Err(e) = std::io::Write::write_all(&mut &file, bytes) {
+        drop(file);
+        discard(&tmp);
+        return Err(Error::io(path, e));
+    }
+    drop(file);
+    let deferred = STAGED.with(|s| match s.borrow_mut().last_mut() {
+        Some(scope) => {
+            scope.push((tmp.clone(), path.to_path_buf()));
+            true
+        }
+        None => false,
+    });
+    if deferred {
+        return Ok(());
+    }
+    commit(vec![(tmp, path.to_path_buf())])
+}
+
+/// Renames every pending temporary into place, under the lock (a signal waits for all or none).
+fn commit(pending: Vec<(PathBuf, PathBuf)>) -> Result<()> {
+    let mut live = live();
+    if INTERRUPTED.load(Ordering::SeqCst) {
+        drop(live);
+        pending.iter().for_each(|(t, _)| discard(t));
+        return Err(Error::Interrupted);
+    }
+    for (n, (tmp, dest)) in pending.iter().enumerate() {
+        if let Err(e) = std::fs::rename(tmp, dest) {
+            for (t, _) in &pending[n..] {
+                let _ = std::fs::remove_file(t);
+                live.retain(|p| p != t);
+            }
+            let msg = if n == 0 { String::new() } else { format!(" ({n} other output(s) of this run were already in place)") };
+            return Err(Error::Format { path: dest.clone(), msg: format!("cannot move the finished file into place: {e}{msg}") });
+        }
+        live.retain(|p| p != tmp);
+    }
+    Ok(())
+}
+
+/// Drops the scope on every exit of [`staged`] (an error or a panic discards its temporaries).
+struct Scope;
+
+impl Drop for Scope {
+    fn drop(&mut self) {
+        if let Some(pending) = STAGED.with(|s| s.borrow_mut().pop()) {
+            pending.iter().for_each(|(t, _)| discard(t));
+        }
+    }
+}
+
+/// Runs `f` with every [`write_atomic`] in it deferred: when `f` succeeds all outputs are moved
+/// into place together; when it fails (or panics) none is, and the temporaries are removed.
+/// Nested scopes join the outer one.
+pub fn staged<T, E: From<Error>>(f: impl FnOnce() -> std::result::Result<T, E>) -> std::result::Result<T, E> {
+    STAGED.with(|s| s.borrow_mut().push(Vec::new()));
+    let scope = Scope;
+    let result = f();
+    let pending = STAGED.with(|s| s.borrow_mut().pop()).unwrap_or_default();
+    std::mem::forget(scope);
+    match result {
+        Ok(v) => {
+            let outer = STAGED.with(|s| match s.borrow_mut().last_mut() {
+                Some(o) => {
+                    o.extend(pending.iter().cloned());
+                    true
+                }
+                None => false,
+            });
+            if !outer {
+                commit(pending)?;
+            }
+            Ok(v)
+        }
+        Err(e) => {
+            pending.iter().for_each(|(t, _)| discard(t));
+            Err(e)
+        }
+    }
+}
+
+/// Deletes every temporary alive and exits the process with `code`, holding the lock to the end
+/// so no writer creates or renames a file after it. For a signal handler (the CLI's, on SIGINT
+/// and SIGTERM); outputs of a commit already under way are all in place or all removed.
+pub fn exit_removing_temporaries(code: i32) -> ! {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+    let mut live = live();
+    let n = live.len();
+    for t in live.drain(..) {
+        let _ = std::fs::remove_file(t);
+    }
+    if n > 0 {
+        eprintln!("interrupted: removed {n} unfinished output file(s)");
+    } else {
+        eprintln!("interrupted");
+    }
+    std::process::exit(code)
+}
+
+/// Whether [`exit_removing_temporaries`] has begun (long loops stop early).
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
+}
