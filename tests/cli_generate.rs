@@ -95,6 +95,38 @@ fn samples_and_prompts_are_numbered() {
     }
 }
 
+/// A request run in batches of 2 (and of 1) gives the files of the same request in one batch:
+/// each motion draws from (seed, its request row), whichever batch runs it.
+#[test]
+fn batch_size_does_not_change_the_files() {
+    let run = |name: &str, extra: &[&str]| -> Vec<(String, Vec<u8>)> {
+        let d = tmp(name);
+        let o = bin()
+            .args(["generate", "--weights"])
+            .arg(bundle())
+            .args(["--text", "a person walks", "--text", "a man jumps", "--samples", "3", "--seed", "9", "--out", "m.npy", "--codes-out", "c.json"])
+            .args(extra)
+            .current_dir(&d)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        let mut files: Vec<(String, Vec<u8>)> =
+            std::fs::read_dir(&d).unwrap().map(|e| e.unwrap()).map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap())).collect();
+        files.sort();
+        files.push(("stderr".into(), err.lines().find(|l| l.contains("batch(es)")).unwrap_or_default().split(" on ").next().unwrap_or_default().as_bytes().to_vec()));
+        files
+    };
+    let mut one = run("batch-all", &[]);
+    let mut two = run("batch-2", &["--batch-size", "2"]);
+    let mut single = run("batch-1", &["--batch-size", "1"]);
+    assert_eq!(String::from_utf8_lossy(&one.pop().unwrap().1), "6 motion(s) in 1 batch(es)");
+    assert_eq!(String::from_utf8_lossy(&two.pop().unwrap().1), "6 motion(s) in 3 batch(es)");
+    assert_eq!(String::from_utf8_lossy(&single.pop().unwrap().1), "6 motion(s) in 6 batch(es)");
+    assert_eq!(one.len(), 7);
+    assert!(one == two && one == single, "batched runs differ");
+}
+
 fn fails(args: &[&str], dir: &Path, needle: &str) {
     let o = bin().args(args).current_dir(dir).output().unwrap();
     assert!(!o.status.success(), "{args:?} should fail");

@@ -23,7 +23,7 @@ fn a_lost_device_is_device_lost_and_no_panic() {
     let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(4), ..Default::default() }, samples: 1, batch_size: None };
     e.generate(&["a person walks"], &opts).unwrap();
     gpu.device.destroy();
-    let err = e.generate(&["a person walks"], &opts).err().expect("a destroyed device cannot generate");
+    let err = e.generate(&["a person walks"], &opts).expect_err("a destroyed device cannot generate");
     assert!(matches!(err, Error::DeviceLost(_)), "{err:?}");
     assert!(err.to_string().contains("device lost"), "{err}");
 }

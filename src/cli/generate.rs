@@ -55,7 +55,7 @@ pub struct GenerateArgs {
     #[arg(long, value_parser = super::batch_size)]
     pub batch_size: Option<usize>,
     /// Seed of the multinomial draws (the same seed gives the same files).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     pub seed: u64,
     /// Argmax instead of sampling.
     #[arg(long)]
@@ -116,10 +116,10 @@ pub fn numbered(base: &Path, many: bool, prompt: usize, sample: usize) -> PathBu
 fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
     let mut outputs: Vec<super::paths::Named> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
     outputs.extend(super::paths::given(&[("--features-out", args.features_out.as_deref()), ("--codes-out", args.codes_out.as_deref()), ("--attention-png", args.attention_png.as_deref())]));
+    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
+    let inputs = super::paths::given(&[("--weights", weights.as_deref()), ("--prompts", args.prompts.as_deref()), ("--tokenizer", args.tokenizer.as_deref())]);
+    super::paths::check_outputs(&inputs, &outputs)?;
     for o in &args.out {
-        if o.is_dir() {
-            crate::io::check_destination(o).map_err(|e| anyhow::anyhow!("--out: {e}"))?;
-        }
         let ext = o.extension().and_then(|e| e.to_str()).map(str::to_lowercase).unwrap_or_default();
         if !SUPPORTED_EXTENSIONS.contains(&ext.as_str()) {
             let what = if ext.is_empty() { "no extension".to_string() } else { format!("unknown output format `.{ext}`") };
@@ -132,9 +132,7 @@ fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
             bail!("{}: {flag} writes a `.{ext}` file; give it a `.{ext}` name", p.display());
         }
     }
-    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
-    let inputs = super::paths::given(&[("--weights", weights.as_deref()), ("--prompts", args.prompts.as_deref()), ("--tokenizer", args.tokenizer.as_deref())]);
-    super::paths::check_outputs(&inputs, &outputs)
+    Ok(())
 }
 
 /// A progress bar over the request's motions (hidden for one batch, where the spinner shows).

@@ -78,6 +78,7 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
             features.shape
         );
     }
+    super::vq::check_finite(&args.features, &features)?;
     let dim = features.shape[1];
     let dataset = match args.dataset {
         Some(d) => {
@@ -113,7 +114,7 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
     // All outputs or none.
     crate::io::staged(|| {
         for out in &args.out {
-            export(&motion, out, &args.caption).with_context(|| format!("writing {}", out.display()))?;
+            export(&motion, out, &args.caption)?;
         }
         anyhow::Ok(())
     })?;

@@ -36,7 +36,7 @@ pub struct SampleArgs {
     #[arg(long, conflicts_with = "seed", required_unless_present = "seed")]
     pub greedy: bool,
     /// Seed of multinomial sampling (the official sampler).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub seed: Option<u64>,
     /// Softmax temperature (multinomial only).
     #[arg(long, conflicts_with = "greedy", default_value_t = 1.0)]

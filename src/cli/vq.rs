@@ -134,10 +134,20 @@ fn load_motion(path: &Path, stats: &Option<(Tensor, Tensor)>) -> anyhow::Result<
         s => bail!("{}: expected motion of shape (T, C) or (1, T, C), got {s:?}", path.display()),
     };
     let m = m.reshape(&shape)?;
+    check_finite(path, &m)?;
     Ok(match stats {
         Some((mean, std)) => normalize(&m, mean, std).with_context(|| format!("normalising {}", path.display()))?,
         None => m,
     })
+}
+
+/// Fails at the first NaN or infinity of a (T, C) array, naming the file, frame and channel.
+pub(crate) fn check_finite(path: &Path, m: &Tensor) -> anyhow::Result<()> {
+    if let Some(i) = m.data.iter().position(|v| !v.is_finite()) {
+        let c = m.shape[1].max(1);
+        bail!("{}: non-finite value {} at frame {}, channel {}", path.display(), m.data[i], i / c, i % c);
+    }
+    Ok(())
 }
 
 /// Reads code ids from a JSON array (or a one-row nested array) or an integer `.npy`.
@@ -162,6 +172,9 @@ pub fn read_codes(path: &Path) -> anyhow::Result<Vec<u32>> {
             .map(|(i, x)| x.as_i64().ok_or_else(|| anyhow!("{}: entry {i} ({x}) is not an integer code id", path.display())))
             .collect::<anyhow::Result<_>>()?
     };
+    if raw.is_empty() {
+        bail!("{}: no codes (a motion needs at least one)", path.display());
+    }
     raw.iter()
         .enumerate()
         .map(|(i, &c)| u32::try_from(c).map_err(|_| anyhow!("{}: code {c} at position {i} is not a valid id", path.display())))
@@ -192,30 +205,32 @@ fn dispatch<J: Job>(dev: &DeviceArgs, weights: &Path, job: J) -> anyhow::Result<
     }
 }
 
-struct Encode(Tensor);
-impl Job for Encode {
+// Each job names its input file in errors from the model: the weights have loaded by then, so
+// what the model refuses is that input (channels, frames, code ids).
+struct Encode<'a>(Tensor, &'a Path);
+impl Job for Encode<'_> {
     type Out = Vec<u32>;
     fn run<B: Backend>(self, b: &mut B, store: &WeightStore) -> anyhow::Result<Vec<u32>> {
         let vq = VqVae::load(b, store)?;
-        Ok(vq.encode(b, &self.0)?)
+        vq.encode(b, &self.0).with_context(|| self.1.display().to_string())
     }
 }
 
-struct Decode(Vec<u32>);
-impl Job for Decode {
+struct Decode<'a>(Vec<u32>, &'a Path);
+impl Job for Decode<'_> {
     type Out = Tensor;
     fn run<B: Backend>(self, b: &mut B, store: &WeightStore) -> anyhow::Result<Tensor> {
         let vq = VqVae::load(b, store)?;
-        Ok(vq.decode(b, &self.0)?)
+        vq.decode(b, &self.0).with_context(|| self.1.display().to_string())
     }
 }
 
-struct Reconstruct(Tensor);
-impl Job for Reconstruct {
+struct Reconstruct<'a>(Tensor, &'a Path);
+impl Job for Reconstruct<'_> {
     type Out = crate::model::vqvae::Reconstruction;
     fn run<B: Backend>(self, b: &mut B, store: &WeightStore) -> anyhow::Result<Self::Out> {
         let vq = VqVae::load(b, store)?;
-        Ok(vq.reconstruct(b, &self.0)?)
+        vq.reconstruct(b, &self.0).with_context(|| self.1.display().to_string())
     }
 }
 
@@ -226,7 +241,7 @@ pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
     let stats = load_stats(&args.stats)?;
     let motion = load_motion(&args.motion, &stats)?;
-    let codes = dispatch(&args.device, &args.vqvae, Encode(motion))?;
+    let codes = dispatch(&args.device, &args.vqvae, Encode(motion, &args.motion))?;
     write_codes(&args.out, &codes)?;
     eprintln!("{} codes -> {}", codes.len(), args.out.display());
     Ok(())
@@ -239,7 +254,7 @@ pub fn run_decode(args: &DecodeArgs) -> anyhow::Result<()> {
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
     let stats = load_stats(&args.stats)?;
     let codes = read_codes(&args.codes)?;
-    let out = dispatch(&args.device, &args.vqvae, Decode(codes))?;
+    let out = dispatch(&args.device, &args.vqvae, Decode(codes, &args.codes))?;
     let out = match &stats {
         Some((mean, std)) => denormalize(&out, mean, std)?,
         None => out,
@@ -258,7 +273,7 @@ pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<ReconstructReport> 
         Some((mean, std)) => normalize(&raw, mean, std)?,
         None => raw.clone(),
     };
-    let rec = dispatch(&args.device, &args.vqvae, Reconstruct(motion))?;
+    let rec = dispatch(&args.device, &args.vqvae, Reconstruct(motion, &args.motion))?;
     let out = match &stats {
         Some((mean, std)) => denormalize(&rec.motion, mean, std)?,
         None => rec.motion,
