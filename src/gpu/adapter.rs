@@ -55,7 +55,11 @@ pub(super) fn pick(want: Option<&str>) -> Result<wgpu::Adapter> {
             };
             let mut v = adapters;
             v.sort_by_key(rank);
-            v.into_iter().next().ok_or_else(|| Error::NoAdapter(String::new()))?
+            let why = match std::env::var("WGPU_BACKEND") {
+                Ok(b) => format!(" for WGPU_BACKEND={b} (unset it to search Vulkan, Metal and DX12)"),
+                Err(_) => String::new(),
+            };
+            v.into_iter().next().ok_or_else(|| Error::NoAdapter(why))?
         }
     };
     Ok(adapter)
