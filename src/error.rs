@@ -31,6 +31,10 @@ pub enum Error {
     /// The device was lost (driver reset, GPU removed, or destroyed); nothing on it can be used.
     #[error("GPU device lost: {0}. Open the engine again (a new device)")]
     DeviceLost(String),
+    /// The caller cancelled the generation ([`crate::engine::CancelToken`] or a progress callback
+    /// returning false); the engine stays usable.
+    #[error("cancelled")]
+    Cancelled,
     /// The run was interrupted (SIGINT/SIGTERM); no output of it was written.
     #[error("interrupted; no output was written")]
     Interrupted,

@@ -190,7 +190,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     // holds one batch), and all are renamed into place once every batch has been written.
     crate::io::staged(|| {
         for range in &batches {
-            let gen = engine.generate_rows(&texts, &opts, range.clone())?;
+            let gen = engine.generate_rows(&texts, &opts, range.clone(), &mut crate::engine::Hooks::default())?;
             times.add(&gen.times);
             for g in gen.motions.iter().filter(|g| g.truncated && g.sample == 0) {
                 pb.suspend(|| eprintln!("warning: prompt {} was longer than CLIP's 77 tokens and was truncated", g.prompt));

@@ -14,7 +14,7 @@ use crate::io::motion::joints::{denormalize, Motion};
 use crate::io::tokenizer::ClipTokenizer;
 use crate::io::weights::WeightStore;
 use crate::model::clip::ClipText;
-use crate::model::sampler::{generate_timed, SampleOptions};
+use crate::model::sampler::{generate_watched, SampleOptions};
 use crate::model::transformer::Transformer;
 use crate::model::vqvae::VqVae;
 use crate::{Error, Result, Tensor};
@@ -34,7 +34,9 @@ pub struct EngineOptions {
 }
 
 mod batch;
+mod progress;
 pub use batch::DEFAULT_MAX_ROWS;
+pub use progress::{CancelToken, Hooks, Progress};
 
 /// How to generate.
 #[derive(Clone, Debug)]
@@ -182,6 +184,18 @@ impl<B: Backend> Engine<B> {
         Ok(Engine { backend, tokenizer, clip, transformer, vqvae, mean, std, metadata: store.metadata.clone(), load_time: t.elapsed() })
     }
 
+    /// Compiles every kernel a generation of `rows` rows runs (one generation of two codes per
+    /// row, greedy), so the first real request does not pay for shader compilation. Returns
+    /// how long it took.
+    pub fn warm_up(&mut self, rows: usize) -> Result<Duration> {
+        let t = Instant::now();
+        let cap = self.transformer.config.block_size - 1;
+        let sampling = SampleOptions { greedy: true, min_tokens: 2.min(cap), max_tokens: Some(2.min(cap)), ..SampleOptions::default() };
+        let opts = GenerateOptions { sampling, samples: rows.max(1), batch_size: None };
+        self.generate(&["warm up"], &opts)?;
+        Ok(t.elapsed())
+    }
+
     /// The tokenizer (for attention-map labels and the `tokenize` command).
     pub fn tokenizer(&self) -> &ClipTokenizer {
         &self.tokenizer
@@ -197,9 +211,15 @@ impl<B: Backend> Engine<B> {
     /// Generates `opts.samples` motions for each text, in batches of
     /// [`Engine::rows_per_batch`] rows (all of them in one batch where they fit).
     pub fn generate<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions) -> Result<Generation> {
+        self.generate_with(texts, opts, &mut Hooks::default())
+    }
+
+    /// [`Engine::generate`] reporting every step to `hooks` and stopping with
+    /// [`Error::Cancelled`] when they say so (the engine stays usable).
+    pub fn generate_with<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions, hooks: &mut Hooks<'_>) -> Result<Generation> {
         let mut all = Generation { motions: Vec::new(), times: PhaseTimes::default() };
         for rows in self.batches(texts.len(), opts)? {
-            let g = self.generate_rows(texts, opts, rows)?;
+            let g = self.generate_rows(texts, opts, rows, hooks)?;
             all.times.add(&g.times);
             all.motions.extend(g.motions);
         }
@@ -209,7 +229,10 @@ impl<B: Backend> Engine<B> {
     /// Generates request rows `rows` (row = prompt × `opts.samples` + sample) in one batch:
     /// what [`Engine::generate`] gives for those rows, for callers that write each batch's
     /// motions as it comes (see [`Engine::batches`]).
-    pub fn generate_rows<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions, rows: std::ops::Range<usize>) -> Result<Generation> {
+    pub fn generate_rows<S: AsRef<str>>(&mut self, texts: &[S], opts: &GenerateOptions, rows: std::ops::Range<usize>, hooks: &mut Hooks<'_>) -> Result<Generation> {
+        if hooks.cancelled() {
+            return Err(Error::Cancelled);
+        }
         let samples = opts.samples;
         let total = texts.len().checked_mul(samples).ok_or_else(|| Error::invalid("too many motions in one request"))?;
         if samples == 0 || rows.is_empty() || rows.end > total {
@@ -241,7 +264,9 @@ impl<B: Backend> Engine<B> {
             conds.push((wp, sp));
         }
         let t = Instant::now();
-        let codes = generate_timed(&mut self.backend, &self.transformer, &conds, &opts.sampling, rows.start as u32, &mut times.step_done)?;
+        let max_steps = opts.sampling.max_tokens.unwrap_or(self.transformer.config.block_size - 1);
+        let mut on_step = |step: usize, codes: &[Vec<u32>]| hooks.step(&Progress { step, max_steps, rows: rows.clone(), total_rows: total, codes });
+        let codes = generate_watched(&mut self.backend, &self.transformer, &conds, &opts.sampling, rows.start as u32, &mut times.step_done, &mut on_step)?;
         times.sample = t.elapsed();
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
 

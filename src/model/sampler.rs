@@ -67,6 +67,21 @@ pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Ten
 /// `first_row` is the request row of `conds[0]` (draws follow request rows: see
 /// [`SampleSpec::first_row`]).
 pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions, first_row: u32, step_done: &mut Vec<Duration>) -> Result<Vec<Vec<u32>>> {
+    generate_watched(b, t, conds, opts, first_row, step_done, &mut |_, _| true)
+}
+
+/// [`generate_timed`] calling `on_step(step, codes so far)` after every step; its `false` stops
+/// the generation with [`Error::Cancelled`], after the step in flight has been read back, so the
+/// backend is ready for the next request.
+pub fn generate_watched<B: Backend>(
+    b: &mut B,
+    t: &Transformer<B>,
+    conds: &[(Tensor, Tensor)],
+    opts: &SampleOptions,
+    first_row: u32,
+    step_done: &mut Vec<Duration>,
+    on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
+) -> Result<Vec<Vec<u32>>> {
     let start = Instant::now();
     step_done.clear();
     let cfg = t.config;
@@ -123,9 +138,14 @@ pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tenso
             };
             let ids = b.finish_read_ids(pending)?;
             step_done.push(start.elapsed());
-            if codes.take(&ids) {
+            let finished = codes.take(&ids);
+            let go_on = on_step(step as usize, &codes.out);
+            if finished || !go_on {
                 if let Some(n) = next {
                     b.finish_read_ids(n)?;
+                }
+                if !go_on && !finished {
+                    return Err(Error::Cancelled);
                 }
                 break;
             }
@@ -137,7 +157,11 @@ pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tenso
         let ids = b.sample(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec_at(step));
         let ids = b.read_ids(&ids)?;
         step_done.push(start.elapsed());
-        if codes.take(&ids) {
+        let finished = codes.take(&ids);
+        if !on_step(step as usize, &codes.out) && !finished {
+            return Err(Error::Cancelled);
+        }
+        if finished {
             break;
         }
         logits = dec.step(b, t, &ids)?;

@@ -1,0 +1,95 @@
+//! The library as an integrator embeds it: progress and cancellation per step, a warm-up that
+//! compiles every kernel of a generation, on lavapipe with a small synthetic bundle.
+
+use attt2m::backend::GpuBackend;
+use attt2m::engine::{CancelToken, Engine, GenerateOptions, Hooks};
+use attt2m::gpu::{Gpu, WeightDType};
+use attt2m::io::tokenizer::ClipTokenizer;
+use attt2m::io::weights::WeightStore;
+use attt2m::model::sampler::SampleOptions;
+use attt2m::Error;
+use std::sync::{Arc, Mutex};
+
+fn engine() -> Engine<GpuBackend> {
+    let (t, m) = attt2m::io::synth::synth_bundle(attt2m::io::bundle::Dataset::T2m, 6, true);
+    let store = WeightStore::from_parts("synthetic", t, m);
+    let gpu = Arc::new(Gpu::new(None).unwrap());
+    Engine::load(GpuBackend::new(gpu, WeightDType::F32), &store, ClipTokenizer::embedded().unwrap()).unwrap()
+}
+
+fn opts(min: usize) -> GenerateOptions {
+    GenerateOptions { sampling: SampleOptions { seed: 3, min_tokens: min, max_tokens: Some(12), ..Default::default() }, samples: 2, batch_size: None }
+}
+
+#[test]
+fn progress_reports_every_step_and_cancel_leaves_the_engine_usable() {
+    let mut e = engine();
+    let texts = ["a person walks", "a person waves"];
+    let want = e.generate(&texts, &opts(12)).unwrap();
+    // Every step is reported with the codes so far: prefixes of the final codes.
+    let seen = Mutex::new(Vec::new());
+    let mut hooks = Hooks::progress(|p| {
+        assert_eq!((p.rows.clone(), p.total_rows, p.max_steps), (0..4, 4, 12));
+        seen.lock().unwrap().push((p.step, p.codes.to_vec()));
+        true
+    });
+    let got = e.generate_with(&texts, &opts(12), &mut hooks).unwrap();
+    drop(hooks);
+    let seen = seen.into_inner().unwrap();
+    assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), (0..12).collect::<Vec<_>>());
+    for (step, codes) in &seen {
+        for (row, c) in codes.iter().enumerate() {
+            assert_eq!(c[..], got.motions[row].codes[..step + 1]);
+        }
+    }
+    assert_eq!(got.motions.iter().map(|m| &m.codes).collect::<Vec<_>>(), want.motions.iter().map(|m| &m.codes).collect::<Vec<_>>());
+    // The callback cancels at step 3: a typed error, then the same request gives the same motions.
+    let err = e.generate_with(&texts, &opts(12), &mut Hooks::progress(|p| p.step < 3)).expect_err("cancelled");
+    assert!(matches!(err, Error::Cancelled), "{err:?}");
+    let again = e.generate(&texts, &opts(12)).unwrap();
+    assert_eq!(again.motions.iter().map(|m| &m.codes).collect::<Vec<_>>(), want.motions.iter().map(|m| &m.codes).collect::<Vec<_>>());
+}
+
+#[test]
+fn a_cancel_token_from_another_thread_stops_the_generation() {
+    let mut e = engine();
+    let token = CancelToken::new();
+    let t2 = token.clone();
+    // Another thread cancels once the generation has begun its steps.
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    let canceller = std::thread::spawn(move || {
+        rx.recv().unwrap();
+        t2.cancel();
+    });
+    let tx = Mutex::new(Some(tx));
+    let mut hooks = Hooks { cancel: Some(token.clone()), ..Hooks::progress(move |p| {
+        if p.step == 1 {
+            if let Some(tx) = tx.lock().unwrap().take() {
+                tx.send(()).unwrap();
+            }
+            // Give the other thread its moment.
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        true
+    }) };
+    let err = e.generate_with(&["a person jumps"], &opts(12), &mut hooks).expect_err("cancelled");
+    assert!(matches!(err, Error::Cancelled), "{err:?}");
+    canceller.join().unwrap();
+    // A cancelled token stops a request before it starts; reset, it runs.
+    let err = e.generate_with(&["a person jumps"], &opts(12), &mut Hooks::cancellable(&token)).expect_err("still cancelled");
+    assert!(matches!(err, Error::Cancelled));
+    token.reset();
+    assert_eq!(e.generate_with(&["a person jumps"], &opts(12), &mut Hooks::cancellable(&token)).unwrap().motions.len(), 2);
+}
+
+#[test]
+fn warm_up_compiles_every_kernel_of_a_generation() {
+    let mut e = engine();
+    e.warm_up(2).unwrap();
+    let before = e.backend.gpu.compiled_kernels().len();
+    // Full length (every code position) and both rows.
+    let full = GenerateOptions { sampling: SampleOptions { seed: 1, min_tokens: 50, max_tokens: None, ..Default::default() }, ..opts(1) };
+    assert_eq!(e.generate(&["a person walks"], &full).unwrap().motions[0].codes.len(), 50);
+    let after = e.backend.gpu.compiled_kernels();
+    assert_eq!(after.len(), before, "kernels compiled after warm-up");
+}
