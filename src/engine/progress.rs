@@ -44,11 +44,14 @@ pub struct Progress<'a> {
     pub codes: &'a [Vec<u32>],
 }
 
+/// A per-step callback: `false` cancels.
+pub type StepCallback<'a> = Box<dyn FnMut(&Progress<'_>) -> bool + Send + 'a>;
+
 /// What a generation reports to and obeys from its caller.
 #[derive(Default)]
 pub struct Hooks<'a> {
     /// Called after every step; returning `false` cancels.
-    pub on_step: Option<Box<dyn FnMut(&Progress<'_>) -> bool + Send + 'a>>,
+    pub on_step: Option<StepCallback<'a>>,
     /// Cancels when set.
     pub cancel: Option<CancelToken>,
 }
