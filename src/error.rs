@@ -2,8 +2,10 @@
 
 use std::path::PathBuf;
 
-/// Everything that can go wrong in attt2m.
+/// Everything that can go wrong in attt2m. New variants may come in any release: match on
+/// [`Error::kind`] for what to do, and print the error for what happened.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// No GPU adapter (not even lavapipe) was found.
     #[error("no GPU adapter found{0}. On Linux install the software Vulkan driver: `apt-get install -y mesa-vulkan-drivers libvulkan1`")]
@@ -18,6 +20,17 @@ pub enum Error {
     /// A file exists but its content is not what was expected.
     #[error("{path}: {msg}")]
     Format { path: PathBuf, msg: String },
+    /// A weights file that is not an engine bundle (a single component, or a file of another
+    /// kind), where a bundle is needed.
+    #[error("{path}: not a bundle: {msg}")]
+    NotABundle { path: PathBuf, msg: String },
+    /// A tokenizer file that cannot be used.
+    #[error("{path}: bad tokenizer: {msg}")]
+    Tokenizer { path: PathBuf, msg: String },
+    /// An option with a value the engine cannot honour; `option` is its library name (the CLI
+    /// flag is in the message).
+    #[error("{msg}")]
+    BadOption { option: &'static str, msg: String },
     /// A weights file does not match the schema (missing, unexpected or mis-shaped tensors).
     #[error("{path}: invalid weights:\n{}", problems.join("\n"))]
     Schema { path: PathBuf, problems: Vec<String> },
@@ -45,6 +58,64 @@ pub enum Error {
 
 fn mb(bytes: u64) -> String {
     format!("{:.1}", bytes as f64 / 1e6)
+}
+
+/// What kind of failure an [`Error`] is: what a caller (or a C program, see `capi`) decides on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// A file that does not exist.
+    NotFound,
+    /// A file of the wrong kind where a bundle is needed.
+    NotABundle,
+    /// A file whose content is damaged or not what its kind needs (weights, npy, JSON, pickle).
+    CorruptFile,
+    /// A tokenizer that cannot be loaded or cannot encode a text.
+    BadTokenizer,
+    /// An option out of range or contradicting another.
+    BadOption,
+    /// Input data (texts, features, codes) the model cannot take.
+    InvalidInput,
+    /// The device could not allocate.
+    OutOfMemory,
+    /// The device was lost.
+    DeviceLost,
+    /// No usable adapter.
+    NoAdapter,
+    /// Another device failure.
+    Gpu,
+    /// Reading or writing a file failed.
+    Io,
+    /// Cancelled by the caller.
+    Cancelled,
+    /// Interrupted by a signal.
+    Interrupted,
+}
+
+impl Error {
+    /// The kind of this error.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            Error::NoAdapter(_) => ErrorKind::NoAdapter,
+            Error::Gpu(_) => ErrorKind::Gpu,
+            Error::Io { error, .. } if error.kind() == std::io::ErrorKind::NotFound => ErrorKind::NotFound,
+            Error::Io { .. } => ErrorKind::Io,
+            Error::Format { .. } | Error::Schema { .. } | Error::Shape { .. } => ErrorKind::CorruptFile,
+            Error::NotABundle { .. } => ErrorKind::NotABundle,
+            Error::Tokenizer { .. } => ErrorKind::BadTokenizer,
+            Error::BadOption { .. } => ErrorKind::BadOption,
+            Error::Invalid(_) => ErrorKind::InvalidInput,
+            Error::OutOfMemory { .. } => ErrorKind::OutOfMemory,
+            Error::DeviceLost(_) => ErrorKind::DeviceLost,
+            Error::Cancelled => ErrorKind::Cancelled,
+            Error::Interrupted => ErrorKind::Interrupted,
+        }
+    }
+
+    /// A bad-option error about `option`.
+    pub fn option(option: &'static str, msg: impl Into<String>) -> Self {
+        Error::BadOption { option, msg: msg.into() }
+    }
 }
 
 /// Result alias used throughout the crate.

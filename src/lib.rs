@@ -18,5 +18,5 @@ pub mod ops;
 pub mod reference;
 pub mod tensor;
 
-pub use error::{Error, Result};
+pub use error::{Error, ErrorKind, Result};
 pub use tensor::{Rng, Tensor};

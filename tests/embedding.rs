@@ -93,3 +93,37 @@ fn warm_up_compiles_every_kernel_of_a_generation() {
     let after = e.backend.gpu.compiled_kernels();
     assert_eq!(after.len(), before, "kernels compiled after warm-up");
 }
+
+#[test]
+fn errors_have_kinds_an_integrator_can_match() {
+    use attt2m::engine::EngineOptions;
+    use attt2m::ErrorKind;
+    let dir = std::env::temp_dir().join(format!("attt2m-kinds-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let open = |p: &std::path::Path, o: &EngineOptions| Engine::open(p, o).err().map(|e| (e.kind(), e.to_string()));
+    let d = EngineOptions::default();
+    let missing = dir.join("missing.safetensors");
+    let (k, m) = open(&missing, &d).unwrap();
+    assert_eq!(k, ErrorKind::NotFound, "{m}");
+    assert!(m.contains("missing.safetensors"), "{m}");
+    let garbage = dir.join("garbage.safetensors");
+    std::fs::write(&garbage, [7u8; 100]).unwrap();
+    assert_eq!(open(&garbage, &d).unwrap().0, ErrorKind::CorruptFile);
+    let pth = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/official/vqvae_t2m.pth");
+    assert_eq!(open(pth.as_ref(), &d).unwrap().0, ErrorKind::NotABundle);
+    let clip = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/official/clip_text.weights.safetensors");
+    assert_eq!(open(clip.as_ref(), &d).unwrap().0, ErrorKind::NotABundle);
+    let tok = dir.join("tokenizer.json");
+    std::fs::write(&tok, "{\"model\": 1}").unwrap();
+    let bundle = dir.join("bundle.safetensors");
+    let (t, m) = attt2m::io::synth::synth_bundle(attt2m::io::bundle::Dataset::T2m, 6, true);
+    attt2m::io::weights::write_safetensors(&bundle, &t, &m).unwrap();
+    let (k, m) = open(&bundle, &EngineOptions { tokenizer: Some(tok), ..Default::default() }).unwrap();
+    assert_eq!(k, ErrorKind::BadTokenizer, "{m}");
+    let mut e = Engine::open(&bundle, &d).unwrap();
+    let bad = GenerateOptions { sampling: SampleOptions { max_tokens: Some(0), ..Default::default() }, ..opts(1) };
+    let err = e.generate(&["hi"], &bad).unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::BadOption);
+    assert!(matches!(err, Error::BadOption { option: "max_tokens", .. }), "{err:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

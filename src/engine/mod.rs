@@ -163,10 +163,10 @@ impl<B: Backend> Engine<B> {
         let t = Instant::now();
         for key in ["mean", "std"] {
             if !store.contains(key) {
-                return Err(Error::format(
-                    &store.path,
-                    format!("not a bundle: no `{key}` tensor (feature statistics). Build one with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`"),
-                ));
+                return Err(Error::NotABundle {
+                    path: store.path.clone(),
+                    msg: format!("no `{key}` tensor (feature statistics). Build one with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`"),
+                });
             }
         }
         let clip = ClipText::load(&mut backend, store)?;

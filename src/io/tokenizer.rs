@@ -41,12 +41,12 @@ impl ClipTokenizer {
     /// Parses `tokenizer.json` bytes; `path` is only used in error messages.
     pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Self> {
         let mut inner = tokenizers::Tokenizer::from_bytes(bytes)
-            .map_err(|e| Error::format(path, format!("not a HuggingFace tokenizer.json: {e}")))?;
+            .map_err(|e| Error::Tokenizer { path: path.into(), msg: format!("not a HuggingFace tokenizer.json: {e}") })?;
         // Padding/truncation are ours (to 77, EOT kept last); a file's own settings would fight them.
         inner.with_padding(None);
         inner
             .with_truncation(None)
-            .map_err(|e| Error::format(path, format!("cannot disable truncation: {e}")))?;
+            .map_err(|e| Error::Tokenizer { path: path.into(), msg: format!("cannot disable truncation: {e}") })?;
         let special = |name: &str, default: u32| inner.token_to_id(name).unwrap_or(default);
         let (sot, eot) = (special("<|startoftext|>", SOT), special("<|endoftext|>", EOT));
         Ok(ClipTokenizer { inner, sot, eot, unbyte: byte_alphabet_inverse() })

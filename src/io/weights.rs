@@ -246,13 +246,17 @@ pub struct WeightStore {
     pub metadata: BTreeMap<String, String>,
 }
 
-/// Why `bytes` did not parse as safetensors, recognising the files people give by mistake.
-fn not_safetensors(bytes: &[u8], e: impl std::fmt::Display) -> String {
+/// Why `bytes` did not parse as safetensors, recognising the files people give by mistake (a
+/// checkpoint is not a bundle; anything else is a damaged file).
+fn not_safetensors(path: &Path, bytes: &[u8], e: impl std::fmt::Display) -> Error {
     // torch.save's zip archive, or a legacy pickle (protocol 2+).
     if bytes.starts_with(b"PK\x03\x04") || bytes.starts_with(&[0x80, 0x02]) {
-        return "is a PyTorch checkpoint (.pth), not safetensors: convert it with `attt2m convert` (see README, \"With the released weights\")".into();
+        return Error::NotABundle {
+            path: path.into(),
+            msg: "it is a PyTorch checkpoint (.pth), not safetensors: convert it with `attt2m convert` (see README, \"With the released weights\")".into(),
+        };
     }
-    format!("not a valid safetensors file: {e}")
+    Error::format(path, format!("not a valid safetensors file: {e}"))
 }
 
 impl WeightStore {
@@ -288,7 +292,7 @@ impl WeightStore {
         let path = path_for_errors.to_path_buf();
         // The crate checks the header length, JSON, contiguous offsets, shape×dtype sizes
         // (with overflow checks) and that the data ends exactly where the header says.
-        let st = SafeTensors::deserialize(bytes).map_err(|e| Error::format(&path, not_safetensors(bytes, e)))?;
+        let st = SafeTensors::deserialize(bytes).map_err(|e| not_safetensors(&path, bytes, e))?;
         let (_, meta) = SafeTensors::read_metadata(bytes)
             .map_err(|e| Error::format(&path, format!("not a valid safetensors file: {e}")))?;
         let metadata: BTreeMap<String, String> =

@@ -90,20 +90,20 @@ pub fn generate_watched<B: Backend>(
     }
     let temperature_ok = opts.temperature > 0.0 && opts.temperature.is_finite();
     if !opts.greedy && !temperature_ok {
-        return Err(Error::invalid(format!("temperature must be positive and finite, got {}", opts.temperature)));
+        return Err(Error::option("temperature", format!("temperature (--temperature) must be positive and finite, got {}", opts.temperature)));
     }
     // Errors, not silent clamps: the caller asked for something the model cannot give.
     let cap = cfg.block_size - 1;
     let max = match opts.max_tokens {
-        Some(0) => return Err(Error::invalid("max tokens (--max-tokens) must be at least 1")),
+        Some(0) => return Err(Error::option("max_tokens", "max tokens (--max-tokens) must be at least 1")),
         Some(m) if m > cap => {
-            return Err(Error::invalid(format!("max tokens (--max-tokens) {m} exceeds the model's {cap} codes per sequence (block_size - 1)")))
+            return Err(Error::option("max_tokens", format!("max tokens (--max-tokens) {m} exceeds the model's {cap} codes per sequence (block_size - 1)")))
         }
         Some(m) => m,
         None => cap,
     };
     if opts.min_tokens > max {
-        return Err(Error::invalid(format!("min tokens (--min-tokens) {} exceeds the {max} codes a sequence may have (--max-tokens, or the model's cap)", opts.min_tokens)));
+        return Err(Error::option("min_tokens", format!("min tokens (--min-tokens) {} exceeds the {max} codes a sequence may have (--max-tokens, or the model's cap)", opts.min_tokens)));
     }
     let (word, sentence) = stack_conditions(t, conds)?;
     let (batch, words) = (word.shape[0], word.shape[1]);
