@@ -127,3 +127,33 @@ fn errors_have_kinds_an_integrator_can_match() {
     assert!(matches!(err, Error::BadOption { option: "max_tokens", .. }), "{err:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn two_threads_generate_concurrently_on_one_model() {
+    fn shareable<T: Send + Sync>() {}
+    fn movable<T: Send>() {}
+    shareable::<attt2m::engine::Model<GpuBackend>>();
+    movable::<Engine<GpuBackend>>();
+    let e = engine();
+    let model = e.model().clone();
+    let texts = [["a person walks", "a person sits"], ["a person kicks", "a person waves"]];
+    // Each thread alone first (one context after the other), then both at once.
+    let alone: Vec<Vec<Vec<u32>>> =
+        texts.iter().map(|t| model.context().generate(t, &opts(1)).unwrap().motions.into_iter().map(|m| m.codes).collect()).collect();
+    let weights = e.backend.gpu.clone();
+    let threads: Vec<_> = texts
+        .iter()
+        .map(|t| {
+            let mut ctx = model.context();
+            let t = *t;
+            std::thread::spawn(move || (0..3).map(|_| ctx.generate(&t, &opts(1)).unwrap().motions.into_iter().map(|m| m.codes).collect::<Vec<_>>()).collect::<Vec<_>>())
+        })
+        .collect();
+    for (th, want) in threads.into_iter().zip(&alone) {
+        for got in th.join().unwrap() {
+            assert_eq!(&got, want);
+        }
+    }
+    // One device and one upload of the weights for all contexts.
+    assert!(Arc::ptr_eq(&weights, &model.context().backend.gpu));
+}

@@ -32,6 +32,10 @@ impl CpuBackend {
 }
 
 impl Backend for CpuBackend {
+    fn fork(&self) -> Self {
+        CpuBackend
+    }
+
     type T = CpuTensor;
     type W = Tensor;
 

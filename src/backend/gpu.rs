@@ -181,6 +181,14 @@ impl Backend for GpuBackend {
     type T = GpuTensor;
     type W = GpuWeight;
 
+    fn fork(&self) -> Self {
+        let mut b = GpuBackend::new(self.gpu.clone(), self.dtype);
+        b.graph.classes = self.graph.classes;
+        b.graph.int64 = self.graph.int64;
+        (b.pipelined, b.interleave, b.textures, b.fuse_textures) = (self.pipelined, self.interleave, self.textures, self.fuse_textures);
+        b
+    }
+
     fn memory_bounds(&self) -> super::MemoryBounds {
         super::MemoryBounds { available: self.gpu.available_memory(), max_binding: Some(self.gpu.max_binding()) }
     }

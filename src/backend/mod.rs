@@ -36,6 +36,12 @@ pub trait Backend {
     /// A weight matrix in the backend's layout.
     type W;
 
+    /// A new backend on the same device with the same settings (kernel choices, storage types)
+    /// and nothing recorded: another context for the weights uploaded through this one.
+    fn fork(&self) -> Self
+    where
+        Self: Sized;
+
     /// Human-readable description of the device.
     fn describe(&self) -> String;
 

@@ -230,7 +230,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             rows,
             batches.len(),
             engine.backend.gpu.info.name,
-            engine.load_time.as_secs_f64(),
+            engine.model().load_time.as_secs_f64(),
             t.tokenize.as_secs_f64() * 1e3,
             t.clip.as_secs_f64() * 1e3,
             t.sample.as_secs_f64(),

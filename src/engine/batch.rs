@@ -21,7 +21,7 @@ impl<B: Backend> Engine<B> {
     /// words' keys/values, one decode step's activations and logits, its prompt's CLIP
     /// activations and its VQ decode, in f32, doubled for the plan's overlaps.
     pub fn bytes_per_row(&self) -> u64 {
-        let (t, c, v) = (&self.transformer.config, &self.clip.config, self.vqvae.config());
+        let (t, c, v) = (&self.model.transformer.config, &self.model.clip.config, self.model.vqvae.config());
         let words = t.word_positions.unwrap_or(c.context);
         let layers = t.num_layers_base + t.num_layers_head;
         let frames = (t.block_size - 1) * v.stride_t.pow(v.down_t as u32);
@@ -37,7 +37,7 @@ impl<B: Backend> Engine<B> {
     /// The largest single buffer per row (one layer's KV cache or words' K/V, a CLIP MLP
     /// activation, a decoder activation): rows × this must fit one binding.
     fn largest_binding_per_row(&self) -> u64 {
-        let (t, c, v) = (&self.transformer.config, &self.clip.config, self.vqvae.config());
+        let (t, c, v) = (&self.model.transformer.config, &self.model.clip.config, self.model.vqvae.config());
         let words = t.word_positions.unwrap_or(c.context);
         let frames = (t.block_size - 1) * v.stride_t.pow(v.down_t as u32);
         let floats = [2 * t.block_size * t.embed_dim, 2 * words * t.embed_dim, c.context * c.mlp_width, frames * v.width, t.classes()];

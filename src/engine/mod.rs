@@ -19,7 +19,7 @@ use crate::model::transformer::Transformer;
 use crate::model::vqvae::VqVae;
 use crate::{Error, Result, Tensor};
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// How to open an engine on the GPU.
@@ -121,11 +121,11 @@ pub struct Generation {
     pub times: PhaseTimes,
 }
 
-/// A loaded AttT2M: tokenizer, CLIP text tower, transformer, VQ-VAE and feature statistics on
-/// one backend. Load once, generate many times.
-pub struct Engine<B: Backend> {
-    /// The backend (device) everything lives on.
-    pub backend: B,
+/// A loaded AttT2M: tokenizer, CLIP text tower, transformer, VQ-VAE and feature statistics,
+/// their weights on one device. Immutable once loaded: share it (`Arc<Model<_>>`) between
+/// threads, each generating through its own [`Engine`] ([`Model::context`]); the weights are
+/// uploaded once.
+pub struct Model<B: Backend> {
     tokenizer: ClipTokenizer,
     clip: ClipText<B>,
     transformer: Transformer<B>,
@@ -136,11 +136,23 @@ pub struct Engine<B: Backend> {
     pub metadata: std::collections::BTreeMap<String, String>,
     /// Time it took to read and upload the weights.
     pub load_time: Duration,
+    /// The backend the weights were uploaded through; contexts' backends are forks of it.
+    base: Mutex<B>,
 }
 
-impl Engine<GpuBackend> {
+/// A context: one generation at a time on a shared [`Model`], with its own backend (its
+/// recording, KV caches and scratch). Cheap to make ([`Model::context`], [`Engine::context`]);
+/// `Send`, so each thread can own one. Contexts on one model generate concurrently and give
+/// what each would alone.
+pub struct Engine<B: Backend> {
+    model: Arc<Model<B>>,
+    /// This context's backend (its device is the model's).
+    pub backend: B,
+}
+
+impl Model<GpuBackend> {
     /// Opens a bundle (`attt2m convert … --out BUNDLE` or `attt2m synth`) on the GPU.
-    pub fn open(path: &Path, opts: &EngineOptions) -> Result<Self> {
+    pub fn open(path: &Path, opts: &EngineOptions) -> Result<Arc<Self>> {
         let t = Instant::now();
         let store = WeightStore::open(path)?;
         let gpu = Arc::new(Gpu::new(opts.adapter.as_deref())?);
@@ -150,15 +162,15 @@ impl Engine<GpuBackend> {
             None => ClipTokenizer::embedded()?,
         };
         // The kernels `attt2m tune` measured fastest on this adapter and build, else its profile's.
-        let mut e = Engine::load(crate::diag::tune::backend(gpu, dtype)?, &store, tokenizer)?;
-        e.backend.gpu.wait()?;
-        e.load_time = t.elapsed();
-        Ok(e)
+        let mut m = Model::load(crate::diag::tune::backend(gpu.clone(), dtype)?, &store, tokenizer)?;
+        gpu.wait()?;
+        m.load_time = t.elapsed();
+        Ok(Arc::new(m))
     }
 }
 
-impl<B: Backend> Engine<B> {
-    /// Builds an engine on `backend` from a bundle already in memory.
+impl<B: Backend> Model<B> {
+    /// Builds a model on `backend` from a bundle already in memory.
     pub fn load(mut backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
         let t = Instant::now();
         for key in ["mean", "std"] {
@@ -181,7 +193,42 @@ impl<B: Backend> Engine<B> {
                 format!("the transformer predicts {} codes but the VQ-VAE codebook has {}", transformer.config.num_vq, vqvae.config().nb_code),
             ));
         }
-        Ok(Engine { backend, tokenizer, clip, transformer, vqvae, mean, std, metadata: store.metadata.clone(), load_time: t.elapsed() })
+        Ok(Model { tokenizer, clip, transformer, vqvae, mean, std, metadata: store.metadata.clone(), load_time: t.elapsed(), base: Mutex::new(backend) })
+    }
+
+    /// A new context on this model (a fork of the loading backend: same device and kernels).
+    pub fn context(self: &Arc<Self>) -> Engine<B> {
+        let backend = self.base.lock().unwrap_or_else(|p| p.into_inner()).fork();
+        Engine { model: self.clone(), backend }
+    }
+
+    /// The tokenizer (for attention-map labels and the `tokenize` command).
+    pub fn tokenizer(&self) -> &ClipTokenizer {
+        &self.tokenizer
+    }
+}
+
+impl Engine<GpuBackend> {
+    /// Opens a bundle on the GPU: [`Model::open`], then a context on it.
+    pub fn open(path: &Path, opts: &EngineOptions) -> Result<Self> {
+        Ok(Model::open(path, opts)?.context())
+    }
+}
+
+impl<B: Backend> Engine<B> {
+    /// Builds a model on `backend` from a bundle in memory, and a context on it.
+    pub fn load(backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
+        Ok(Arc::new(Model::load(backend, store, tokenizer)?).context())
+    }
+
+    /// The model this context generates with.
+    pub fn model(&self) -> &Arc<Model<B>> {
+        &self.model
+    }
+
+    /// Another context on the same model (for another thread).
+    pub fn context(&self) -> Engine<B> {
+        self.model.context()
     }
 
     /// Compiles every kernel a generation of `rows` rows runs (one generation of two codes per
@@ -189,7 +236,7 @@ impl<B: Backend> Engine<B> {
     /// how long it took.
     pub fn warm_up(&mut self, rows: usize) -> Result<Duration> {
         let t = Instant::now();
-        let cap = self.transformer.config.block_size - 1;
+        let cap = self.model.transformer.config.block_size - 1;
         let sampling = SampleOptions { greedy: true, min_tokens: 2.min(cap), max_tokens: Some(2.min(cap)), ..SampleOptions::default() };
         let opts = GenerateOptions { sampling, samples: rows.max(1), batch_size: None };
         self.generate(&["warm up"], &opts)?;
@@ -198,14 +245,14 @@ impl<B: Backend> Engine<B> {
 
     /// The tokenizer (for attention-map labels and the `tokenize` command).
     pub fn tokenizer(&self) -> &ClipTokenizer {
-        &self.tokenizer
+        &self.model.tokenizer
     }
 
     /// The motion-word cross-attention maps of a generated motion: one `[codes, 77]` map per
     /// cross-attention block, averaged over heads, with the token strings for the rows.
     pub fn attention_maps(&mut self, g: &Generated) -> Result<(Vec<Tensor>, Vec<String>)> {
-        let maps = self.transformer.cross_attention_maps(&mut self.backend, &g.word_features, &g.codes)?;
-        Ok((maps, self.tokenizer.token_strings(&g.tokens)))
+        let maps = self.model.transformer.cross_attention_maps(&mut self.backend, &g.word_features, &g.codes)?;
+        Ok((maps, self.model.tokenizer.token_strings(&g.tokens)))
     }
 
     /// Generates `opts.samples` motions for each text, in batches of
@@ -233,6 +280,7 @@ impl<B: Backend> Engine<B> {
         if hooks.cancelled() {
             return Err(Error::Cancelled);
         }
+        let m = self.model.clone();
         let samples = opts.samples;
         let total = texts.len().checked_mul(samples).ok_or_else(|| Error::invalid("too many motions in one request"))?;
         if samples == 0 || rows.is_empty() || rows.end > total {
@@ -244,14 +292,14 @@ impl<B: Backend> Engine<B> {
         let mut tokens = Vec::with_capacity(prompts.len());
         let mut truncated = Vec::with_capacity(prompts.len());
         for text in &texts[prompts.clone()] {
-            let (ids, cut) = self.tokenizer.encode(text.as_ref())?;
+            let (ids, cut) = m.tokenizer.encode(text.as_ref())?;
             tokens.push(ids);
             truncated.push(cut);
         }
         times.tokenize = t.elapsed();
 
         let t = Instant::now();
-        let (word, sentence) = self.clip.embed(&mut self.backend, &tokens)?;
+        let (word, sentence) = m.clip.embed(&mut self.backend, &tokens)?;
         times.clip = t.elapsed();
 
         let (ctx, w) = (word.shape[1], word.shape[2]);
@@ -264,21 +312,21 @@ impl<B: Backend> Engine<B> {
             conds.push((wp, sp));
         }
         let t = Instant::now();
-        let max_steps = opts.sampling.max_tokens.unwrap_or(self.transformer.config.block_size - 1);
+        let max_steps = opts.sampling.max_tokens.unwrap_or(m.transformer.config.block_size - 1);
         let mut on_step = |step: usize, codes: &[Vec<u32>]| hooks.step(&Progress { step, max_steps, rows: rows.clone(), total_rows: total, codes });
-        let codes = generate_watched(&mut self.backend, &self.transformer, &conds, &opts.sampling, rows.start as u32, &mut times.step_done, &mut on_step)?;
+        let codes = generate_watched(&mut self.backend, &m.transformer, &conds, &opts.sampling, rows.start as u32, &mut times.step_done, &mut on_step)?;
         times.sample = t.elapsed();
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
 
         let t = Instant::now();
-        let feats = self.vqvae.decode_batch(&mut self.backend, &codes)?;
+        let feats = m.vqvae.decode_batch(&mut self.backend, &codes)?;
         times.decode = t.elapsed();
 
         let t = Instant::now();
         let mut motions = Vec::with_capacity(codes.len());
         for ((row, (c, f)), (word_features, _)) in rows.zip(codes.into_iter().zip(feats)).zip(conds) {
             let (prompt, sample) = (row / samples, row % samples);
-            let raw = denormalize(&f, &self.mean, &self.std)?;
+            let raw = denormalize(&f, &m.mean, &m.std)?;
             let motion = Motion::from_features(raw)?;
             let k = prompt - prompts.start;
             motions.push(Generated { text: texts[prompt].as_ref().to_string(), prompt, sample, truncated: truncated[k], codes: c, tokens: tokens[k].clone(), word_features, motion });
