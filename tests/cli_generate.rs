@@ -167,7 +167,7 @@ fn split_epilogue(d: &[&'static str]) -> (Vec<&'static str>, Vec<&'static str>) 
 #[test]
 fn library_api_gives_the_same_greedy_codes_on_gpu_and_reference() {
     let store = WeightStore::open(bundle()).unwrap();
-    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(8), ..Default::default() }, samples: 1, batch_size: None };
+    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(8), ..Default::default() }, samples: 1, ..Default::default() };
     let texts = ["a person walks forward", "a person turns around"];
     let mut cpu = Engine::load(CpuBackend::new(), &store, ClipTokenizer::embedded().unwrap()).unwrap();
     let want = cpu.generate(&texts, &opts).unwrap();

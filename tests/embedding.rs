@@ -18,7 +18,7 @@ fn engine() -> Engine<GpuBackend> {
 }
 
 fn opts(min: usize) -> GenerateOptions {
-    GenerateOptions { sampling: SampleOptions { seed: 3, min_tokens: min, max_tokens: Some(12), ..Default::default() }, samples: 2, batch_size: None }
+    GenerateOptions { sampling: SampleOptions { seed: 3, min_tokens: min, max_tokens: Some(12), ..Default::default() }, samples: 2, ..Default::default() }
 }
 
 #[test]
@@ -156,4 +156,41 @@ fn two_threads_generate_concurrently_on_one_model() {
     }
     // One device and one upload of the weights for all contexts.
     assert!(Arc::ptr_eq(&weights, &model.context().backend.gpu));
+}
+
+#[test]
+fn a_motion_depends_on_its_prompt_and_options_not_on_its_batch_row() {
+    use attt2m::engine::{Length, PromptOptions};
+    let mut e = engine();
+    let o = GenerateOptions { sampling: SampleOptions { seed: 11, ..Default::default() }, samples: 2, ..Default::default() };
+    let alone = e.generate(&["a person walks"], &o).unwrap();
+    // The same prompt and seed at rows 2-3 of a batch (after another prompt) and at rows 0-1.
+    let batch = e.generate(&["a person sits down", "a person walks"], &o).unwrap();
+    let codes = |g: &attt2m::engine::Generation| g.motions.iter().map(|m| m.codes.clone()).collect::<Vec<_>>();
+    assert_eq!(codes(&batch)[2..], codes(&alone)[..]);
+    let batch = e.generate(&["a person walks", "a person sits down"], &o).unwrap();
+    assert_eq!(codes(&batch)[..2], codes(&alone)[..]);
+    // Per-prompt options: seed, temperature, exact lengths in seconds, frames and codes.
+    let per = vec![
+        PromptOptions { length: Some(Length::Seconds(2.0)), ..Default::default() },
+        PromptOptions { seed: Some(5), temperature: Some(0.8), top_k: Some(10), length: Some(Length::Frames(37)), ..Default::default() },
+        PromptOptions { greedy: Some(true), length: Some(Length::Codes(3)), ..Default::default() },
+    ];
+    let texts = ["a person walks", "a person jumps", "a person waves"];
+    let g = e.generate(&texts, &GenerateOptions { per_prompt: per.clone(), ..o.clone() }).unwrap();
+    let lens: Vec<usize> = g.motions.iter().map(|m| m.codes.len()).collect();
+    // 2 s at 20 fps = 40 frames = 10 codes; 37 frames = 9 codes; 3 codes; two samples each.
+    assert_eq!(lens, vec![10, 10, 9, 9, 3, 3]);
+    assert_eq!(g.motions[4].codes, g.motions[5].codes, "greedy samples agree");
+    // Prompt 1 alone with its options gives the same motions.
+    let one = e.generate(&texts[1..2], &GenerateOptions { per_prompt: per[1..2].to_vec(), ..o.clone() }).unwrap();
+    assert_eq!(codes(&one)[..], codes(&g)[2..4]);
+    // Options the model cannot honour name the option.
+    for bad in [Length::Seconds(0.0), Length::Codes(0), Length::Frames(100000)] {
+        let p = vec![PromptOptions { length: Some(bad), ..Default::default() }];
+        let err = e.generate(&texts[..1], &GenerateOptions { per_prompt: p, ..o.clone() }).unwrap_err();
+        assert!(matches!(err, Error::BadOption { option: "length", .. }), "{bad:?}: {err:?}");
+    }
+    let err = e.generate(&texts, &GenerateOptions { per_prompt: per[..1].to_vec(), ..o.clone() }).unwrap_err();
+    assert!(matches!(err, Error::BadOption { option: "per_prompt", .. }), "{err:?}");
 }

@@ -20,7 +20,7 @@ fn a_lost_device_is_device_lost_and_no_panic() {
     let store = small_bundle();
     let gpu = Arc::new(Gpu::new(None).unwrap());
     let mut e = Engine::load(GpuBackend::new(gpu.clone(), WeightDType::F32), &store, ClipTokenizer::embedded().unwrap()).unwrap();
-    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(4), ..Default::default() }, samples: 1, batch_size: None };
+    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(4), ..Default::default() }, samples: 1, ..Default::default() };
     e.generate(&["a person walks"], &opts).unwrap();
     gpu.device.destroy();
     let err = e.generate(&["a person walks"], &opts).expect_err("a destroyed device cannot generate");

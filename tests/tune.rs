@@ -25,7 +25,7 @@ fn tmp(name: &str) -> PathBuf {
 
 fn greedy_codes(bundle: &Path) -> (Vec<Vec<u32>>, [Variant; 4]) {
     let mut e = Engine::open(bundle, &EngineOptions::default()).unwrap();
-    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(6), ..Default::default() }, samples: 1, batch_size: None };
+    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(6), ..Default::default() }, samples: 1, ..Default::default() };
     let out = e.generate(&["a person jumps", "a person sits down"], &opts).unwrap();
     (out.motions.iter().map(|m| m.codes.clone()).collect(), e.backend.choices())
 }

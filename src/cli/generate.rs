@@ -177,7 +177,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         min_tokens: args.min_tokens,
         max_tokens: args.max_tokens,
     };
-    let opts = GenerateOptions { sampling, samples: args.samples, batch_size: args.batch_size };
+    let opts = GenerateOptions { sampling, samples: args.samples, batch_size: args.batch_size, per_prompt: Vec::new() };
     let batches = engine.batches(texts.len(), &opts)?;
     let rows = batches.last().map_or(0, |b| b.end);
     let many = rows > 1;

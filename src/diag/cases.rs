@@ -3,7 +3,7 @@
 use super::{rand, repeat, Case, DynRun, Work};
 use crate::backend::{strides, Backend};
 use crate::gpu::WeightDType;
-use crate::ops::{Act, AttnSpec, ConvOpts, ConvSpec, LinearOpts, MaskKind, SampleSpec, Strides};
+use crate::ops::{Act, AttnSpec, ConvOpts, ConvSpec, LinearOpts, MaskKind, RowDraw, SampleSpec, Strides};
 use crate::reference::gather::gather_index;
 use crate::{on_backend, Result, Tensor};
 
@@ -217,7 +217,8 @@ fn indexing<B: Backend>(b: &mut B, which: &str, x: &Tensor, table: &Tensor, map:
             let rows = x.shape[0];
             let vocab = x.shape[1];
             let t = std::time::Instant::now();
-            let spec = SampleSpec { greedy: false, seed: 7, step: 3, temperature: 1.0, top_k: 0, mask_id: Some(vocab as u32 - 1), first_row: 0 };
+            let draw = RowDraw { seed: 7, min_tokens: u32::MAX, ..RowDraw::default() };
+            let spec = SampleSpec::same(rows, draw, 3, Some(vocab as u32 - 1));
             let mut last = b.sample(&xt, rows, vocab, 0, vocab, &spec);
             for _ in 1..reps {
                 last = b.sample(&xt, rows, vocab, 0, vocab, &spec);

@@ -72,7 +72,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
     // cache filled) on first use, which a served model pays once.
     let t = Instant::now();
     let warm = SampleOptions { seed: 1, min_tokens: 2, max_tokens: Some(2), ..Default::default() };
-    engine.generate(&["warm up"], &GenerateOptions { sampling: warm, samples: 1, batch_size: None })?;
+    engine.generate(&["warm up"], &GenerateOptions { sampling: warm, samples: 1, ..Default::default() })?;
     if print {
         println!("\nend to end, synthetic weights of the released HumanML3D shapes ({synth_s:.1} s to synthesise; a 2-code warm-up request took {:.2} s, the figures below are warm)", t.elapsed().as_secs_f64());
         println!(
@@ -87,7 +87,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
         let texts: Vec<&str> = (0..batch).map(|i| prompts[i % prompts.len()]).collect();
         let sampling = SampleOptions { seed: 7, min_tokens: codes, max_tokens: Some(codes), ..Default::default() };
         let before = engine.backend.persistent_bytes;
-        let g = engine.generate(&texts, &GenerateOptions { sampling, samples: 1, batch_size: Some(texts.len()) })?;
+        let g = engine.generate(&texts, &GenerateOptions { sampling, samples: 1, batch_size: Some(texts.len()), per_prompt: Vec::new() })?;
         let tm = &g.times;
         let step_ms = tm.sample.as_secs_f64() * 1e3 / tm.steps.max(1) as f64;
         let step_ms_each: Vec<f64> = tm.step_done.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e3).collect();

@@ -14,7 +14,7 @@ use crate::io::motion::joints::{denormalize, Motion};
 use crate::io::tokenizer::ClipTokenizer;
 use crate::io::weights::WeightStore;
 use crate::model::clip::ClipText;
-use crate::model::sampler::{generate_watched, SampleOptions};
+use crate::model::sampler::{generate_sequences, SampleOptions, SequenceDraw};
 use crate::model::transformer::Transformer;
 use crate::model::vqvae::VqVae;
 use crate::{Error, Result, Tensor};
@@ -46,15 +46,44 @@ pub struct GenerateOptions {
     /// Samples per text (each its own draw stream).
     pub samples: usize,
     /// Rows (prompt × sample) per device batch; None sizes batches from the device's free
-    /// memory ([`Engine::rows_per_batch`]). Results do not depend on it: row r draws from the
-    /// stream of (seed, r) in whichever batch it runs.
+    /// memory ([`Engine::rows_per_batch`]). Results do not depend on it.
     pub batch_size: Option<usize>,
+    /// Options of each prompt (empty, or one per prompt) over `sampling`: a prompt's motions
+    /// depend only on the model, the prompt and its options (sample k of a prompt draws from
+    /// stream k of its seed), never on the other prompts or on batch rows.
+    pub per_prompt: Vec<PromptOptions>,
 }
 
 impl Default for GenerateOptions {
     fn default() -> Self {
-        GenerateOptions { sampling: SampleOptions::default(), samples: 1, batch_size: None }
+        GenerateOptions { sampling: SampleOptions::default(), samples: 1, batch_size: None, per_prompt: Vec::new() }
     }
+}
+
+/// One prompt's own options; what is None comes from [`GenerateOptions::sampling`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PromptOptions {
+    /// Seed of its draws.
+    pub seed: Option<u64>,
+    /// Argmax instead of drawing.
+    pub greedy: Option<bool>,
+    /// Softmax temperature.
+    pub temperature: Option<f32>,
+    /// Keep the k most likely codes (0 = all).
+    pub top_k: Option<usize>,
+    /// An exact length (END masked before it, forced at it); None: END decides.
+    pub length: Option<Length>,
+}
+
+/// A motion length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Length {
+    /// Motion codes (4 frames each for the released VQ-VAE).
+    Codes(usize),
+    /// Frames (rounded to whole codes).
+    Frames(usize),
+    /// Seconds (at the dataset's frame rate, rounded to whole codes).
+    Seconds(f32),
 }
 
 /// One generated motion.
@@ -231,6 +260,43 @@ impl<B: Backend> Engine<B> {
         self.model.context()
     }
 
+    /// The options and stream of sample `sample` of prompt `prompt`.
+    fn sequence(&self, opts: &GenerateOptions, prompt: usize, sample: usize) -> Result<SequenceDraw> {
+        let mut o = opts.sampling.clone();
+        if !opts.per_prompt.is_empty() {
+            let p = opts.per_prompt.get(prompt).ok_or_else(|| {
+                Error::option("per_prompt", format!("options for {} prompts, but prompt {prompt} has none (give one per prompt, or none)", opts.per_prompt.len()))
+            })?;
+            o.seed = p.seed.unwrap_or(o.seed);
+            o.greedy = p.greedy.unwrap_or(o.greedy);
+            o.temperature = p.temperature.unwrap_or(o.temperature);
+            o.top_k = p.top_k.unwrap_or(o.top_k);
+            if let Some(len) = p.length {
+                let n = self.codes_for(len)?;
+                (o.min_tokens, o.max_tokens) = (n, Some(n));
+            }
+        }
+        Ok(SequenceDraw { options: o, stream: sample as u32 })
+    }
+
+    /// The whole codes of `len` (at least one, at most the model's cap), or the option at fault.
+    pub fn codes_for(&self, len: Length) -> Result<usize> {
+        let (t, v) = (&self.model.transformer.config, self.model.vqvae.config());
+        let frames_per_code = v.stride_t.pow(v.down_t as u32).max(1);
+        let fps = crate::io::motion::Skeleton::for_dataset(v.dataset).fps;
+        let codes = match len {
+            Length::Codes(n) => n as f64,
+            Length::Frames(f) => (f as f64 / frames_per_code as f64).round(),
+            Length::Seconds(s) if s.is_finite() && s > 0.0 => (s as f64 * fps as f64 / frames_per_code as f64).round(),
+            Length::Seconds(s) => return Err(Error::option("length", format!("a length of {s} seconds is not a positive duration"))),
+        };
+        let cap = t.block_size - 1;
+        if !(1.0..=cap as f64).contains(&codes) {
+            return Err(Error::option("length", format!("{len:?} is {codes} codes; the model makes 1 to {cap} ({} frames at most)", cap * frames_per_code)));
+        }
+        Ok(codes as usize)
+    }
+
     /// Compiles every kernel a generation of `rows` rows runs (one generation of two codes per
     /// row, greedy), so the first real request does not pay for shader compilation. Returns
     /// how long it took.
@@ -238,7 +304,7 @@ impl<B: Backend> Engine<B> {
         let t = Instant::now();
         let cap = self.model.transformer.config.block_size - 1;
         let sampling = SampleOptions { greedy: true, min_tokens: 2.min(cap), max_tokens: Some(2.min(cap)), ..SampleOptions::default() };
-        let opts = GenerateOptions { sampling, samples: rows.max(1), batch_size: None };
+        let opts = GenerateOptions { sampling, samples: rows.max(1), ..GenerateOptions::default() };
         self.generate(&["warm up"], &opts)?;
         Ok(t.elapsed())
     }
@@ -312,9 +378,11 @@ impl<B: Backend> Engine<B> {
             conds.push((wp, sp));
         }
         let t = Instant::now();
-        let max_steps = opts.sampling.max_tokens.unwrap_or(m.transformer.config.block_size - 1);
+        let seqs: Vec<SequenceDraw> = rows.clone().map(|row| self.sequence(opts, row / samples, row % samples)).collect::<Result<_>>()?;
+        let cap = m.transformer.config.block_size - 1;
+        let max_steps = seqs.iter().map(|q| q.options.max_tokens.unwrap_or(cap)).max().unwrap_or(cap);
         let mut on_step = |step: usize, codes: &[Vec<u32>]| hooks.step(&Progress { step, max_steps, rows: rows.clone(), total_rows: total, codes });
-        let codes = generate_watched(&mut self.backend, &m.transformer, &conds, &opts.sampling, rows.start as u32, &mut times.step_done, &mut on_step)?;
+        let codes = generate_sequences(&mut self.backend, &m.transformer, &conds, &seqs, &mut times.step_done, &mut on_step)?;
         times.sample = t.elapsed();
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
 

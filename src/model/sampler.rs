@@ -6,7 +6,7 @@
 
 use crate::backend::Backend;
 use crate::model::transformer::{Conditioning, Transformer};
-use crate::ops::SampleSpec;
+use crate::ops::{RowDraw, SampleSpec};
 use crate::{Error, Result, Tensor};
 use std::time::{Duration, Instant};
 
@@ -63,37 +63,29 @@ pub fn generate<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Ten
 }
 
 /// [`generate`], recording when each step's ids reached the host (from the call's start, so the
-/// first entry includes the prefill): the cost of a step at each sequence length.
-/// `first_row` is the request row of `conds[0]` (draws follow request rows: see
-/// [`SampleSpec::first_row`]).
+/// first entry includes the prefill): the cost of a step at each sequence length. Sequence r
+/// draws from stream `first_row + r` of `opts.seed`.
 pub fn generate_timed<B: Backend>(b: &mut B, t: &Transformer<B>, conds: &[(Tensor, Tensor)], opts: &SampleOptions, first_row: u32, step_done: &mut Vec<Duration>) -> Result<Vec<Vec<u32>>> {
-    generate_watched(b, t, conds, opts, first_row, step_done, &mut |_, _| true)
+    let seqs: Vec<SequenceDraw> = (0..conds.len() as u32).map(|r| SequenceDraw { options: opts.clone(), stream: first_row.wrapping_add(r) }).collect();
+    generate_sequences(b, t, conds, &seqs, step_done, &mut |_, _| true)
 }
 
-/// [`generate_timed`] calling `on_step(step, codes so far)` after every step; its `false` stops
-/// the generation with [`Error::Cancelled`], after the step in flight has been read back, so the
-/// backend is ready for the next request.
-pub fn generate_watched<B: Backend>(
-    b: &mut B,
-    t: &Transformer<B>,
-    conds: &[(Tensor, Tensor)],
-    opts: &SampleOptions,
-    first_row: u32,
-    step_done: &mut Vec<Duration>,
-    on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
-) -> Result<Vec<Vec<u32>>> {
-    let start = Instant::now();
-    step_done.clear();
-    let cfg = t.config;
-    if conds.is_empty() {
-        return Ok(Vec::new());
-    }
+/// One sequence's sampling options and its stream of draws under their seed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SequenceDraw {
+    /// How its codes are drawn, and how many.
+    pub options: SampleOptions,
+    /// Its stream: its draws depend on (seed, stream, step) only, never on its batch row.
+    pub stream: u32,
+}
+
+/// The most codes `opts` allows under the model's `cap`, or the option at fault. Errors, not
+/// silent clamps: the caller asked for something the model cannot give.
+pub fn max_codes(opts: &SampleOptions, cap: usize) -> Result<usize> {
     let temperature_ok = opts.temperature > 0.0 && opts.temperature.is_finite();
     if !opts.greedy && !temperature_ok {
         return Err(Error::option("temperature", format!("temperature (--temperature) must be positive and finite, got {}", opts.temperature)));
     }
-    // Errors, not silent clamps: the caller asked for something the model cannot give.
-    let cap = cfg.block_size - 1;
     let max = match opts.max_tokens {
         Some(0) => return Err(Error::option("max_tokens", "max tokens (--max-tokens) must be at least 1")),
         Some(m) if m > cap => {
@@ -105,23 +97,50 @@ pub fn generate_watched<B: Backend>(
     if opts.min_tokens > max {
         return Err(Error::option("min_tokens", format!("min tokens (--min-tokens) {} exceeds the {max} codes a sequence may have (--max-tokens, or the model's cap)", opts.min_tokens)));
     }
+    Ok(max)
+}
+
+/// Generates one code sequence per condition in one batch, each with its own options
+/// (greedy or drawn, seed and stream, temperature, top-k, length bounds), calling
+/// `on_step(step, codes so far)` after every step; its `false` stops the generation with
+/// [`Error::Cancelled`], after the step in flight has been read back, so the backend is ready
+/// for the next request.
+pub fn generate_sequences<B: Backend>(
+    b: &mut B,
+    t: &Transformer<B>,
+    conds: &[(Tensor, Tensor)],
+    seqs: &[SequenceDraw],
+    step_done: &mut Vec<Duration>,
+    on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
+) -> Result<Vec<Vec<u32>>> {
+    let start = Instant::now();
+    step_done.clear();
+    let cfg = t.config;
+    if conds.is_empty() {
+        return Ok(Vec::new());
+    }
+    if seqs.len() != conds.len() {
+        return Err(Error::invalid(format!("{} conditions but {} sequence options", conds.len(), seqs.len())));
+    }
+    let cap = cfg.block_size - 1;
+    let maxes: Vec<usize> = seqs.iter().map(|s| max_codes(&s.options, cap)).collect::<Result<_>>()?;
+    let max = maxes.iter().copied().max().unwrap_or(cap);
     let (word, sentence) = stack_conditions(t, conds)?;
     let (batch, words) = (word.shape[0], word.shape[1]);
     let mut dec = t.decoder(b, batch, words)?;
     let (wt, st) = (b.input(&word), b.input(&sentence));
     let mut logits = dec.prefill(b, t, &Conditioning { word: &wt, sentence: &st }, &[], false)?;
     let end = cfg.end_id();
-    let spec_at = |step: u32| SampleSpec {
-        greedy: opts.greedy,
-        seed: opts.seed,
-        step,
-        temperature: if opts.greedy { 1.0 } else { opts.temperature },
-        top_k: opts.top_k,
-        // All live sequences have `step` codes: END is masked for the whole batch alike.
-        mask_id: ((step as usize) < opts.min_tokens).then_some(end),
-        first_row,
-    };
-    let mut codes = Codes { out: vec![Vec::new(); batch], done: vec![false; batch], end, max };
+    // Every live sequence has `step` codes at step `step`: END is masked while below its minimum.
+    let draws: Vec<RowDraw> = seqs
+        .iter()
+        .map(|s| {
+            let o = &s.options;
+            RowDraw { greedy: o.greedy, seed: o.seed, stream: s.stream, temperature: o.temperature, top_k: o.top_k, min_tokens: o.min_tokens.min(u32::MAX as usize) as u32 }
+        })
+        .collect();
+    let spec_at = |step: u32| SampleSpec { step, mask_id: Some(end), rows: draws.clone() };
+    let mut codes = Codes { out: vec![Vec::new(); batch], done: vec![false; batch], end, max: maxes };
     if b.pipelines_decode() {
         // Step s + 1 embeds step s's ids from the device state and is in flight while the host
         // reads step s's ids; at most one step (after the last END) is wasted.
@@ -174,7 +193,8 @@ struct Codes {
     out: Vec<Vec<u32>>,
     done: Vec<bool>,
     end: u32,
-    max: usize,
+    /// Each sequence's cap.
+    max: Vec<usize>,
 }
 
 impl Codes {
@@ -188,7 +208,7 @@ impl Codes {
                 self.done[r] = true;
             } else {
                 self.out[r].push(id);
-                self.done[r] = self.out[r].len() >= self.max;
+                self.done[r] = self.out[r].len() >= self.max[r];
             }
         }
         self.done.iter().all(|&d| d)

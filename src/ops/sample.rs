@@ -15,11 +15,15 @@ pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset
 #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn sample_into(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, out: &GTensor) {
     assert!(out.numel() >= rows, "sample_into: {rows} ids do not fit a tensor of {}", out.numel());
-    let params = [
-        rows as u32, vocab as u32, offset as u32, stride as u32,
-        spec.seed as u32, (spec.seed >> 32) as u32, spec.step, spec.greedy as u32,
-        (1.0 / spec.temperature).to_bits(), spec.top_k as u32, spec.mask_id.unwrap_or(u32::MAX), spec.first_row,
-    ];
+    assert!(spec.rows.len() >= rows, "sample_into: {rows} rows but {} draws", spec.rows.len());
+    let params = [rows as u32, vocab as u32, offset as u32, stride as u32, spec.step, spec.mask_id.unwrap_or(u32::MAX)];
+    let draws = g.input_u32("sample draws", &[rows * 8], &spec.packed()[..rows * 8]);
     let k = Kernel { shader: "sample", entry: "main", defines: &[] };
-    g.dispatch(format!("sample {rows}x{vocab}"), k, &params, &[(&logits.buf, Access::Read), (&out.buf, Access::Write)], groups_for(rows));
+    g.dispatch(
+        format!("sample {rows}x{vocab}"),
+        k,
+        &params,
+        &[(&logits.buf, Access::Read), (&out.buf, Access::Write), (&draws.buf, Access::Read)],
+        groups_for(rows),
+    );
 }

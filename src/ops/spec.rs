@@ -112,22 +112,54 @@ pub struct AttnSpec {
     pub q_pos0: usize,
 }
 
-/// How the next token is chosen from a row of logits.
+/// How one row's next token is drawn from its logits.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SampleSpec {
+pub struct RowDraw {
     /// Argmax instead of a draw.
     pub greedy: bool,
     /// Host seed of the counter-based generator.
     pub seed: u64,
-    /// Step counter (mixed into the draw).
-    pub step: u32,
+    /// The row's stream under that seed: its draws depend on (seed, stream, step) only, so a
+    /// sequence draws the same in any batch, at any row.
+    pub stream: u32,
     /// Softmax temperature.
     pub temperature: f32,
     /// Keep only the k largest logits (0 = all).
     pub top_k: usize,
-    /// A class never chosen (END before the minimum length).
+    /// The spec's `mask_id` is excluded while `step < min_tokens` (END before the minimum).
+    pub min_tokens: u32,
+}
+
+impl Default for RowDraw {
+    fn default() -> Self {
+        RowDraw { greedy: false, seed: 0, stream: 0, temperature: 1.0, top_k: 0, min_tokens: 0 }
+    }
+}
+
+/// How the next token of each row of a batch is chosen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleSpec {
+    /// Step counter (mixed into the draws).
+    pub step: u32,
+    /// A class rows never choose while `step < min_tokens` (END).
     pub mask_id: Option<u32>,
-    /// The request row of the batch's row 0: row r draws from the stream of `(seed, first_row + r)`,
-    /// so a sequence draws the same whether its request runs in one batch or in chunks.
-    pub first_row: u32,
+    /// One draw per row.
+    pub rows: Vec<RowDraw>,
+}
+
+impl SampleSpec {
+    /// `rows` rows drawing like `draw`, row r on stream `draw.stream + r`.
+    pub fn same(rows: usize, draw: RowDraw, step: u32, mask_id: Option<u32>) -> Self {
+        SampleSpec { step, mask_id, rows: (0..rows as u32).map(|r| RowDraw { stream: draw.stream.wrapping_add(r), ..draw }).collect() }
+    }
+
+    /// The draws as the kernel reads them: 8 words per row.
+    pub fn packed(&self) -> Vec<u32> {
+        let mut v = Vec::with_capacity(self.rows.len() * 8);
+        for d in &self.rows {
+            let inv_t = if d.greedy { 1.0 } else { 1.0 / d.temperature };
+            v.extend([d.seed as u32, (d.seed >> 32) as u32, d.stream, inv_t.to_bits(), d.top_k.min(u32::MAX as usize) as u32, d.min_tokens, d.greedy as u32, 0]);
+        }
+        v
+    }
 }

@@ -4,7 +4,7 @@
 use crate::harness::*;
 use attt2m::backend::Backend;
 use attt2m::gpu::WeightDType;
-use attt2m::ops::SampleSpec;
+use attt2m::ops::{RowDraw, SampleSpec};
 use attt2m::{Rng, Tensor};
 
 fn run<B: Backend>(b: &mut B, logits: &Tensor, rows: usize, vocab: usize, specs: &[SampleSpec]) -> Vec<Vec<u32>> {
@@ -14,22 +14,27 @@ fn run<B: Backend>(b: &mut B, logits: &Tensor, rows: usize, vocab: usize, specs:
     b.fetch(&[], &refs).unwrap().1
 }
 
-fn spec(seed: u64, step: u32) -> SampleSpec {
-    SampleSpec { greedy: false, seed, step, temperature: 1.0, top_k: 0, mask_id: None, first_row: 0 }
+/// Every row drawing like `draw` (row r on stream r).
+fn uniform(rows: usize, draw: RowDraw, step: u32, mask_id: Option<u32>) -> SampleSpec {
+    SampleSpec::same(rows, draw, step, mask_id)
 }
+
 
 #[test]
 fn gpu_and_reference_draw_the_same_ids() {
     let (rows, vocab) = (8, 513);
     let mut rng = Rng::new(3);
     let logits = rng.tensor(&[rows, vocab], 3.0);
-    let mut specs = vec![SampleSpec { greedy: true, ..spec(0, 0) }];
+    let mut specs = vec![uniform(rows, RowDraw { greedy: true, ..RowDraw::default() }, 0, None)];
     for i in 0..40u64 {
-        let mut s = spec(i * 7919 + (i << 40), i as u32);
-        s.temperature = [1.0, 0.7, 1.5][i as usize % 3];
-        s.top_k = [0, 1, 5, 50, 200, 512][i as usize % 6];
-        s.mask_id = if i % 2 == 0 { Some(512) } else { None };
-        specs.push(s);
+        let draw = RowDraw {
+            seed: i * 7919 + (i << 40),
+            temperature: [1.0, 0.7, 1.5][i as usize % 3],
+            top_k: [0, 1, 5, 50, 200, 512][i as usize % 6],
+            min_tokens: if i % 2 == 0 { u32::MAX } else { 0 },
+            ..RowDraw::default()
+        };
+        specs.push(uniform(rows, draw, i as u32, Some(512)));
     }
     let want = run(&mut cpu(), &logits, rows, vocab, &specs);
     let _g = lock();
@@ -37,10 +42,10 @@ fn gpu_and_reference_draw_the_same_ids() {
     assert_eq!(got, want);
     // Masked END never appears; top-1 equals greedy.
     for (s, ids) in specs.iter().zip(&want) {
-        if s.mask_id == Some(512) {
+        if s.rows[0].min_tokens > s.step {
             assert!(ids.iter().all(|&i| i != 512));
         }
-        if s.top_k == 1 {
+        if s.rows[0].top_k == 1 {
             assert_eq!(ids, &want[0]);
         }
     }
@@ -53,7 +58,7 @@ fn multinomial_follows_the_softmax() {
     let m = logits.data.iter().cloned().fold(f32::MIN, f32::max);
     let z: f32 = logits.data.iter().map(|l| (l - m).exp()).sum();
     let probs: Vec<f64> = logits.data.iter().map(|l| ((l - m).exp() / z) as f64).collect();
-    let specs: Vec<SampleSpec> = (0..4096).map(|i| spec(12345, i)).collect();
+    let specs: Vec<SampleSpec> = (0..4096).map(|i| uniform(1, RowDraw { seed: 12345, ..RowDraw::default() }, i, None)).collect();
     let _g = lock();
     let got = run(&mut gpu_backend(WeightDType::F32), &logits, 1, 6, &specs);
     let mut counts = [0f64; 6];
@@ -67,22 +72,40 @@ fn multinomial_follows_the_softmax() {
 }
 
 #[test]
-fn draws_follow_request_rows_so_chunks_draw_as_one_batch() {
-    // Rows 3..8 of a batch, sampled as their own batch with first_row 3, draw what they drew in
-    // the whole batch (GPU and reference alike).
-    let (rows, vocab, first) = (8, 97, 3);
+fn each_row_draws_by_its_own_options_at_any_row() {
+    // Rows with different seeds, streams, temperatures, top-k, greedy and minimum lengths in one
+    // batch: the GPU draws what the reference draws, and a row moved to another batch position
+    // (with its draw) draws the same id.
+    let (rows, vocab) = (7, 97);
     let logits = Rng::new(11).tensor(&[rows, vocab], 3.0);
-    let tail = Tensor::new(vec![rows - first, vocab], logits.data[first * vocab..].to_vec()).unwrap();
-    let specs: Vec<SampleSpec> = (0..16).map(|i| spec(99 + i, i as u32)).collect();
-    let shifted: Vec<SampleSpec> = specs.iter().map(|s| SampleSpec { first_row: first as u32, ..*s }).collect();
-    let whole = run(&mut cpu(), &logits, rows, vocab, &specs);
-    let part = run(&mut cpu(), &tail, rows - first, vocab, &shifted);
-    let _g = lock();
-    let part_gpu = run(&mut gpu_backend(WeightDType::F32), &tail, rows - first, vocab, &shifted);
-    let unshifted = run(&mut cpu(), &tail, rows - first, vocab, &specs);
-    for (w, p) in whole.iter().zip(&part) {
-        assert_eq!(&w[first..], &p[..]);
+    let draws: Vec<RowDraw> = (0..rows)
+        .map(|r| RowDraw {
+            greedy: r == 3,
+            seed: 1000 + (r as u64 % 3),
+            stream: (r as u32 * 7) % 4,
+            temperature: [1.0, 0.5, 2.0][r % 3],
+            top_k: [0, 3, 40][r % 3],
+            min_tokens: [0, 5, 100][r % 3],
+        })
+        .collect();
+    let specs: Vec<SampleSpec> = (0..16).map(|step| SampleSpec { step, mask_id: Some(0), rows: draws.clone() }).collect();
+    let want = run(&mut cpu(), &logits, rows, vocab, &specs);
+    // Reversed rows: logits and draws together.
+    let rev_logits = Tensor::new(vec![rows, vocab], (0..rows).rev().flat_map(|r| logits.data[r * vocab..(r + 1) * vocab].to_vec()).collect()).unwrap();
+    let rev_specs: Vec<SampleSpec> = specs.iter().map(|s| SampleSpec { rows: s.rows.iter().rev().copied().collect(), ..s.clone() }).collect();
+    let rev = run(&mut cpu(), &rev_logits, rows, vocab, &rev_specs);
+    for (w, r) in want.iter().zip(&rev) {
+        assert_eq!(w.iter().rev().copied().collect::<Vec<_>>(), *r);
     }
-    assert_eq!(part_gpu, part);
-    assert_ne!(unshifted, part, "first_row changes the streams");
+    for (s, ids) in specs.iter().zip(&want) {
+        for (r, &id) in ids.iter().enumerate() {
+            if s.step < draws[r].min_tokens {
+                assert_ne!(id, 0, "masked below the row's minimum");
+            }
+        }
+    }
+    let _g = lock();
+    let mut gpu = gpu_backend(WeightDType::F32);
+    assert_eq!(run(&mut gpu, &logits, rows, vocab, &specs), want);
+    assert_eq!(run(&mut gpu, &rev_logits, rows, vocab, &rev_specs), rev);
 }
