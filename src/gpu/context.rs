@@ -20,9 +20,8 @@ pub struct Gpu {
     pub info: wgpu::AdapterInfo,
     /// The limits we requested (the adapter's own).
     pub limits: wgpu::Limits,
-    /// Whether wgpu injects bounds checks into the kernels (`ATTT2M_CHECKED=1`). Off by default:
-    /// every launcher checks shapes before recording, and the checks cost throughput on CPUs.
-    pub checked: bool,
+    /// Which kernels get wgpu's injected bounds checks (`ATTT2M_CHECKED`; see [`Gpu::is_checked`]).
+    pub checks: BoundsChecks,
     /// The subgroup width the subgroup kernel variants are built for, or 0 for none: the
     /// adapter's subgroup size where it is fixed (`subgroup_min_size == subgroup_max_size`) at one
     /// of [`crate::gpu::shaders::LANE_WIDTHS`] dividing the workgroup size (llvmpipe: 4, 8 or 16
@@ -80,6 +79,32 @@ pub struct Gpu {
 }
 
 
+/// Which shader modules wgpu compiles with its injected bounds checks (`ATTT2M_CHECKED`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BoundsChecks {
+    /// The default: every kernel but those whose launchers check every binding's range
+    /// ([`crate::ops::launcher_checks_ranges`], `gpu/bounds.rs`).
+    Launchers,
+    /// Every kernel (`ATTT2M_CHECKED=1`).
+    All,
+    /// None (`ATTT2M_CHECKED=0`; to measure what the checks cost): the kernels without launcher
+    /// range checks (the gather, whose indices come from device memory) then trust their
+    /// indices to be in range, as the engine's own maps are.
+    None,
+}
+
+impl BoundsChecks {
+    /// From `ATTT2M_CHECKED` (unset: [`BoundsChecks::Launchers`]).
+    fn from_env() -> Result<BoundsChecks> {
+        match std::env::var("ATTT2M_CHECKED").as_deref() {
+            Err(_) | Ok("") => Ok(BoundsChecks::Launchers),
+            Ok("1") => Ok(BoundsChecks::All),
+            Ok("0") => Ok(BoundsChecks::None),
+            Ok(v) => Err(Error::invalid(format!("ATTT2M_CHECKED={v}: expected 1 (bounds checks in every kernel) or 0 (in none)"))),
+        }
+    }
+}
+
 /// A family of kernel variants (see [`Gpu::lanes`] and [`Gpu::coalesced`] for which one a
 /// device gets by default).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -135,7 +160,7 @@ impl Gpu {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
-        let checked = std::env::var("ATTT2M_CHECKED").map(|v| v != "0").unwrap_or(false);
+        let checks = BoundsChecks::from_env()?;
         let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
         let lanes = super::adapter::fixed_lanes(&info, subgroup_ops);
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
@@ -151,7 +176,7 @@ impl Gpu {
             Err(_) => info.device_type != wgpu::DeviceType::Cpu,
         };
         Ok(Gpu {
-            device, queue, info, limits, checked, lanes, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
+            device, queue, info, limits, checks, lanes, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
@@ -178,12 +203,21 @@ impl Gpu {
         let src = expand(kernel);
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor { label: Some(kernel.shader), source: wgpu::ShaderSource::Wgsl(src.into()) };
-        let module = if self.checked {
+        let module = if self.is_checked(kernel) {
             self.device.create_shader_module(desc)
         } else {
-            // SAFETY: every kernel guards its own indices against the sizes in its params, and
-            // every launcher asserts that the bound buffers hold those sizes (tests/ops checks
-            // each kernel against its reference at edge shapes).
+            // SAFETY: `unchecked()` drops wgpu's index clamping, loop bounding and integer-division
+            // guards. The kernel's launcher gives `Graph::dispatch` the range of every binding,
+            // from the same values it writes into the params, and the kernel indexes within them
+            // (rows and columns clamped or guarded against those params; local arrays by
+            // constants or by a head dim the launcher bounds); a dispatch whose range runs past
+            // what is bound is never recorded (gpu/bounds.rs; tests/ops/bindings.rs tries each
+            // launcher), and only launchers record dispatches (`Graph::dispatch` is
+            // crate-private). Every division is by a constant, by a count the early return has
+            // shown non-zero, or by a param the launcher refuses at zero or past u32::MAX (the
+            // conv's upsampling, a split's rows per batch, axpby's broadcast length), and every
+            // loop counts up to a param those ranges keep far below u32::MAX. With
+            // `ATTT2M_CHECKED=0` (measurement only) the gather too, its map then trusted.
             unsafe { self.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked()) }
         };
         let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -200,6 +234,15 @@ impl Gpu {
         let p = Arc::new(pipeline);
         self.pipelines.lock().unwrap().insert(*kernel, p.clone());
         Ok(p)
+    }
+
+    /// Whether `kernel`'s module is compiled with wgpu's bounds checks (see [`BoundsChecks`]).
+    pub fn is_checked(&self, kernel: &Kernel) -> bool {
+        match self.checks {
+            BoundsChecks::All => true,
+            BoundsChecks::None => false,
+            BoundsChecks::Launchers => !crate::ops::launcher_checks_ranges(kernel),
+        }
     }
 
     /// The kernels compiled so far (each variant once).

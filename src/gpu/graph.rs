@@ -104,6 +104,9 @@ pub struct Graph {
     pub(crate) input_texture_bytes: u64,
     /// The temp of [`Graph::placeholder`], once made.
     placeholder: Option<usize>,
+    /// Why a launcher refused to record a dispatch (the first refusal): the pass then runs
+    /// nothing ([`Graph::check`]).
+    pub(super) refused: Option<String>,
 }
 
 /// Size of one params slot in the shared uniform buffer (covers every adapter's offset alignment).
@@ -183,31 +186,67 @@ impl Graph {
         t
     }
 
-    /// Records one dispatch. `params` are the kernel's uniform words (u32 or f32 bits),
-    /// `bindings` its storage buffers in binding order (from binding 1).
-    pub fn dispatch(
-        &mut self,
-        label: impl Into<String>,
-        kernel: Kernel,
-        params: &[u32],
-        bindings: &[(&BufRef, Access)],
-        groups: [u32; 3],
-    ) {
+    /// Records one dispatch of `op`, or refuses it (see [`super::bounds`]): `params` are the
+    /// kernel's uniform words (u32 or f32 bits), `binds` its storage buffers in binding order (from
+    /// binding 1), each with the range the kernel may touch. A binding whose range runs past what
+    /// is bound there, or a dispatch too large for one dispatch call, is not recorded and refuses
+    /// the pass instead. After a refusal nothing more is recorded.
+    pub(crate) fn dispatch(&mut self, op: &str, label: impl Into<String>, kernel: Kernel, params: &[u32], binds: &[super::bounds::Bind], groups: [u32; 3]) {
         assert!(params.len() * 4 <= PARAM_SLOT as usize, "too many params");
-        assert!(groups.iter().all(|&g| g <= super::MAX_GROUPS_PER_DIM), "dispatch exceeds 65535 groups");
+        // Only kernels whose launcher states every range may run without wgpu's checks.
+        assert!(
+            !crate::ops::launcher_checks_ranges(&kernel) || binds.iter().all(|b| b.reach != super::bounds::Reach::Unknown),
+            "{op}: {kernel:?} is compiled unchecked, so its launcher must give every binding's range"
+        );
+        if self.refused.is_some() {
+            return;
+        }
+        let label = label.into();
+        if let Some(why) = self.out_of_range(op, &label, binds) {
+            self.refused = Some(why);
+            return;
+        }
+        if groups.iter().any(|&g| g > super::MAX_GROUPS_PER_DIM) {
+            self.refuse(op, format!("{label} needs {groups:?} workgroups, more than {} in a dimension", super::MAX_GROUPS_PER_DIM));
+            return;
+        }
         self.dispatches.push(Dispatch {
             kernel,
             params: params.to_vec(),
-            bindings: bindings.iter().map(|(b, a)| ((*b).clone(), *a)).collect(),
+            bindings: binds.iter().map(|b| (b.buf.clone(), b.access)).collect(),
             groups,
-            label: label.into(),
+            label,
             fusion: Fusion::None,
         });
+    }
+
+    /// Refuses the pass: a launcher could not record `op` as asked (`why`). The first refusal is
+    /// kept; [`Graph::check`] and [`Graph::submit`] return it.
+    pub fn refuse(&mut self, op: &str, why: impl std::fmt::Display) {
+        if self.refused.is_none() {
+            self.refused = Some(format!("{op}: {why}"));
+        }
+    }
+
+    /// The refusal recorded so far, if any (see [`Graph::refuse`]).
+    pub fn refusal(&self) -> Option<&str> {
+        self.refused.as_deref()
+    }
+
+    /// `Err` with the first refusal: the pass must not run.
+    pub fn check(&self) -> crate::error::Result<()> {
+        match &self.refused {
+            Some(why) => Err(crate::error::Error::Invalid(why.clone())),
+            None => Ok(()),
+        }
     }
 
     /// Notes that the dispatch just recorded has an `OUT_TEX` variant that
     /// [`Graph::fuse_texture_outputs`] may switch it to.
     pub fn texture_output_capable(&mut self) {
+        if self.refused.is_some() {
+            return; // the dispatch was not recorded
+        }
         let d = self.dispatches.last_mut().expect("a dispatch to mark");
         d.fusion = Fusion::TextureOutput;
     }
@@ -215,6 +254,9 @@ impl Graph {
     /// Notes that the dispatch just recorded copies all of `src`, contiguous, into the input
     /// texture (see [`Fusion::InputTextureCopy`]); a no-op for anything but a temp of that size.
     pub(crate) fn input_texture_copy_of(&mut self, src: &GTensor, bytes: u64) {
+        if self.refused.is_some() {
+            return;
+        }
         if let BufRef::Temp(t) = src.buf {
             if self.temps[t].bytes == bytes {
                 self.dispatches.last_mut().expect("a dispatch to mark").fusion = Fusion::InputTextureCopy(t);
@@ -262,6 +304,9 @@ impl Graph {
     pub fn describe(&self, outputs: &[&GTensor]) -> String {
         let a = self.plan(outputs);
         let mut s = String::new();
+        if let Some(why) = &self.refused {
+            let _ = writeln!(s, "refused (nothing runs): {why}");
+        }
         let name = |b: &BufRef| match b {
             BufRef::Temp(i) => format!("{}@slot{}", self.temps[*i].name, a.slot_of[*i]),
             BufRef::Fixed(buf) => format!("fixed[{}B]", buf.size()),

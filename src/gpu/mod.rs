@@ -1,7 +1,9 @@
 //! The GPU runtime: adapter and device ([`context`]), shader sources and pipeline cache
-//! ([`shaders`]), and planned forward passes ([`graph`], [`plan`], [`pass`]).
+//! ([`shaders`]), and planned forward passes ([`graph`], [`plan`], [`pass`]) whose dispatches'
+//! binding ranges are checked as they are recorded ([`bounds`]).
 
 mod adapter;
+pub mod bounds;
 pub mod choice;
 pub mod context;
 mod fuse;
@@ -15,7 +17,8 @@ pub mod weights;
 
 pub use choice::{Choices, OpClass, Variant};
 pub use adapter::list_adapters;
-pub use context::{Gpu, KernelFamily};
+pub(crate) use bounds::Bind;
+pub use context::{BoundsChecks, Gpu, KernelFamily};
 pub use graph::{BufRef, GTensor, Graph};
 pub use pass::PassCacheStats;
 pub use shaders::Kernel;

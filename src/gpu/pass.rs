@@ -167,8 +167,10 @@ impl Graph {
     /// and submit the next pass meanwhile (the queue runs passes in order). Device objects come
     /// from the previous pass when it had the same structure, else they are prepared
     /// (intermediates from the buffer plan); either way they are cached again at once, for the
-    /// next pass.
+    /// next pass. A pass a launcher refused ([`Graph::refuse`]) is an error, and nothing of it runs.
     pub fn submit(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Submitted> {
+        // A launcher refused a dispatch (an out-of-range binding, gpu/bounds.rs): run none.
+        self.check()?;
         let t0 = std::time::Instant::now();
         let (structure, fixed) = self.structure(outputs);
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);

@@ -4,9 +4,8 @@
 
 use super::variant::{InputRead, WeightRead, WeightWords};
 use super::{ConvOpts, ConvSpec, Strides};
-use crate::gpu::graph::Access;
 use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
-use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
+use crate::gpu::{groups_for, Bind, GTensor, GpuWeight, Graph, Kernel, WeightDType};
 use crate::Result;
 
 /// Uploads PyTorch's `[cout, cin, k]` conv weight as `[cout, k, cin4]` (cin padded to 4); into a
@@ -36,14 +35,30 @@ pub fn upload_conv_weight(gpu: &crate::gpu::Gpu, label: &str, w: &[f32], cout: u
 /// Records a convolution of `x` (`[batch, t_in, cin]`) with a weight from [`upload_conv_weight`].
 #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTensor, spec: ConvSpec, opts: ConvOpts, residual: Option<&GTensor>) -> GTensor {
-    let (batch, t_in) = (x.shape[0], x.shape[1]);
-    assert_eq!(x.shape[2], cin, "conv1d: input channels");
+    let (batch, t_in) = match x.shape[..] {
+        [b, t, _] => (b, t),
+        _ => (0, 0),
+    };
     let cin4 = cin.next_multiple_of(4);
-    assert_eq!(w.cols, spec.ksize * cin4, "conv1d: weight taps/channels");
-    assert!(!w.interleaved, "conv weights are row-major ([cout, k, cin4])");
     let cout = w.rows;
-    let t_out = spec.t_out(t_in);
+    let refusal = if x.shape.len() != 3 || x.shape[2] != cin {
+        Some(format!("input {:?} is not [batch, t, {cin}]", x.shape))
+    } else if [spec.ksize, spec.stride, spec.dil, spec.up].contains(&0) || [spec.ksize, spec.stride, spec.pad, spec.dil, spec.up].iter().any(|&v| v > u32::MAX as usize) {
+        // The kernel divides by the upsampling (a u32 param).
+        Some(format!("{spec:?}: taps, stride, dilation and upsampling must be positive, and all of them 32-bit"))
+    } else if w.cols != spec.ksize * cin4 || w.interleaved {
+        Some(format!("a weight of {} columns{} for {} taps of {cin} channels (row-major [cout, k, cin4])", w.cols, if w.interleaved { ", interleaved," } else { "" }, spec.ksize))
+    } else if w.is_texture() && !cin.is_multiple_of(16) {
+        Some(format!("texture weights take whole 16-channel blocks, not {cin} channels"))
+    } else {
+        None
+    };
+    let t_out = if refusal.is_none() { spec.t_out(t_in) } else { 0 };
     let out = g.temp("conv1d", &[batch, t_out, cout]);
+    if let Some(why) = refusal {
+        g.refuse("conv1d", why);
+        return out;
+    }
     let params = [
         batch as u32, t_in as u32, t_out as u32, cin as u32, cout as u32, spec.ksize as u32,
         spec.stride as u32, spec.pad as u32, spec.dil as u32, spec.up as u32, cin4 as u32, (w.stride / 4) as u32,
@@ -53,15 +68,22 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     // On texture weights the input is read from the device's input texture, copied there first:
     // each input quad is read once per tap and 16 output channels.
     let x_tex = texture && g.texture_inputs;
+    // Input rows are read within 0..t_in of each sequence (padding reads nothing), every output
+    // (and residual) element once, each channel's bias. The input before its copy below.
+    let outs = out.numel() as u64;
+    let reads = if outs == 0 { 0 } else { (batch * t_in * cin) as u64 };
+    if !g.require("conv1d", "input", Bind::read("x", &x.buf, reads)) {
+        return out;
+    }
     if x_tex {
         super::copy::copy_to_input_texture(g, x, Strides { offset: 0, row_stride: cin, batch_stride: 0 }, batch * t_in, cin);
     }
     let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture(0) } else { &x.buf };
-    let mut binds = vec![(x_ref, Access::Read), (&wbuf, Access::Read), (&bias.buf, Access::Read)];
+    let mut binds = vec![Bind::read("x", x_ref, reads), Bind::weight("w", &wbuf, w), Bind::read("bias", &bias.buf, if outs == 0 { 0 } else { cout as u64 })];
     if let Some(r) = residual {
-        binds.push((&r.buf, Access::Read));
+        binds.push(Bind::read("residual", &r.buf, outs));
     }
-    binds.push((&out.buf, Access::Write));
+    binds.push(Bind::write("out", &out.buf, outs));
     // Texture weights are read by the 32-byte-word subgroup kernel only (it runs wherever they
     // are made).
     let f = g.class(crate::gpu::OpClass::Conv);
@@ -94,6 +116,6 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), opts.act.define()].into_iter().flatten().collect();
     let defines = if shader == "conv1d_sg" { g.lanes_variant(defines) } else { defines };
     let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
-    g.dispatch(format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
+    g.dispatch("conv1d", format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
     out
 }

@@ -2,9 +2,9 @@
 //! their state, inputs realigned for the wide kernels, matmul and conv inputs into the input texture.
 
 use super::Strides;
-use crate::gpu::graph::Access;
+use crate::gpu::bounds::view_end;
 use crate::gpu::shaders::const_u32;
-use crate::gpu::{groups_for, BufRef, GTensor, Graph, Kernel};
+use crate::gpu::{groups_for, Bind, BufRef, GTensor, Graph, Kernel};
 
 /// Elements per invocation for `rows` rows of `cols` (copy units): `COPY_RUN`, shortened until
 /// the copy spans `COPY_MIN_GROUPS` workgroups (or runs are 1 long).
@@ -18,14 +18,23 @@ fn run_length(rows: usize, cols: usize) -> usize {
     run
 }
 
-/// Copies `batch x rows x cols` elements of `src` (at `ss`) into `dst` (at `ds`), in place.
+/// Elements `0..end` of a `batch x rows x cols` block at `s`: what the copy touches of that side.
+fn block_end(s: Strides, batch: usize, rows: usize, cols: usize) -> u64 {
+    view_end(s.offset, &[(batch, s.batch_stride), (rows, s.row_stride)], cols)
+}
+
+/// Copies `batch x rows x cols` elements of `src` (at `ss`) into `dst` (at `ds`), in place. A
+/// block that reaches past either tensor's buffer refuses the pass (`Graph::refuse`).
 #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds: Strides, batch: usize, rows: usize, cols: usize) {
     // 8-aligned blocks are copied in 32-byte words where shaders have 64-bit integers, 4-aligned
     // ones in vec4s; into a texture (a KV cache, see `Gpu::state_texture`) always in words.
     let all = [cols, ss.offset, ss.row_stride, ss.batch_stride, ds.offset, ds.row_stride, ds.batch_stride];
     let into_texture = matches!(dst.buf, BufRef::Texture(..));
-    assert!(!into_texture || (g.int64 && all.iter().all(|v| v % 8 == 0)), "a copy into a texture takes 8-aligned blocks and 64-bit integers, got {all:?}");
+    if into_texture && !(g.int64 && all.iter().all(|v| v % 8 == 0)) {
+        g.refuse("copy", format!("a copy into a texture takes 8-aligned blocks and 64-bit integers, got {all:?}"));
+        return;
+    }
     let (unit, defines): (usize, &'static [&'static str]) = if into_texture {
         (8, &["COPY_TEX"])
     } else if g.int64 && all.iter().all(|v| v % 8 == 0) {
@@ -35,6 +44,7 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
     } else {
         (1, &[])
     };
+    let binds = [Bind::read("src", &src.buf, block_end(ss, batch, rows, cols)), Bind::write("dst", &dst.buf, block_end(ds, batch, rows, cols))];
     let cols = cols / unit;
     let run = run_length(batch * rows, cols);
     let params = [
@@ -45,7 +55,7 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
     ];
     let k = Kernel { shader: "copy", entry: "main", defines };
     let label = if into_texture { format!("copy to kv texture {batch}x{rows}x{cols}") } else { format!("copy x{unit} {batch}x{rows}x{cols}") };
-    g.dispatch(label, k, &params, &[(&src.buf, Access::Read), (&dst.buf, Access::Write)], groups_for(batch * rows * cols.div_ceil(run)));
+    g.dispatch("copy", label, k, &params, &binds, groups_for(batch * rows * cols.div_ceil(run)));
 }
 
 /// Copies `rows x cols` elements of `src` (at `ss`; 8-aligned) into the device's input texture,
@@ -60,7 +70,8 @@ pub fn copy_to_input_texture(g: &mut Graph, src: &GTensor, ss: Strides, rows: us
     let run = run_length(rows, cu);
     let params = [1, rows as u32, cu as u32, (ss.offset / 8) as u32, (ss.row_stride / 8) as u32, 0, 0, cu as u32, 0, run as u32];
     let k = Kernel { shader: "copy", entry: "main", defines: &["COPY_TEX"] };
-    g.dispatch(format!("copy to texture {rows}x{cols}"), k, &params, &[(&src.buf, Access::Read), (&BufRef::InputTexture(0), Access::Write)], groups_for(rows * cu.div_ceil(run)));
+    let binds = [Bind::read("src", &src.buf, view_end(ss.offset, &[(rows, ss.row_stride)], cols)), Bind::write("dst", &BufRef::InputTexture(0), (rows * cols) as u64)];
+    g.dispatch("copy", format!("copy to texture {rows}x{cols}"), k, &params, &binds, groups_for(rows * cu.div_ceil(run)));
     if ss.offset == 0 && ss.row_stride == cols {
         g.input_texture_copy_of(src, (rows * cols * 4) as u64);
     }

@@ -1,12 +1,16 @@
 //! Embedding lookup from a weight-layout table (`shaders/embedding.wgsl`).
 
-use crate::gpu::graph::Access;
-use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel, WeightDType};
+use crate::gpu::{groups_for, Bind, GTensor, GpuWeight, Graph, Kernel, WeightDType};
 
 /// Rows `ids[ids_offset .. ids_offset + rows]` of `table`; returns `[rows, table.cols]`.
 pub fn embedding(g: &mut Graph, table: &GpuWeight, ids: &GTensor, ids_offset: usize, rows: usize) -> GTensor {
     let c = table.cols;
     let out = g.temp("embedding", &[rows, c]);
+    // The kernel clamps ids to the table's last row: there must be one.
+    if table.rows == 0 && rows * c > 0 {
+        g.refuse("embedding", "the table has no rows");
+        return out;
+    }
     let defines: &'static [&'static str] = match (table.dtype == WeightDType::F16, table.interleaved, table.is_texture()) {
         (false, false, _) => &[],
         (true, false, _) => &["W_F16"],
@@ -17,12 +21,12 @@ pub fn embedding(g: &mut Graph, table: &GpuWeight, ids: &GTensor, ids_offset: us
     };
     let k = Kernel { shader: "embedding", entry: "main", defines };
     let tb = table.binding();
-    g.dispatch(
-        format!("embedding {rows}x{c}"),
-        k,
-        &[rows as u32, c as u32, table.stride as u32, ids_offset as u32, table.rows as u32],
-        &[(&tb, Access::Read), (&ids.buf, Access::Read), (&out.buf, Access::Write)],
-        groups_for(rows * c),
-    );
+    let lookups = if c == 0 { 0 } else { rows };
+    let binds = [
+        Bind::weight("table", &tb, table),
+        Bind::read("ids", &ids.buf, if lookups == 0 { 0 } else { (ids_offset as u64).saturating_add(rows as u64) }),
+        Bind::write("out", &out.buf, (rows * c) as u64),
+    ];
+    g.dispatch("embedding", format!("embedding {rows}x{c}"), k, &[rows as u32, c as u32, table.stride as u32, ids_offset as u32, table.rows as u32], &binds, groups_for(rows * c));
     out
 }

@@ -2,14 +2,13 @@
 //! subgroup per row (`layernorm_sg.wgsl`, any fixed subgroup width), or in the coalesced family one workgroup per
 //! row (`layernorm_coop.wgsl`).
 
-use crate::gpu::graph::Access;
 use crate::gpu::shaders::const_u32;
-use crate::gpu::{groups_for, groups_of, GTensor, Graph, Kernel};
+use crate::gpu::{groups_for, groups_of, Bind, GTensor, Graph, Kernel};
 
 /// `LN(x) * gamma + beta` for every row of `x`.
 pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, eps: f32) -> GTensor {
     let c = *x.shape.last().unwrap();
-    let rows = x.numel() / c;
+    let rows = x.numel() / c.max(1);
     let out = g.temp("layernorm", &x.shape);
     let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
     // The subgroup variant reads vec4s: channels (and so the contiguous rows) must be 4-aligned.
@@ -28,13 +27,11 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.int64 && c.is_multiple_of(8) { &["LN_X8"] } else { &[] };
     let defines = if shader == "layernorm_sg" { g.lanes_variant(defines) } else { defines };
     let k = Kernel { shader, entry: "main", defines };
-    g.dispatch(
-        format!("{shader} {rows}x{c}"),
-        k,
-        &params,
-        &[(&x.buf, Access::Read), (&gamma.buf, Access::Read), (&beta.buf, Access::Read), (&out.buf, Access::Write)],
-        groups,
-    );
+    // Rows of c from 0 in, out (params: offset 0, stride c); gamma and beta are c long.
+    let n = (rows * c) as u64;
+    let per_row = if rows == 0 { 0 } else { c as u64 };
+    let binds = [Bind::read("x", &x.buf, n), Bind::read("gamma", &gamma.buf, per_row), Bind::read("beta", &beta.buf, per_row), Bind::write("out", &out.buf, n)];
+    g.dispatch("layernorm", format!("{shader} {rows}x{c}"), k, &params, &binds, groups);
     if super::has_texture_output(&k) {
         g.texture_output_capable();
     }

@@ -4,9 +4,10 @@
 
 use super::variant::{InputRead, WeightRead, WeightWords};
 use super::{LinearOpts, Strides};
+use crate::gpu::bounds::view_end;
 use crate::gpu::graph::Access;
 use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
-use crate::gpu::{groups_for, GTensor, GpuWeight, Graph, Kernel};
+use crate::gpu::{groups_for, Bind, GTensor, GpuWeight, Graph, Kernel};
 
 /// Which kind of kernel a caller asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,16 +107,21 @@ pub fn linear_into(
     kernel: LinearKernel,
 ) {
     let k = w.cols;
-    assert_eq!(out2.is_some(), views.split.is_some(), "a split output needs its second destination, and only it");
-    assert!(views.split.is_none() || residual.is_none(), "split outputs take no residual");
+    if let Some(why) = spec_error(g, w, residual, out2, &views) {
+        g.refuse("linear", why);
+        return;
+    }
     let gemv = kernel == LinearKernel::Auto && m == 1;
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
+    // Before any copy of the input below, so that a refusal names the linear.
+    if !g.require("linear", "input rows", Bind::read("x", &x.buf, if w.rows == 0 { 0 } else { view_end(views.x_offset, &[(m, xs)], k) })) {
+        return;
+    }
     let x4 = k.is_multiple_of(4) && views.x_offset.is_multiple_of(4) && xs % 4 == 0;
     // Interleaved weights are read by the 32-byte-word kernels only (which run wherever weights
     // are made so); an input that is not 4-aligned (8-aligned for the matmuls) is first copied
     // into one that is.
     if w.interleaved {
-        assert!(interleavable(g, k) && w.stride == k, "interleaved weights have k % 32 == 0, whole GEMV chunks and unpadded rows");
         let x8 = views.x_offset.is_multiple_of(8) && xs % 8 == 0;
         if !x4 || (!gemv && !x8) {
             let xc = g.temp("linear input", &[m, k]);
@@ -142,6 +148,41 @@ pub fn linear_into(
     };
     let wide = kernel == Resolved::GemvWide || (kernel == Resolved::MatmulSubgroup && f.wide && wide_blocks);
     record(g, x, m, w, bias, opts, residual, out, out2, views, kernel, wide);
+}
+
+/// What in a linear's operands no kernel takes, if anything.
+fn spec_error(g: &Graph, w: &GpuWeight, residual: Option<&GTensor>, out2: Option<&GTensor>, views: &RowViews) -> Option<String> {
+    if out2.is_some() != views.split.is_some() {
+        Some("a split output needs its second destination, and only it".into())
+    } else if views.split.is_some() && residual.is_some() {
+        Some("split outputs take no residual".into())
+    } else if views.split.is_some_and(|s| s.rows_per_batch == 0 || s.rows_per_batch > u32::MAX as usize) {
+        // The kernel divides by it (a u32 param).
+        Some("a split output needs its rows per batch entry, 1 to u32::MAX".into())
+    } else if w.interleaved && !(interleavable(g, w.cols) && w.stride == w.cols) {
+        Some(format!("interleaved weights take k % 32 == 0, whole GEMV chunks and unpadded rows on this graph (k {}, stride {})", w.cols, w.stride))
+    } else if w.is_texture() && !w.interleaved {
+        Some("a row-major weight texture (a conv's) is not a linear layer's".into())
+    } else {
+        None
+    }
+}
+
+/// One past the last element of the second destination that a split output of `m` rows and `n`
+/// columns writes: the last row, or the last row of the entry before where that reaches further.
+fn split_end(s: &SplitView, m: usize, n: usize) -> u64 {
+    let cols = n.saturating_sub(s.from) as u64;
+    if m == 0 || cols == 0 {
+        return 0;
+    }
+    let rpb = s.rows_per_batch;
+    let row_end = |r: usize| {
+        let (b, i) = ((r / rpb) as u64, (r % rpb) as u64);
+        (s.at.offset as u64).saturating_add(b.saturating_mul(s.at.batch_stride as u64)).saturating_add(i.saturating_mul(s.at.row_stride as u64)).saturating_add(cols)
+    };
+    let last = m - 1;
+    let before = (last / rpb * rpb).checked_sub(1);
+    row_end(last).max(before.map_or(0, row_end))
 }
 
 /// Records one resolved kernel (`wide`: its 32-byte-word variant).
@@ -202,12 +243,26 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     // Without a bias a placeholder fills the (unread) bias binding.
     let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| g.placeholder().buf);
     let x_ref = if x_tex { &crate::gpu::BufRef::InputTexture(0) } else { &x.buf };
-    let mut binds: Vec<(&crate::gpu::BufRef, Access)> = vec![(x_ref, Access::Read), (&wbuf, Access::Read), (&bias_ref, Access::Read)];
+    // The ranges, from the params: rows 0..m of k inputs at the input view (nothing without
+    // outputs), the weights' rows (clamped to the last), n biases, columns 0..split of each output
+    // row at its view (the residual alike), the rest at the second destination.
+    let os = if views.out_stride == 0 { n } else { views.out_stride };
+    let out_end = view_end(views.out_offset, &[(m, os)], views.split.map_or(n, |s| s.from.min(n)));
+    let x_end = if n == 0 { 0 } else { view_end(x_offset, &[(m, xs_read)], k) };
+    let mut binds = vec![Bind::read("x", x_ref, x_end), Bind::weight("w", &wbuf, w)];
+    binds.push(match bias {
+        Some(_) => Bind::read("bias", &bias_ref, if m == 0 { 0 } else { n as u64 }),
+        None => Bind::unused("bias", &bias_ref, Access::Read),
+    });
     if let Some(r) = residual {
-        binds.push((&r.buf, Access::Read));
+        binds.push(Bind::read("residual", &r.buf, out_end));
     }
-    binds.push((&out.buf, Access::Write));
-    binds.push((&out2.unwrap_or(out).buf, Access::Write));
+    binds.push(Bind::write("out", &out.buf, out_end));
+    binds.push(match (out2, views.split) {
+        (Some(d), Some(s)) => Bind::write("out2", &d.buf, split_end(&s, m, n)),
+        // The kernel only declares it: `out` again.
+        _ => Bind::unused("out2", &out.buf, Access::Write),
+    });
     let lanes = g.lanes as usize;
     let (shader, invocations) = match kernel {
         Resolved::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
@@ -248,7 +303,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         .flatten()
         .collect();
     let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
-    g.dispatch(format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
+    g.dispatch("linear", format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
     let whole_rows = views.out_offset == 0 && (views.out_stride == 0 || views.out_stride == n) && g.lanes != 0 && n % subgroup_tile_cols(g).max(16) == 0;
     if whole_rows && super::has_texture_output(&kern) {
         g.texture_output_capable();
@@ -258,11 +313,14 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
 /// `act(x W^T + b) (+ residual)` for a contiguous `[m, k]` input; returns `[m, n]`.
 pub fn linear(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, residual: Option<&GTensor>) -> GTensor {
     let k = *x.shape.last().unwrap();
-    assert_eq!(k, w.cols, "linear: input has {k} features, weight expects {}", w.cols);
-    let m = x.numel() / k;
+    let m = x.numel() / k.max(1);
     let mut shape = x.shape.clone();
     *shape.last_mut().unwrap() = w.rows;
     let out = g.temp("linear", &shape);
+    if k != w.cols || k == 0 {
+        g.refuse("linear", format!("input has {k} features, weight expects {}", w.cols));
+        return out;
+    }
     linear_into(g, x, m, w, bias, opts, residual, &out, None, RowViews::default(), LinearKernel::Auto);
     out
 }
@@ -272,10 +330,15 @@ pub fn linear(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>,
 /// returns the first `split` columns, `[batch, rows, split]`.
 #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn linear_split(g: &mut Graph, x: &GTensor, w: &GpuWeight, bias: Option<&GTensor>, opts: LinearOpts, split: usize, dst: &GTensor, at: Strides) -> GTensor {
-    let (batch, rows, k) = (x.shape[0], x.shape[1], x.shape[2]);
-    assert_eq!(k, w.cols, "linear: input has {k} features, weight expects {}", w.cols);
-    assert!(split <= w.rows, "split at {split} of {} columns", w.rows);
+    let [batch, rows, k] = x.shape[..] else {
+        g.refuse("linear", format!("a split output takes a [batch, rows, k] input, not {:?}", x.shape));
+        return g.temp("linear", &[0]);
+    };
     let out = g.temp("linear", &[batch, rows, split]);
+    if k != w.cols || k == 0 || split > w.rows {
+        g.refuse("linear", format!("input has {k} features, weight expects {}; split at {split} of {} columns", w.cols, w.rows));
+        return out;
+    }
     let views = RowViews { out_stride: split, split: Some(SplitView { from: split, at, rows_per_batch: rows }), ..Default::default() };
     linear_into(g, x, batch * rows, w, bias, opts, None, &out, Some(dst), views, LinearKernel::Auto);
     out

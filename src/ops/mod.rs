@@ -101,6 +101,23 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         .collect()
 }
 
+/// The shaders whose launchers give `Graph::dispatch` the range of every binding from the op's
+/// spec (gpu/bounds.rs), so that their modules may be compiled without wgpu's bounds checks
+/// ([`crate::gpu::Gpu::is_checked`]; each is tried with out-of-range specs in tests/ops/bindings.rs).
+/// Not the gather: its indices come from a map in device memory. A new shader is checked until it
+/// is listed here.
+pub const RANGE_CHECKED_SHADERS: [&str; 25] = [
+    "matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop",
+    "conv1d", "conv1d_sg", "conv1d_wg", "layernorm", "layernorm_sg", "layernorm_coop",
+    "attention", "attention_sg", "attention_dec", "copy", "sample", "codebook", "embedding",
+    "elementwise", "activation", "softmax", "upsample",
+];
+
+/// Whether `kernel`'s launcher checks every binding's range ([`RANGE_CHECKED_SHADERS`]).
+pub fn launcher_checks_ranges(kernel: &crate::gpu::Kernel) -> bool {
+    RANGE_CHECKED_SHADERS.contains(&kernel.shader)
+}
+
 /// Whether a shader is a subgroup kernel, built per subgroup width (`LANES=N`; shaders/lanes.wgsl).
 pub fn is_subgroup_kernel(shader: &str) -> bool {
     matches!(shader, "gemv_sg" | "gemv_wide" | "matmul_sg" | "matmul_sg16" | "conv1d_sg" | "layernorm_sg" | "attention_sg" | "attention_dec")

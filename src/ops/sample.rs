@@ -1,8 +1,8 @@
 //! Token sampling on the device (`shaders/sample.wgsl`).
 
 use super::SampleSpec;
-use crate::gpu::graph::Access;
-use crate::gpu::{groups_for, GTensor, Graph, Kernel};
+use crate::gpu::bounds::view_end;
+use crate::gpu::{groups_for, Bind, GTensor, Graph, Kernel};
 
 /// One u32 id per logits row; rows are read at `offset + r * stride`.
 pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec) -> GTensor {
@@ -14,12 +14,13 @@ pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset
 /// [`sample`] into `out` (at least `rows` elements; a persistent state for pipelined decoding).
 #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn sample_into(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, out: &GTensor) {
-    assert!(out.numel() >= rows, "sample_into: {rows} ids do not fit a tensor of {}", out.numel());
     let params = [
         rows as u32, vocab as u32, offset as u32, stride as u32,
         spec.seed as u32, (spec.seed >> 32) as u32, spec.step, spec.greedy as u32,
         (1.0 / spec.temperature).to_bits(), spec.top_k as u32, spec.mask_id.unwrap_or(u32::MAX),
     ];
     let k = Kernel { shader: "sample", entry: "main", defines: &[] };
-    g.dispatch(format!("sample {rows}x{vocab}"), k, &params, &[(&logits.buf, Access::Read), (&out.buf, Access::Write)], groups_for(rows));
+    // Each row's vocab logits at offset + r * stride; one id per row.
+    let binds = [Bind::read("logits", &logits.buf, view_end(offset, &[(rows, stride)], vocab)), Bind::write("ids", &out.buf, rows as u64)];
+    g.dispatch("sample", format!("sample {rows}x{vocab}"), k, &params, &binds, groups_for(rows));
 }
