@@ -36,3 +36,23 @@ fn bench_without_the_reference_claims_no_pass() {
         assert!(r["pass"].is_null() && r["max_abs_err"].is_null(), "an unchecked row must not say pass: {r}");
     }
 }
+
+#[test]
+fn an_unreadable_shader_dir_is_an_error_naming_the_file() {
+    // ATTT2M_SHADER_DIR without one of the shaders: the device is not opened on the embedded
+    // copies; the error names the missing file.
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("shader-dir-cli");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for (stem, src) in attt2m::gpu::shaders::SOURCES.iter().filter(|(s, _)| *s != "copy") {
+        std::fs::write(dir.join(format!("{stem}.wgsl")), src).unwrap();
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_attt2m")).args(["selftest", "--quick"]).env("ATTT2M_SHADER_DIR", &dir).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "selftest ran without shaders/copy.wgsl in ATTT2M_SHADER_DIR");
+    assert!(stderr.contains(&dir.join("copy.wgsl").display().to_string()), "the error should name the missing file: {stderr}");
+    // With it there, the directory's shaders run.
+    std::fs::write(dir.join("copy.wgsl"), attt2m::gpu::shaders::source("copy")).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_attt2m")).args(["bench", "--no-reference", "--reps", "1", "--filter", "softmax"]).env("ATTT2M_SHADER_DIR", &dir).output().unwrap();
+    assert!(o.status.success(), "bench on a full shader directory failed: {}", String::from_utf8_lossy(&o.stderr));
+}

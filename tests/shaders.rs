@@ -36,3 +36,42 @@ fn tile_constants_are_read_from_the_shaders() {
     assert!(const_u32("gemv", "GEMV_MAX_M") >= 1);
 }
 
+
+/// A fresh directory holding every embedded shader, as a kernel developer's `ATTT2M_SHADER_DIR`.
+fn shader_copy(name: &str) -> std::path::PathBuf {
+    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("shader-dir-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    for (stem, src) in SOURCES {
+        std::fs::write(d.join(format!("{stem}.wgsl")), src).unwrap();
+    }
+    d
+}
+
+#[test]
+fn a_shader_dir_is_read_whole_or_refused() {
+    use attt2m::gpu::shaders::read_shader_dir;
+    let dir = shader_copy("lib");
+    let edited = "// edited\n".to_string() + SOURCES.iter().find(|(s, _)| *s == "softmax").unwrap().1;
+    std::fs::write(dir.join("softmax.wgsl"), &edited).unwrap();
+    let files = read_shader_dir(&dir).unwrap();
+    assert_eq!(files.len(), SOURCES.len());
+    assert_eq!(files.iter().find(|(s, _)| *s == "softmax").unwrap().1, edited, "the directory's copy, not the embedded one");
+    // Missing, a directory in the file's place, not UTF-8: each an error naming the file, never
+    // the embedded copy in its stead.
+    let path = dir.join("softmax.wgsl");
+    type Spoil = fn(&std::path::Path);
+    let spoils: [(&str, Spoil); 3] = [
+        ("missing", |p| std::fs::remove_file(p).unwrap()),
+        ("a directory", |p| std::fs::create_dir(p).unwrap()),
+        ("not UTF-8", |p| {
+            std::fs::remove_dir(p).unwrap();
+            std::fs::write(p, [0xff, 0xfe, 0x00]).unwrap()
+        }),
+    ];
+    for (what, spoil) in spoils {
+        spoil(&path);
+        let err = read_shader_dir(&dir).expect_err(what).to_string();
+        assert!(err.contains(&path.display().to_string()), "{what}: the error should name {}: {err}", path.display());
+    }
+}

@@ -136,6 +136,8 @@ impl Gpu {
     /// Opens a device. `want` (or `$ATTT2M_ADAPTER` when `want` is None) picks the first adapter
     /// whose name contains it, case-insensitively; otherwise a real GPU is preferred over a CPU one.
     pub fn new(want: Option<&str>) -> Result<Gpu> {
+        // A kernel development directory must hold every shader (no silent fall back).
+        super::shaders::load_shader_dir()?;
         let adapter = super::adapter::pick(want)?;
         let info = adapter.get_info();
         let limits = adapter.limits();

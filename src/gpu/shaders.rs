@@ -68,31 +68,60 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("copy", include_str!("../../shaders/copy.wgsl")),
 ];
 
-/// The raw source of a shader file. With `ATTT2M_SHADER_DIR` set (kernel development), files there
-/// replace the embedded copies, so a kernel can be edited and re-benchmarked without a rebuild.
+/// The raw source of a shader file: the embedded copy, or with `ATTT2M_SHADER_DIR` set the
+/// directory's ([`load_shader_dir`]).
 pub fn source(stem: &str) -> &'static str {
     let embedded = SOURCES
         .iter()
         .find(|(s, _)| *s == stem)
         .map(|(_, src)| *src)
         .unwrap_or_else(|| panic!("unknown shader `{stem}`"));
-    shader_dir_override(stem).unwrap_or(embedded)
+    match shader_dir() {
+        Ok(None) => embedded,
+        Ok(Some(dir)) => dir.iter().find(|(s, _)| *s == stem).map(|(_, src)| *src).expect("the directory holds every shader"),
+        // Gpu::new returns this error first; only a caller that builds sources without a device
+        // gets here.
+        Err((path, e)) => panic!("{}: {e} (ATTT2M_SHADER_DIR)", path.display()),
+    }
 }
 
-fn shader_dir_override(stem: &str) -> Option<&'static str> {
-    use std::collections::HashMap;
-    use std::sync::{Mutex, OnceLock};
-    static CACHE: OnceLock<Mutex<HashMap<String, &'static str>>> = OnceLock::new();
-    let dir = std::env::var_os("ATTT2M_SHADER_DIR")?;
-    let mut cache = CACHE.get_or_init(Default::default).lock().unwrap();
-    if let Some(src) = cache.get(stem) {
-        return Some(src);
-    }
-    let path = std::path::Path::new(&dir).join(format!("{stem}.wgsl"));
-    let text = std::fs::read_to_string(&path).ok()?;
-    let leaked: &'static str = Box::leak(text.into_boxed_str());
-    cache.insert(stem.to_string(), leaked);
-    Some(leaked)
+/// Every shader of [`SOURCES`] read from `dir` (`DIR/<stem>.wgsl`), or the first that is missing
+/// or unreadable as an error naming its path.
+pub fn read_shader_dir(dir: &std::path::Path) -> crate::Result<Vec<(&'static str, String)>> {
+    read_files(dir).map_err(|(path, e)| crate::Error::io(path, e))
+}
+
+fn read_files(dir: &std::path::Path) -> std::result::Result<Vec<(&'static str, String)>, (std::path::PathBuf, std::io::Error)> {
+    SOURCES
+        .iter()
+        .map(|(stem, _)| {
+            let path = dir.join(format!("{stem}.wgsl"));
+            std::fs::read_to_string(&path).map(|text| (*stem, text)).map_err(|e| (path, e))
+        })
+        .collect()
+}
+
+/// Reads `ATTT2M_SHADER_DIR` (kernel development: kernels edited and re-benchmarked without a
+/// rebuild), once per process: every shader then comes from there. A file missing or unreadable
+/// there is an error naming its path, not a silent fall back to the embedded copy (which would
+/// run other code than the one being edited); start the directory from a copy of `shaders/`.
+/// Unset or empty: the embedded sources. [`crate::gpu::Gpu::new`] calls this.
+pub fn load_shader_dir() -> crate::Result<()> {
+    shader_dir().as_ref().map(|_| ()).map_err(|(path, e)| {
+        let why = format!("{e} (ATTT2M_SHADER_DIR is set: it must hold every shader, as a copy of shaders/ does)");
+        crate::Error::io(path, std::io::Error::new(e.kind(), why))
+    })
+}
+
+type ShaderDir = std::result::Result<Option<Vec<(&'static str, &'static str)>>, (std::path::PathBuf, std::io::Error)>;
+
+fn shader_dir() -> &'static ShaderDir {
+    static DIR: std::sync::OnceLock<ShaderDir> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let Some(dir) = std::env::var_os("ATTT2M_SHADER_DIR").filter(|d| !d.is_empty()) else { return Ok(None) };
+        let files = read_files(std::path::Path::new(&dir))?;
+        Ok(Some(files.into_iter().map(|(stem, text)| (stem, &*Box::leak(text.into_boxed_str()))).collect()))
+    })
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
