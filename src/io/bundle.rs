@@ -100,7 +100,7 @@ pub fn validate_all(store: &WeightStore) -> Result<BTreeMap<Component, Config>> 
     }
     let mut configs = BTreeMap::new();
     for (c, part) in &parts {
-        if let Some(cfg) = check_table(*c, &shape_table(part), &part.metadata, &mut problems) {
+        if let Some(cfg) = check_table(*c, &shape_table(part), &part.metadata, "", &mut problems) {
             configs.insert(*c, cfg);
         }
     }

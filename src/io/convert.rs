@@ -126,6 +126,7 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
         (Component::Transformer, "n_head"),
         (Component::ClipText, "transformer_heads"),
         (Component::Vqvae, "dilation_growth_rate"),
+        (Component::Vqvae, "bpst_heads"),
     ] {
         if let Some(v) = configs.get(&c).and_then(|cfg| cfg.get(sym)) {
             meta.insert(sym.into(), v.to_string());

@@ -6,15 +6,18 @@
 //! buffers the engine rebuilds, and how each config symbol is inferred from shapes (or read from
 //! metadata, with the official default). [`validate`] reports **all** problems at once.
 
+mod check;
 pub(crate) mod expr;
+mod infer;
 
 pub use crate::io::bundle::{detect, validate_all};
 pub use expr::Vars;
+pub use infer::Source;
 
 use crate::error::{Error, Result};
 use crate::io::weights::{DType, WeightStore};
 use serde::Deserialize;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -110,8 +113,33 @@ pub struct Variant {
     #[serde(default)]
     pub derived: BTreeMap<String, Derived>,
     #[serde(default)]
-    pub constraints: Vec<String>,
+    pub constraints: Vec<Constraint>,
     pub keys: Vec<KeyRule>,
+}
+
+/// A condition on symbols (`embed_dim % n_head == 0`), optionally with the reason the engine
+/// needs it, which a failure message repeats.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub enum Constraint {
+    Plain(String),
+    Explained { check: String, why: String },
+}
+
+impl Constraint {
+    /// The comparison.
+    pub fn check(&self) -> &str {
+        match self {
+            Constraint::Plain(c) | Constraint::Explained { check: c, .. } => c,
+        }
+    }
+    /// Why the engine needs it, if the schema says.
+    pub fn why(&self) -> Option<&str> {
+        match self {
+            Constraint::Plain(_) => None,
+            Constraint::Explained { why, .. } => Some(why),
+        }
+    }
 }
 
 /// How one config symbol is found: shapes first (`from`, `count`), then metadata, then default.
@@ -124,8 +152,9 @@ pub struct SymbolRule {
     pub count: Option<CountRule>,
     #[serde(default)]
     pub meta: Option<String>,
+    /// A number, or an expression in the symbols inferred before (`width/64`).
     #[serde(default)]
-    pub default: Option<usize>,
+    pub default: Option<Dim>,
     #[serde(default)]
     pub note: Option<String>,
 }
@@ -331,7 +360,7 @@ pub fn validate_table(
     metadata: &BTreeMap<String, String>,
 ) -> Result<Config> {
     let mut problems = Vec::new();
-    let cfg = check_table(component, table, metadata, &mut problems);
+    let cfg = check_table(component, table, metadata, "", &mut problems);
     match cfg {
         Some(c) if problems.is_empty() => Ok(c),
         _ => Err(Error::Schema { path: path.to_path_buf(), problems }),
@@ -339,183 +368,55 @@ pub fn validate_table(
 }
 
 /// Core of validation: pushes problems (prefixed with the component) and returns the config
-/// when symbols could be inferred.
+/// when symbols could be inferred. A file with problems is re-checked with the other sizes its
+/// tensors offer ([`infer::search`]), so that one mis-shaped tensor is reported as itself.
+/// `shown` is the prefix the table's names have in the file (`clip.` in a bundle), for messages.
 pub(crate) fn check_table(
     component: Component,
     table: &ShapeTable,
     metadata: &BTreeMap<String, String>,
+    shown: &str,
     problems: &mut Vec<String>,
 ) -> Option<Config> {
     let schema = component.schema();
-    let p0 = problems.len();
-    let push = |problems: &mut Vec<String>, m: String| problems.push(format!("{component}: {m}"));
     let Some(variant) = schema.variants.iter().find(|v| table.contains_key(&v.marker)) else {
         let markers: Vec<_> = schema.variants.iter().map(|v| format!("`{}`", v.marker)).collect();
-        push(problems, format!("not a {component} file: none of {} present", markers.join(" / ")));
+        problems.push(format!("{component}: not a {component} file: none of {} present", markers.join(" / ")));
         return None;
     };
-    let mut cfg = Config::new(component, &variant.name, BTreeMap::new());
-    for rule in &variant.symbols {
-        match infer(rule, table, metadata, &cfg.symbols) {
-            Ok(v) => {
-                cfg.symbols.insert(rule.name.clone(), v);
-            }
-            Err(m) => push(problems, format!("cannot infer `{}`: {m}", rule.name)),
-        }
+    let run = |overrides: &Vars| check::check_variant(component, variant, table, metadata, shown, overrides);
+    let mut best = run(&Vars::new());
+    if !best.problems.is_empty() {
+        best = infer::search(variant, table, best, run);
     }
-    if problems.len() > p0 {
-        return None;
-    }
-    for (name, d) in &variant.derived {
-        let v = cfg.symbols.get(&d.from).copied().unwrap_or(0);
-        match d.map.get(&v.to_string()) {
-            Some(s) => {
-                cfg.strings.insert(name.clone(), s.clone());
-            }
-            None => {
-                let known: Vec<_> = d.map.iter().map(|(k, s)| format!("{k} → {s}")).collect();
-                push(problems, format!("{} = {v} matches no {name} ({})", d.from, known.join(", ")))
-            }
-        }
-    }
-    for c in &variant.constraints {
-        match expr::check(c, &cfg.symbols) {
-            Ok(true) => {}
-            Ok(false) => {
-                push(problems, format!("constraint `{c}` fails ({})", show_symbols(&cfg.symbols)))
-            }
-            Err(m) => push(problems, format!("constraint `{c}`: {m}")),
-        }
-    }
-    let expected = match expand_keys(variant, &cfg.symbols) {
-        Ok(e) => e,
-        Err(m) => {
-            push(problems, m);
-            return None;
-        }
-    };
-    let names: BTreeSet<&str> = expected.iter().map(|e| e.name.as_str()).collect();
-    for e in &expected {
-        match table.get(&e.name) {
-            None if e.optional => {}
-            None => push(
-                problems,
-                format!("missing tensor `{}` (expected shape {:?})", e.name, e.shape),
-            ),
-            Some((dt, shape)) => {
-                if *shape != e.shape {
-                    push(
-                        problems,
-                        format!(
-                            "tensor `{}`: expected shape {:?}, got {:?}",
-                            e.name, e.shape, shape
-                        ),
-                    );
-                }
-                let allowed = if e.float { &schema.dtypes.float } else { &schema.dtypes.int };
-                if !allowed.iter().any(|a| a == dt.name()) {
-                    push(
-                        problems,
-                        format!(
-                            "tensor `{}`: dtype {dt}, expected one of {}",
-                            e.name,
-                            allowed.join("/")
-                        ),
-                    );
-                }
-            }
-        }
-    }
-    for k in table.keys() {
-        if !names.contains(k.as_str()) && !schema.ignore.matches(k) {
-            push(problems, format!("unexpected tensor `{k}`"));
-        }
-    }
-    Some(cfg)
+    problems.extend(best.problems.into_iter().map(|m| format!("{component}: {m}")));
+    best.value
 }
 
-fn show_symbols(s: &BTreeMap<String, usize>) -> String {
-    s.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
-}
-
-/// Infers one symbol.
-fn infer(
-    rule: &SymbolRule,
-    table: &ShapeTable,
-    meta: &BTreeMap<String, String>,
-    vars: &Vars,
-) -> std::result::Result<usize, String> {
-    let mut tried = Vec::new();
-    for f in &rule.from {
-        let key = expr::expand(&f.key, vars)?;
-        if let Some((_, shape)) = table.get(&key) {
-            let x = *shape.get(f.dim).ok_or_else(|| {
-                format!("tensor `{key}` has rank {}, needs dim {}", shape.len(), f.dim)
-            })?;
-            return match &f.value {
-                None => Ok(x),
-                Some(e) => {
-                    let mut v = vars.clone();
-                    v.insert("x".into(), x);
-                    expr::eval_usize(e, &v)
-                        .map_err(|m| format!("from `{key}` dim {} = {x}: {m}", f.dim))
-                }
-            };
-        }
-        tried.push(format!("`{key}`"));
+/// Every binding of a key rule's range variables (the Cartesian product of its ranges).
+pub(crate) fn combos(rule: &KeyRule, vars: &Vars) -> std::result::Result<Vec<Vars>, String> {
+    let mut combos: Vec<Vars> = vec![vars.clone()];
+    for (name, r) in &rule.ranges {
+        let (a, b) = expr::range(r, vars)?;
+        combos = combos
+            .into_iter()
+            .flat_map(|v| {
+                (a..b).map(move |i| {
+                    let mut v = v.clone();
+                    v.insert(name.clone(), i);
+                    v
+                })
+            })
+            .collect();
     }
-    if let Some(c) = &rule.count {
-        let mut n = 0usize;
-        // Bounded so a forged file cannot make us loop for long.
-        while n < 4096 {
-            let mut v = vars.clone();
-            v.insert("i".into(), c.start + n);
-            if !table.contains_key(&expr::expand(&c.key, &v)?) {
-                break;
-            }
-            n += 1;
-        }
-        return Ok(n);
-    }
-    if let Some(k) = &rule.meta {
-        if let Some(s) = meta.get(k) {
-            return s
-                .trim()
-                .trim_matches('"')
-                .parse()
-                .map_err(|_| format!("metadata `{k}` = {s:?} is not an integer"));
-        }
-    }
-    if let Some(d) = rule.default {
-        return Ok(d);
-    }
-    Err(format!("none of {} present", tried.join(", ")))
+    Ok(combos)
 }
 
 /// Expands every key template of `variant` with `vars`.
-fn expand_keys(variant: &Variant, vars: &Vars) -> std::result::Result<Vec<ExpectedKey>, String> {
+pub(crate) fn expand_keys(variant: &Variant, vars: &Vars) -> std::result::Result<Vec<ExpectedKey>, String> {
     let mut out = Vec::new();
     for rule in &variant.keys {
-        // Cartesian product over the rule's ranges.
-        let ranges: Vec<(String, usize, usize)> = rule
-            .ranges
-            .iter()
-            .map(|(k, r)| expr::range(r, vars).map(|(a, b)| (k.clone(), a, b)))
-            .collect::<std::result::Result<_, _>>()?;
-        let mut combos: Vec<Vars> = vec![vars.clone()];
-        for (name, a, b) in &ranges {
-            combos = combos
-                .into_iter()
-                .flat_map(|v| {
-                    (*a..*b).map(move |i| {
-                        let mut v = v.clone();
-                        v.insert(name.clone(), i);
-                        v
-                    })
-                })
-                .collect();
-        }
-        for v in combos {
+        for v in combos(rule, vars)? {
             let name = expr::expand(&rule.key, &v)?;
             let shape = rule
                 .shape

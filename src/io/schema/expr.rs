@@ -1,6 +1,7 @@
 //! Integer expressions of the schema files: `2+down_t`, `fc_rate*embed_dim`, `x/2`,
-//! `embed_dim % n_head == 0`. Checked arithmetic; `/` must divide exactly (a shape that is not
-//! a multiple is a mismatch, not a rounding).
+//! `embed_dim % n_head == 0`, `pow(dilation_growth_rate, depth - 1) <= 4096`. Checked
+//! arithmetic (a forged size is an error, never an overflow); `/` must divide exactly (a shape
+//! that is not a multiple is a mismatch, not a rounding).
 
 use std::collections::BTreeMap;
 
@@ -40,6 +41,24 @@ pub fn check(src: &str, vars: &Vars) -> Result<bool, String> {
         }
     }
     Err(format!("constraint `{src}` has no comparison"))
+}
+
+/// The symbols an expression or constraint refers to, in order of first use (function names
+/// excluded).
+pub fn symbols(src: &str) -> Vec<String> {
+    // Comparison operators are not expression tokens; only the names matter here.
+    let names: String = src.chars().map(|c| if "<>=!".contains(c) { ' ' } else { c }).collect();
+    let toks = lex(&names).unwrap_or_default();
+    let mut out: Vec<String> = Vec::new();
+    for (i, t) in toks.iter().enumerate() {
+        if let Tok::Ident(name) = t {
+            let call = toks.get(i + 1) == Some(&Tok::Op('('));
+            if !call && !out.contains(name) {
+                out.push(name.clone());
+            }
+        }
+    }
+    out
 }
 
 /// Replaces every `{expr}` in a key template by its value.
@@ -155,8 +174,8 @@ impl Parser<'_> {
         self.pos += 1;
         match t {
             Tok::Num(n) => Ok(n),
-            // min(a, b), max(a, b), div(a, b) (floor division).
-            Tok::Ident(f) if matches!(f.as_str(), "min" | "max" | "div") && self.peek_op() == Some('(') => {
+            // min(a, b), max(a, b), div(a, b) (floor division), pow(a, b).
+            Tok::Ident(f) if matches!(f.as_str(), "min" | "max" | "div" | "pow") && self.peek_op() == Some('(') => {
                 self.pos += 1;
                 let a = self.sum()?;
                 if self.peek_op() != Some(',') {
@@ -171,15 +190,18 @@ impl Parser<'_> {
                 match f.as_str() {
                     "min" => Ok(a.min(b)),
                     "max" => Ok(a.max(b)),
+                    "pow" => u32::try_from(b)
+                        .ok()
+                        .and_then(|b| a.checked_pow(b))
+                        .ok_or_else(|| format!("overflow in `{}`", self.src)),
                     _ if b == 0 => Err(format!("division by zero in `{}`", self.src)),
                     _ => Ok(a.div_euclid(b)),
                 }
             }
-            Tok::Ident(name) => self
-                .vars
-                .get(&name)
-                .map(|&v| v as i64)
-                .ok_or_else(|| format!("unknown symbol `{name}`")),
+            Tok::Ident(name) => {
+                let v = *self.vars.get(&name).ok_or_else(|| format!("unknown symbol `{name}`"))?;
+                i64::try_from(v).map_err(|_| format!("{name} = {v} is too large"))
+            }
             Tok::Op('(') => {
                 let v = self.sum()?;
                 if self.peek_op() != Some(')') {
@@ -213,5 +235,11 @@ mod tests {
         assert_eq!(eval("1 << down_t", &v).unwrap(), 4);
         assert_eq!(eval("3 * 1 << 2", &v).unwrap(), 12);
         assert_eq!(eval("max(1, div(8, w)) + min(w, 3)", &v).unwrap(), 4);
+        assert_eq!(eval("pow(3, down_t)", &v).unwrap(), 9);
+        assert_eq!(eval("pow(w, 0)", &v).unwrap(), 1);
+        assert!(eval("pow(4294967295, 3)", &v).is_err());
+        assert!(eval("pow(2, 0 - 1)", &v).is_err());
+        assert_eq!(symbols("embed_dim / n_head % 4 + pow(w, down_t) == 0"), ["embed_dim", "n_head", "w", "down_t"]);
+        assert_eq!(symbols("1 << down_t <= w"), ["down_t", "w"]);
     }
 }

@@ -129,10 +129,8 @@ fn count_layers(store: &WeightStore, prefix: &str) -> usize {
 }
 
 fn heads_for(store: &WeightStore, width: usize) -> Result<usize> {
-    let meta = ["transformer_heads", "clip.transformer_heads", "num_attention_heads"]
-        .iter()
-        .find_map(|k| store.meta_usize(k));
-    let heads = match meta {
+    // As the schema (weights_schema/clip_text.json): metadata `transformer_heads`, else width / 64.
+    let heads = match store.meta_usize("transformer_heads") {
         Some(h) => h,
         // OpenAI's build_model: heads = width // 64 (8 for ViT-B/32).
         None if width.is_multiple_of(64) => width / 64,

@@ -52,13 +52,13 @@ impl TransformerConfig {
                 got: format!("[{head_rows}, {head_in}]"),
             });
         }
-        let block_size = if let Some(s) = store.shape("trans_base.pos_embed.embed") {
-            s[0]
-        } else if let Some(s) = store.shape("trans_base.blocks.0.attn.mask") {
-            s[s.len() - 2]
-        } else {
-            51
-        };
+        // The schema's sources, in its order (weights_schema/transformer.json), so the engine
+        // runs the block_size `inspect` reports.
+        let block_size = [("trans_base.pos_embed.embed", 0), ("trans_base.pos_embedding.weight", 0), ("trans_base.blocks.0.attn.mask", 2)]
+            .into_iter()
+            .find_map(|(k, d)| store.shape(k).and_then(|s| s.get(d).copied()))
+            .or_else(|| store.meta_usize("block_size"))
+            .unwrap_or(51);
         let num_layers_base = count(store, "trans_base.blocks");
         let num_layers_head = count(store, "trans_head.blocks");
         let num_layers_cross = count(store, "trans_base.cross_att");
