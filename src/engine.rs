@@ -115,11 +115,28 @@ pub struct Engine<B: Backend> {
     pub load_time: Duration,
 }
 
+/// The file as `inspect` judges it (shapes, sizes the model can run, metadata, finite values,
+/// usable statistics), then the parts the engine needs: every component and the statistics.
+fn check_bundle(store: &WeightStore) -> Result<()> {
+    crate::io::validate::for_load(store, &crate::io::schema::Component::ALL)?;
+    for key in ["mean", "std"] {
+        if !store.contains(key) {
+            return Err(Error::format(
+                &store.path,
+                format!("not a bundle: no `{key}` tensor (feature statistics). Build one with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Engine<GpuBackend> {
     /// Opens a bundle (`attt2m convert … --out BUNDLE` or `attt2m synth`) on the GPU.
     pub fn open(path: &Path, opts: &EngineOptions) -> Result<Self> {
         let t = Instant::now();
         let store = WeightStore::open(path)?;
+        // A bad file is refused before the device is touched.
+        check_bundle(&store)?;
         let gpu = Arc::new(Gpu::new(opts.adapter.as_deref())?);
         let dtype = if opts.f16 { WeightDType::F16 } else { WeightDType::F32 };
         let tokenizer = match &opts.tokenizer {
@@ -127,7 +144,7 @@ impl Engine<GpuBackend> {
             None => ClipTokenizer::embedded()?,
         };
         // The kernels `attt2m tune` measured fastest on this adapter and build, else its profile's.
-        let mut e = Engine::load(crate::diag::tune::backend(gpu, dtype)?, &store, tokenizer)?;
+        let mut e = Engine::load_checked(crate::diag::tune::backend(gpu, dtype)?, &store, tokenizer)?;
         e.backend.gpu.wait()?;
         e.load_time = t.elapsed();
         Ok(e)
@@ -135,17 +152,16 @@ impl Engine<GpuBackend> {
 }
 
 impl<B: Backend> Engine<B> {
-    /// Builds an engine on `backend` from a bundle already in memory.
-    pub fn load(mut backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
+    /// Builds an engine on `backend` from a bundle already in memory (validated first, as
+    /// `inspect` validates it).
+    pub fn load(backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
+        check_bundle(store)?;
+        Self::load_checked(backend, store, tokenizer)
+    }
+
+    /// [`Engine::load`] of a store [`check_bundle`] accepted.
+    fn load_checked(mut backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
         let t = Instant::now();
-        for key in ["mean", "std"] {
-            if !store.contains(key) {
-                return Err(Error::format(
-                    &store.path,
-                    format!("not a bundle: no `{key}` tensor (feature statistics). Build one with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`"),
-                ));
-            }
-        }
         let clip = ClipText::load(&mut backend, store)?;
         let transformer = Transformer::load(&mut backend, store)?;
         let vqvae = VqVae::load(&mut backend, store)?;

@@ -94,6 +94,7 @@ pub fn run_embed_text(args: &EmbedTextArgs) -> anyhow::Result<()> {
     let tok = load_tokenizer(args.tokenizer.as_deref())?;
     let (texts, rows) = tokenize_all(&tok, &args.texts)?;
     let store = WeightStore::open(&args.clip)?;
+    crate::io::validate::for_load(&store, &[crate::io::schema::Component::ClipText])?;
     let (word, sentence) = if args.cpu {
         embed(&mut CpuBackend::new(), &store, &rows)?
     } else {

@@ -4,6 +4,7 @@
 use crate::backend::Backend;
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::bundle::Dataset;
+use crate::io::schema::Component;
 use crate::io::weights::WeightStore;
 use crate::model::clip::ClipText;
 use crate::model::transformer::{Conditioning, Transformer};
@@ -51,7 +52,12 @@ pub struct PlanArgs {
 /// Runs `attt2m plan`.
 pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     let store = match &args.weights {
-        Some(p) => WeightStore::open(p)?,
+        Some(p) => {
+            let store = WeightStore::open(p)?;
+            let needs = if args.stage == Stage::Clip { Component::ClipText } else { Component::Transformer };
+            crate::io::validate::for_load(&store, &[needs])?;
+            store
+        }
         None => {
             let (t, m) = crate::io::synth::synth_bundle(Dataset::T2m, 1, args.small);
             WeightStore::from_parts("synthetic", t, m)

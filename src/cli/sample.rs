@@ -3,6 +3,7 @@
 use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::npy::read_npy_f32;
+use crate::io::schema::Component;
 use crate::io::weights::WeightStore;
 use crate::io::write_atomic;
 use crate::model::sampler::{generate, SampleOptions};
@@ -82,6 +83,7 @@ pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
     ]);
     super::paths::check_distinct(&inputs, &[("--out", &args.out)])?;
     let store = WeightStore::open(&args.transformer)?;
+    crate::io::validate::for_load(&store, &[Component::Transformer])?;
     let ids = if args.cpu {
         let mut b = CpuBackend::new();
         let (word, sentence) = conditioning(&mut b, args)?;
@@ -110,7 +112,9 @@ fn conditioning<B: Backend>(b: &mut B, args: &SampleArgs) -> anyhow::Result<(Ten
         if truncated {
             eprintln!("warning: --text is longer than CLIP's 77 tokens and was truncated");
         }
-        let model = crate::model::clip::ClipText::load(b, &WeightStore::open(clip)?).with_context(|| format!("loading {}", clip.display()))?;
+        let store = WeightStore::open(clip)?;
+        crate::io::validate::for_load(&store, &[Component::ClipText])?;
+        let model = crate::model::clip::ClipText::load(b, &store).with_context(|| format!("loading {}", clip.display()))?;
         let (word, sentence) = model.embed(b, &[ids])?;
         let (ctx, w) = (word.shape[1], word.shape[2]);
         let e = sentence.shape[1];

@@ -6,6 +6,7 @@ use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
 use crate::io::motion::{denormalize, normalize};
 use crate::io::npy::{read_npy_f32, read_npy_ids_shaped, write_npy_f32};
+use crate::io::schema::Component;
 use crate::io::weights::WeightStore;
 use crate::model::vqvae::VqVae;
 use crate::Tensor;
@@ -183,6 +184,7 @@ trait Job {
 
 fn dispatch<J: Job>(dev: &DeviceArgs, weights: &Path, job: J) -> anyhow::Result<J::Out> {
     let store = WeightStore::open(weights)?;
+    crate::io::validate::for_load(&store, &[Component::Vqvae])?;
     if dev.cpu {
         job.run(&mut CpuBackend::new(), &store)
     } else {

@@ -6,9 +6,8 @@
 //! holds one component uses that component's own names with no prefix.
 
 use crate::error::{Error, Result};
-use crate::io::schema::{check_table, shape_table, Component, Config};
+use crate::io::schema::Component;
 use crate::io::weights::WeightStore;
-use std::collections::BTreeMap;
 
 /// Prefix of the CLIP text tower inside a bundle.
 pub const CLIP_PREFIX: &str = "clip.";
@@ -53,28 +52,48 @@ pub fn is_bundle(store: &WeightStore) -> bool {
 /// Splits a file into per-component stores (names as the schema expects them) and the keys
 /// that belong to none of them.
 pub fn split(store: &WeightStore) -> (Vec<(Component, WeightStore)>, Vec<String>) {
-    let mut parts = Vec::new();
+    let (parts, leftovers) = assign(store);
+    let parts = parts
+        .into_iter()
+        .map(|p| {
+            let tensors = p.names.into_iter().map(|(name, key)| (name, store.tensors[key].clone())).collect();
+            (p.component, WeightStore { path: store.path.clone(), tensors, metadata: store.metadata.clone() })
+        })
+        .collect();
+    (parts, leftovers)
+}
+
+/// The keys of one component in a file.
+pub(crate) struct Part<'a> {
+    pub component: Component,
+    /// The prefix its keys have in the file (`clip.` in a bundle), for messages.
+    pub shown: &'static str,
+    /// `(name the schema sees, key in the file)`.
+    pub names: Vec<(String, &'a str)>,
+}
+
+/// Which component each key of `store` belongs to, and the keys that belong to none. Borrows
+/// only: validation needs no tensor copies.
+pub(crate) fn assign(store: &WeightStore) -> (Vec<Part<'_>>, Vec<String>) {
     let prefixed_clip = store.tensors.keys().any(|k| k.starts_with(CLIP_PREFIX));
-    let filtered = |f: &dyn Fn(&str) -> bool| WeightStore {
-        path: store.path.clone(),
-        tensors: store
-            .tensors
-            .iter()
-            .filter(|(k, _)| f(k))
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect(),
-        metadata: store.metadata.clone(),
+    let keys = |f: &dyn Fn(&str) -> bool| -> Vec<(String, &str)> {
+        store.tensors.keys().filter(|k| f(k)).map(|k| (k.clone(), k.as_str())).collect()
     };
-    let mut leftovers = Vec::new();
+    let mut parts = Vec::new();
     for c in detect(store) {
-        let part = match c {
-            Component::ClipText if prefixed_clip => store.sub(CLIP_PREFIX),
+        let names = match c {
+            Component::ClipText if prefixed_clip => store
+                .tensors
+                .keys()
+                .filter_map(|k| k.strip_prefix(CLIP_PREFIX).map(|n| (n.to_string(), k.as_str())))
+                .collect(),
             // A CLIP-only file: every key not claimed by another component is CLIP's to judge.
-            Component::ClipText => filtered(&|k| !is_vq(k) && !is_trans(k) && !is_stat(k)),
-            Component::Vqvae => filtered(&is_vq),
-            Component::Transformer => filtered(&is_trans),
+            Component::ClipText => keys(&|k| !is_vq(k) && !is_trans(k) && !is_stat(k)),
+            Component::Vqvae => keys(&is_vq),
+            Component::Transformer => keys(&is_trans),
         };
-        parts.push((c, part));
+        let shown = if c == Component::ClipText && prefixed_clip { CLIP_PREFIX } else { "" };
+        parts.push(Part { component: c, shown, names });
     }
     let claimed = |k: &str| {
         is_vq(k)
@@ -82,84 +101,8 @@ pub fn split(store: &WeightStore) -> (Vec<(Component, WeightStore)>, Vec<String>
             || is_stat(k)
             || (if prefixed_clip { k.starts_with(CLIP_PREFIX) } else { unprefixed_clip(store) })
     };
-    for k in store.tensors.keys() {
-        if !claimed(k) {
-            leftovers.push(k.clone());
-        }
-    }
+    let leftovers = store.tensors.keys().filter(|k| !claimed(k)).cloned().collect();
     (parts, leftovers)
-}
-
-/// Validates every component of a file (and the statistics of a bundle), reporting all
-/// problems of all components in one [`Error::Schema`].
-pub fn validate_all(store: &WeightStore) -> Result<BTreeMap<Component, Config>> {
-    let (parts, leftovers) = split(store);
-    let mut problems = Vec::new();
-    if parts.is_empty() {
-        problems.push("no known component (CLIP text, VQ-VAE or transformer) found".to_string());
-    }
-    let mut configs = BTreeMap::new();
-    for (c, part) in &parts {
-        if let Some(cfg) = check_table(*c, &shape_table(part), &part.metadata, "", &mut problems) {
-            configs.insert(*c, cfg);
-        }
-    }
-    for k in leftovers {
-        problems.push(format!("unexpected tensor `{k}` (belongs to no component)"));
-    }
-    check_stats(store, configs.get(&Component::Vqvae), &mut problems);
-    check_consistency(&configs, &mut problems);
-    if problems.is_empty() {
-        Ok(configs)
-    } else {
-        Err(Error::Schema { path: store.path.clone(), problems })
-    }
-}
-
-/// Components of one bundle must fit together: the transformer predicts the VQ-VAE's codes and
-/// reads CLIP's word (width) and sentence (embed_dim) features.
-fn check_consistency(configs: &BTreeMap<Component, Config>, problems: &mut Vec<String>) {
-    let get = |c: Component, s: &str| configs.get(&c).and_then(|cfg| cfg.get(s));
-    let pairs = [
-        ((Component::Transformer, "num_vq"), (Component::Vqvae, "nb_code")),
-        ((Component::Transformer, "clip_dim"), (Component::ClipText, "width")),
-        ((Component::Transformer, "clip_dim"), (Component::ClipText, "embed_dim")),
-        ((Component::Transformer, "word_len"), (Component::ClipText, "context")),
-    ];
-    for ((ca, a), (cb, b)) in pairs {
-        if let (Some(x), Some(y)) = (get(ca, a), get(cb, b)) {
-            if x != y {
-                problems.push(format!("bundle: {ca} {a} = {x} but {cb} {b} = {y}"));
-            }
-        }
-    }
-}
-
-/// `mean`/`std` must come together, be f32 vectors and match the VQ-VAE's channel count.
-fn check_stats(store: &WeightStore, vq: Option<&Config>, problems: &mut Vec<String>) {
-    let present: Vec<_> = STATS.iter().filter(|s| store.contains(s)).collect();
-    if present.is_empty() {
-        return;
-    }
-    if present.len() == 1 {
-        problems.push(format!("stats: `{}` without its partner", present[0]));
-    }
-    for s in present {
-        let t = &store.tensors[*s];
-        if t.dtype != crate::io::weights::DType::F32 {
-            problems.push(format!("stats: `{s}` is {}, expected F32", t.dtype));
-        }
-        let want = vq.and_then(|c| c.get("out_channels"));
-        match (t.shape.as_slice(), want) {
-            ([n], Some(w)) if *n != w => {
-                problems.push(format!("stats: `{s}` has {n} channels, the VQ-VAE decodes {w}"))
-            }
-            ([_], _) => {}
-            (other, _) => {
-                problems.push(format!("stats: `{s}` has shape {other:?}, expected a vector"))
-            }
-        }
-    }
 }
 
 /// The component store of `c` inside `store`, or an error if absent.

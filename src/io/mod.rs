@@ -62,4 +62,5 @@ pub mod pickle;
 pub mod schema;
 pub mod synth;
 pub mod tokenizer;
+pub mod validate;
 pub mod weights;

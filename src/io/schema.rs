@@ -10,7 +10,8 @@ mod check;
 pub(crate) mod expr;
 mod infer;
 
-pub use crate::io::bundle::{detect, validate_all};
+pub use crate::io::bundle::detect;
+pub use crate::io::validate::validate_all;
 pub use expr::Vars;
 pub use infer::Source;
 
