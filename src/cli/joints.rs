@@ -97,6 +97,8 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
     if let (Some(mp), Some(sp)) = (&args.mean, &args.std) {
         let mean = read_npy_f32(mp)?;
         let std = read_npy_f32(sp)?;
+        crate::io::finite::check_stats_file(mp, &mean.data, &mean.shape, false)?;
+        crate::io::finite::check_stats_file(sp, &std.data, &std.shape, true)?;
         features = denormalize(&features, &mean, &std).with_context(|| {
             format!("de-normalising with {} and {}", mp.display(), sp.display())
         })?;

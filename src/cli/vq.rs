@@ -4,6 +4,7 @@
 
 use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
+use crate::io::finite::check_stats_file;
 use crate::io::motion::{denormalize, normalize};
 use crate::io::npy::{read_npy_f32, read_npy_ids_shaped, write_npy_f32};
 use crate::io::schema::Component;
@@ -123,7 +124,12 @@ pub struct ReconstructReport {
 fn load_stats(s: &StatsArgs) -> anyhow::Result<Option<(Tensor, Tensor)>> {
     match (&s.mean, &s.std) {
         (None, None) => Ok(None),
-        (Some(m), Some(sd)) => Ok(Some((read_npy_f32(m)?, read_npy_f32(sd)?))),
+        (Some(m), Some(sd)) => {
+            let (mean, std) = (read_npy_f32(m)?, read_npy_f32(sd)?);
+            check_stats_file(m, &mean.data, &mean.shape, false)?;
+            check_stats_file(sd, &std.data, &std.shape, true)?;
+            Ok(Some((mean, std)))
+        }
         _ => bail!("--mean and --std go together: give both or neither"),
     }
 }

@@ -11,6 +11,7 @@ use crate::io::bundle::{self, Dataset, CLIP_PREFIX};
 use crate::io::checkpoint::load_checkpoint_bytes_preferring;
 use crate::io::schema::{self, expected_keys, Component, Config};
 use crate::io::synth::BUNDLE_FORMAT;
+use crate::io::validate;
 use crate::io::weights::{write_safetensors, DType, StoredTensor, WeightStore};
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet};
@@ -109,6 +110,12 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
         }
         let cfg = schema::validate(*c, &store)?;
         let mut part = keep_expected(&store, &cfg)?;
+        // Non-finite weights are blamed on the input that holds them.
+        let mut problems = Vec::new();
+        validate::check_finite(&part, &mut problems);
+        if !problems.is_empty() {
+            return Err(Error::Schema { path: store.path.clone(), problems });
+        }
         if *c == Component::ClipText && cfg.variant == "huggingface" {
             part = hf_clip_to_openai(&store.path, &part, &cfg)?;
         }
@@ -134,7 +141,7 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
     }
     if let (Some(m), Some(s)) = (&opts.mean, &opts.std) {
         for (name, p) in [("mean", m), ("std", s)] {
-            let (t, sha) = read_npy_vector(p)?;
+            let (t, sha) = read_npy_vector(p, name == "std")?;
             meta.insert(
                 format!("source.{name}"),
                 p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
@@ -315,8 +322,9 @@ pub fn cast_floats_f16(tensors: &mut BTreeMap<String, StoredTensor>, keep: impl 
     }
 }
 
-/// A 1-D f32 (or f64, narrowed) `.npy` array as a tensor, plus the file's sha256.
-fn read_npy_vector(path: &Path) -> Result<(StoredTensor, String)> {
+/// A 1-D f32 (or f64, narrowed) `.npy` array of feature statistics as a tensor, plus the
+/// file's sha256; a mean must be finite, a std finite and > 0.
+fn read_npy_vector(path: &Path, is_std: bool) -> Result<(StoredTensor, String)> {
     let bytes = crate::io::read_file(path)?;
     let sha = hex(&Sha256::digest(&bytes));
     let bad = |m: String| Error::format(path, m);
@@ -335,6 +343,7 @@ fn read_npy_vector(path: &Path) -> Result<(StoredTensor, String)> {
             .map(|x| x as f32)
             .collect(),
     };
+    crate::io::finite::check_stats_file(path, &v, &[v.len()], is_std)?;
     Ok((StoredTensor::from_f32(&[v.len()], &v), sha))
 }
 

@@ -56,6 +56,7 @@ pub mod attention_map;
 pub mod bundle;
 pub mod checkpoint;
 pub mod convert;
+pub mod finite;
 pub mod motion;
 pub mod npy;
 pub mod pickle;

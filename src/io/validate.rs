@@ -5,16 +5,20 @@
 //!
 //! A file is valid when each component matches its schema (`weights_schema/*.json`: tensors,
 //! shapes, dtypes, and the sizes the model can run), the components fit together, the metadata
-//! agrees with the tensors, and the feature statistics fit.
+//! agrees with the tensors, every float is finite, and the feature statistics can be used.
 
 use crate::error::{Error, Result};
 use crate::io::bundle::{assign, detect, Dataset, STATS};
+use crate::io::finite;
 use crate::io::schema::{check_table, Component, Config, ShapeTable};
-use crate::io::weights::{DType, WeightStore};
+use crate::io::weights::{DType, StoredTensor, WeightStore};
 use std::collections::BTreeMap;
 
-/// Validates every component of a file, its metadata and statistics, reporting all problems
-/// at once in one [`Error::Schema`].
+/// Tensors with non-finite values named one by one; the rest are counted.
+const NAMED_NON_FINITE: usize = 8;
+
+/// Validates every component of a file, its metadata, values and statistics, reporting all
+/// problems at once in one [`Error::Schema`].
 pub fn validate_all(store: &WeightStore) -> Result<BTreeMap<Component, Config>> {
     let (parts, leftovers) = assign(store);
     let mut problems = Vec::new();
@@ -42,6 +46,7 @@ pub fn validate_all(store: &WeightStore) -> Result<BTreeMap<Component, Config>> 
     check_metadata(store, &present, &configs, &mut problems);
     check_stats(store, configs.get(&Component::Vqvae), &mut problems);
     check_consistency(&configs, &mut problems);
+    check_finite(&store.tensors, &mut problems);
     if problems.is_empty() {
         Ok(configs)
     } else {
@@ -64,6 +69,30 @@ pub fn for_load(store: &WeightStore, needs: &[Component]) -> Result<BTreeMap<Com
         ));
     }
     Ok(configs)
+}
+
+/// Every float tensor must be finite (`mean` and `std` are checked as statistics): the first bad
+/// element of each is named, by its multi-dimensional index.
+pub fn check_finite<'a>(tensors: impl IntoIterator<Item = (&'a String, &'a StoredTensor)>, problems: &mut Vec<String>) {
+    let mut bad = 0usize;
+    for (name, t) in tensors {
+        if STATS.contains(&name.as_str()) {
+            continue;
+        }
+        if let Some((i, v)) = finite::first_non_finite(t) {
+            bad += 1;
+            if bad <= NAMED_NON_FINITE {
+                problems.push(format!(
+                    "tensor `{name}`: {} at {} (weights must be finite)",
+                    finite::name(v),
+                    finite::index(&t.shape, i)
+                ));
+            }
+        }
+    }
+    if bad > NAMED_NON_FINITE {
+        problems.push(format!("{} more tensors hold non-finite values", bad - NAMED_NON_FINITE));
+    }
 }
 
 /// Metadata must agree with the tensors: `components` lists exactly the components present,
@@ -165,8 +194,8 @@ fn check_consistency(configs: &BTreeMap<Component, Config>, problems: &mut Vec<S
     }
 }
 
-/// `mean`/`std` must come together and be f32 vectors of a dataset's width (the VQ-VAE's
-/// channels when there is one).
+/// `mean`/`std` must come together, be f32 vectors of a dataset's width (the VQ-VAE's
+/// channels when there is one), the mean finite and the std finite and > 0.
 fn check_stats(store: &WeightStore, vq: Option<&Config>, problems: &mut Vec<String>) {
     let present: Vec<_> = STATS.iter().filter(|s| store.contains(s)).collect();
     if present.is_empty() {
@@ -191,6 +220,11 @@ fn check_stats(store: &WeightStore, vq: Option<&Config>, problems: &mut Vec<Stri
             ([_], _) => {}
             (other, _) => {
                 problems.push(format!("stats: `{s}` has shape {other:?}, expected a vector"))
+            }
+        }
+        if t.dtype.is_float() {
+            if let Some(m) = finite::stats_problem(&t.to_f32(), &t.shape, *s == "std") {
+                problems.push(format!("stats: `{s}` is {m}"));
             }
         }
     }

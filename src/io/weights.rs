@@ -273,7 +273,10 @@ impl WeightStore {
         // truncating the file while a store (or a tensor view of it) is alive: reads then see the
         // new bytes or fault (SIGBUS), as with any reader of a mapped file. The engine keeps a store
         // only while it loads; callers that keep one longer take on that risk (see `open`).
-        let map = std::sync::Arc::new(unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?);
+        // Populated: every byte is read anyway (validation scans each float for non-finite
+        // values, then the upload packs it), and the kernel maps the pages in one pass far
+        // faster than one page fault at a time.
+        let map = std::sync::Arc::new(unsafe { memmap2::MmapOptions::new().populate().map(&file) }.map_err(|e| Error::io(path, e))?);
         Self::parse(path, &map, Some(&map))
     }
 

@@ -228,6 +228,9 @@ fn check_stats(features: &Tensor, mean: &Tensor, std: &Tensor) -> Result<usize> 
                 got: format!("{:?}", s.shape),
             });
         }
+        if let Some(m) = crate::io::finite::stats_problem(&s.data, &s.shape, name == "std") {
+            return Err(Error::invalid(format!("{name} is {m}")));
+        }
     }
     Ok(d)
 }
@@ -247,11 +250,6 @@ pub fn denormalize(features: &Tensor, mean: &Tensor, std: &Tensor) -> Result<Ten
 /// Normalises features: `(x − mean) / std` per channel (last dimension).
 pub fn normalize(features: &Tensor, mean: &Tensor, std: &Tensor) -> Result<Tensor> {
     let d = check_stats(features, mean, std)?;
-    if let Some(c) = std.data.iter().position(|&s| s == 0.0) {
-        return Err(Error::invalid(format!(
-            "std is zero at channel {c}: cannot normalise"
-        )));
-    }
     let data = features
         .data
         .iter()
