@@ -9,9 +9,10 @@ use attt2m::engine::Engine;
 use attt2m::io::bundle::Dataset;
 use attt2m::io::convert::{cast_floats_f16, convert, keeps_f32, ConvertOptions};
 use attt2m::io::npy::write_npy_f32;
+use attt2m::io::schema::{expected_keys, validate_table, Component, ShapeTable};
 use attt2m::io::synth::synth_bundle;
 use attt2m::io::tokenizer::ClipTokenizer;
-use attt2m::io::weights::{write_safetensors, StoredTensor, WeightStore};
+use attt2m::io::weights::{write_safetensors, DType, StoredTensor, WeightStore};
 use attt2m::Tensor;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -60,7 +61,7 @@ fn poke(t: &mut Tensors, name: &str, flat: usize, v: f32) {
     let mut vals = s.to_f32();
     vals[flat] = v;
     let shape = s.shape.clone();
-    let f16 = s.dtype == attt2m::io::weights::DType::F16;
+    let f16 = s.dtype == DType::F16;
     t.insert(name.into(), if f16 { StoredTensor::from_f16(&shape, &vals) } else { StoredTensor::from_f32(&shape, &vals) });
 }
 
@@ -168,6 +169,12 @@ fn sizes_the_model_cannot_run_are_named_by_their_metadata_key() {
         None,
     );
     has(&e, &["`block_size <= 1024` fails: block_size = 100000 (metadata `block_size`)"]);
+    // A VQ-VAE of 9 complete down stages (2^9 frames per code).
+    let (_, mut vq) = attt2m::io::synth::synth_configs(Dataset::T2m, true).into_iter().find(|(_, c)| c.component == Component::Vqvae).unwrap();
+    vq.symbols.insert("down_t".into(), 9);
+    let table: ShapeTable = expected_keys(&vq).unwrap().into_iter().map(|k| (k.name, (DType::F32, k.shape))).collect();
+    let e = validate_table(Component::Vqvae, Path::new("deep"), &table, &Meta::new()).unwrap_err().to_string();
+    has(&e, &["`down_t <= 8` fails: down_t = 9 (count of `vqvae.encoder.model.{i}.0.weight`)"]);
 }
 
 #[test]
