@@ -4,8 +4,10 @@
 
 use crate::backend::{Backend, CpuBackend};
 use crate::gpu::{Gpu, WeightDType};
+use crate::io::finite::check_stats_file;
 use crate::io::motion::{denormalize, normalize};
 use crate::io::npy::{read_npy_f32, read_npy_ids_shaped, write_npy_f32};
+use crate::io::schema::Component;
 use crate::io::weights::WeightStore;
 use crate::model::vqvae::VqVae;
 use crate::Tensor;
@@ -122,7 +124,12 @@ pub struct ReconstructReport {
 fn load_stats(s: &StatsArgs) -> anyhow::Result<Option<(Tensor, Tensor)>> {
     match (&s.mean, &s.std) {
         (None, None) => Ok(None),
-        (Some(m), Some(sd)) => Ok(Some((read_npy_f32(m)?, read_npy_f32(sd)?))),
+        (Some(m), Some(sd)) => {
+            let (mean, std) = (read_npy_f32(m)?, read_npy_f32(sd)?);
+            check_stats_file(m, &mean.data, &mean.shape, false)?;
+            check_stats_file(sd, &std.data, &std.shape, true)?;
+            Ok(Some((mean, std)))
+        }
         _ => bail!("--mean and --std go together: give both or neither"),
     }
 }
@@ -173,7 +180,7 @@ pub fn read_codes(path: &Path) -> anyhow::Result<Vec<u32>> {
             .collect::<anyhow::Result<_>>()?
     };
     if raw.is_empty() {
-        bail!("{}: no codes (a motion needs at least one)", path.display());
+        bail!("{}: empty: no codes (a motion needs at least one)", path.display());
     }
     raw.iter()
         .enumerate()
@@ -196,6 +203,7 @@ trait Job {
 
 fn dispatch<J: Job>(dev: &DeviceArgs, weights: &Path, job: J) -> anyhow::Result<J::Out> {
     let store = WeightStore::open(weights)?;
+    crate::io::validate::for_load(&store, &[Component::Vqvae])?;
     if dev.cpu {
         job.run(&mut CpuBackend::new(), &store)
     } else {

@@ -179,11 +179,36 @@ pub struct Engine<B: Backend> {
     pub backend: B,
 }
 
+/// The file as `inspect` judges it (shapes, sizes the model can run, metadata, finite values,
+/// usable statistics), and the parts a model needs: every component and the statistics.
+fn check_bundle(store: &WeightStore) -> Result<()> {
+    crate::io::validate::for_load(store, &[])?;
+    let present = crate::io::bundle::detect(store);
+    let missing: Vec<&str> = crate::io::schema::Component::ALL.iter().filter(|c| !present.contains(c)).map(|c| c.name()).collect();
+    if !missing.is_empty() {
+        return Err(Error::NotABundle {
+            path: store.path.clone(),
+            msg: format!("it holds no {} weights. Build a bundle with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`", missing.join(" or ")),
+        });
+    }
+    for key in ["mean", "std"] {
+        if !store.contains(key) {
+            return Err(Error::NotABundle {
+                path: store.path.clone(),
+                msg: format!("no `{key}` tensor (feature statistics). Build one with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`"),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl Model<GpuBackend> {
     /// Opens a bundle (`attt2m convert … --out BUNDLE` or `attt2m synth`) on the GPU.
     pub fn open(path: &Path, opts: &EngineOptions) -> Result<Arc<Self>> {
         let t = Instant::now();
         let store = WeightStore::open(path)?;
+        // A bad file is refused before the device is touched.
+        check_bundle(&store)?;
         let gpu = Arc::new(Gpu::new(opts.adapter.as_deref())?);
         let dtype = if opts.f16 { WeightDType::F16 } else { WeightDType::F32 };
         let tokenizer = match &opts.tokenizer {
@@ -191,7 +216,7 @@ impl Model<GpuBackend> {
             None => ClipTokenizer::embedded()?,
         };
         // The kernels `attt2m tune` measured fastest on this adapter and build, else its profile's.
-        let mut m = Model::load(crate::diag::tune::backend(gpu.clone(), dtype)?, &store, tokenizer)?;
+        let mut m = Model::load_checked(crate::diag::tune::backend(gpu.clone(), dtype)?, &store, tokenizer)?;
         gpu.wait()?;
         m.load_time = t.elapsed();
         Ok(Arc::new(m))
@@ -199,17 +224,16 @@ impl Model<GpuBackend> {
 }
 
 impl<B: Backend> Model<B> {
-    /// Builds a model on `backend` from a bundle already in memory.
-    pub fn load(mut backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
+    /// Builds a model on `backend` from a bundle already in memory (validated first, as
+    /// `inspect` validates it).
+    pub fn load(backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
+        check_bundle(store)?;
+        Self::load_checked(backend, store, tokenizer)
+    }
+
+    /// [`Model::load`] of a store [`check_bundle`] accepted.
+    fn load_checked(mut backend: B, store: &WeightStore, tokenizer: ClipTokenizer) -> Result<Self> {
         let t = Instant::now();
-        for key in ["mean", "std"] {
-            if !store.contains(key) {
-                return Err(Error::NotABundle {
-                    path: store.path.clone(),
-                    msg: format!("no `{key}` tensor (feature statistics). Build one with `attt2m convert --vqvae … --transformer … --clip … --mean Mean.npy --std Std.npy --out BUNDLE`"),
-                });
-            }
-        }
         let clip = ClipText::load(&mut backend, store)?;
         let transformer = Transformer::load(&mut backend, store)?;
         let vqvae = VqVae::load(&mut backend, store)?;
