@@ -140,10 +140,13 @@ const T2M_RAW: [[f32; 3]; 22] = [
     [0.0, -1.0, 0.0],
 ];
 
-/// Bone lengths of HumanML3D's target skeleton (clip 000021, measured on 012314), metres.
+/// Bone lengths of HumanML3D's target skeleton (clip 000021), metres: the median over the frames
+/// of clip 012314 (HumanML3D retargets every clip onto this skeleton; 012314's lengths vary by
+/// less than 1.5 µm over its frames).
 const T2M_LENGTHS: [f32; 22] = [
-    0.0, 0.1031, 0.1099, 0.1316, 0.3936, 0.3902, 0.1432, 0.4324, 0.4256, 0.0574, 0.1434, 0.1494,
-    0.2194, 0.1375, 0.1434, 0.1030, 0.1316, 0.1230, 0.2568, 0.2631, 0.2660, 0.2699,
+    0.0, 0.103074, 0.1098834, 0.1315682, 0.3936232, 0.3901882, 0.1431902, 0.432433, 0.4256434,
+    0.0573647, 0.1433818, 0.1494191, 0.21936, 0.1374868, 0.1433828, 0.1030392, 0.131614, 0.1229844,
+    0.2568399, 0.2630919, 0.2660118, 0.2698763,
 ];
 
 const T2M_CHAINS: [&[usize]; 5] = [
