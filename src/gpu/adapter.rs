@@ -59,7 +59,7 @@ pub(super) fn pick(want: Option<&str>) -> Result<wgpu::Adapter> {
                 Ok(b) => format!(" for WGPU_BACKEND={b} (unset it to search Vulkan, Metal and DX12)"),
                 Err(_) => String::new(),
             };
-            v.into_iter().next().ok_or_else(|| Error::NoAdapter(why))?
+            v.into_iter().next().ok_or(Error::NoAdapter(why))?
         }
     };
     Ok(adapter)
