@@ -6,6 +6,7 @@ pub mod bvh;
 pub mod gif;
 pub mod joints;
 pub mod json;
+mod rotation;
 pub mod skeleton;
 
 pub use joints::{denormalize, normalize, recover_from_ric, recover_from_ric_reference, Motion};
