@@ -335,9 +335,15 @@ fn bvh_error_on_jittery_bone_lengths() {
         *v += rng.range(-0.003, 0.003);
     }
     let spread = bone_length_spread(&m);
-    let err = bvh_fk_error(&m, &BvhOptions::default());
+    // The clip's own rig (median lengths, aimed at the positions) reproduces them up to the
+    // jitter of one bone.
+    let own = BvhOptions {
+        bone_lengths: bvh::BoneLengths::Median,
+        ..Default::default()
+    };
+    let err = bvh_fk_error(&m, &own);
     println!(
-        "jittered clip: bone length spread {:.2} mm, BVH FK max error {:.2} mm",
+        "jittered clip: bone length spread {:.2} mm, BVH FK max error {:.2} mm on its own rig",
         spread * 1000.0,
         err * 1000.0
     );
@@ -346,19 +352,21 @@ fn bvh_error_on_jittery_bone_lengths() {
         err <= spread,
         "FK error {err} exceeds the bone length spread {spread}"
     );
-    // Canonical lengths: a retarget onto HumanML3D's standard body; the clip already uses it.
-    let canon = bvh_fk_error(
-        &clip(),
-        &BvhOptions {
-            bone_lengths: bvh::BoneLengths::Canonical,
-            ..Default::default()
-        },
-    );
+    // The default, the fixed rig, retargets by bone directions: each bone's length error adds
+    // up along its chain.
+    let fixed = bvh_fk_error(&m, &BvhOptions::default());
     println!(
-        "012314 with canonical bone lengths: BVH FK max error {:.2} mm",
+        "jittered clip on the fixed rig: BVH FK max error {:.2} mm",
+        fixed * 1000.0
+    );
+    assert!(fixed < 0.02, "{fixed}");
+    // 012314 itself has the fixed rig's lengths and shape: FK gives it back.
+    let canon = bvh_fk_error(&clip(), &BvhOptions::default());
+    println!(
+        "012314 on the fixed rig: BVH FK max error {:.4} mm",
         canon * 1000.0
     );
-    assert!(canon < 0.01);
+    assert!(canon < 1e-4, "{canon}");
 }
 
 #[test]

@@ -1,36 +1,28 @@
-//! BVH export of joint positions, and a BVH parser with forward kinematics (used by the tests
-//! and handy for checking files from elsewhere).
+//! BVH export of motions on the dataset's fixed rig, and a BVH parser with forward kinematics
+//! (used by the tests and handy for checking files from elsewhere).
 //!
-//! # The rig
-//! Joints keep the dataset's names and parents. The root has 6 channels
-//! (`Xposition Yposition Zposition Zrotation Yrotation Xrotation`), every other joint 3
-//! (`Zrotation Yrotation Xrotation`), i.e. the local rotation is `Rz·Ry·Rx`, in degrees.
-//! Leaves get an `End Site` that continues their bone. Positions are in the dataset's units
-//! (HumanML3D metres, KIT millimetres); `Frame Time` is `1/fps`.
+//! # The file
+//! The hierarchy is a [`Rig`]'s: joints keep the dataset's names and parents, `OFFSET`s are the
+//! rig's rest offsets and leaves get an `End Site` that continues their bone by half its
+//! length. The root has 6 channels (`Xposition Yposition Zposition Zrotation Yrotation
+//! Xrotation`), every other joint 3 (`Zrotation Yrotation Xrotation`): the local rotation is
+//! `Rz·Ry·Rx` (intrinsic Z, then Y, then X), in degrees, and a frame's angles are unwrapped
+//! toward the previous frame's so curves have no jumps. Axes, units and the meaning of a local
+//! rotation are the rig's ([`super::rig`]: Y up, the body facing +Z at frame 0, +X its left,
+//! right-handed; HumanML3D metres, KIT millimetres). `Frame Time` is `1/fps`.
 //!
-//! The rest pose is a T-pose built from [`Skeleton::tpose_directions`] and the motion's own bone
-//! lengths (median over frames, by default). A joint with several children (pelvis, spine3)
-//! needs the children's rest offsets to form the same rigid shape as in the data, so their rest
-//! directions are measured from the clip: a Procrustes mean of the child vectors over all frames,
-//! turned to lie as close as possible to the T-pose template.
-//!
-//! # Solving rotations from positions
-//! Per frame, joints are visited parents first. The root takes the observed root position. A
-//! joint's global rotation must carry its children's rest offsets onto the observed child
-//! positions, measured from where forward kinematics has already put the joint itself (so a
-//! length mismatch higher up the chain is not passed on as a direction error):
-//! * one child: the shortest-arc swing applied on top of the parent's global rotation (so twist
-//!   is inherited, never invented);
-//! * several children: the least-squares rotation (Horn's quaternion method, a 4×4 symmetric
-//!   eigenproblem) carrying all rest offsets onto the observed vectors;
-//! * no child: the parent's rotation (local identity).
-//!
-//! Forward kinematics of the written file then reproduces every joint up to the difference
-//! between the clip's per-frame bone lengths and the constant rig lengths.
+//! # Which rig
+//! By default ([`BoneLengths::Canonical`]) the dataset's fixed rig, [`Rig::for_dataset`]: every
+//! clip gets the same HIERARCHY block and the rotations of [`rig::solve`] (the clip retargeted
+//! onto the rig bone direction by bone direction; for HumanML3D's own clips, whose lengths are
+//! the rig's, forward kinematics gives back their positions). [`BoneLengths::Median`] fits a
+//! rig to the clip instead ([`Rig::from_clip`]) and aims every bone at the clip's child
+//! position from where forward kinematics has put its parent: a file that reproduces a
+//! generated motion's positions up to the frame-to-frame jitter of its bone lengths, at the
+//! price of a hierarchy that differs per clip.
 
 use super::joints::Motion;
-use super::rotation::{anchor_rotation, fit_rotation, swing};
-use super::skeleton::Skeleton;
+use super::rig::{self, Aim, Rig};
 use crate::error::{Error, Result};
 use crate::io::write_atomic;
 use crate::tensor::Tensor;
@@ -38,19 +30,20 @@ use glam::{DMat3, DQuat, DVec3};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Where the rig's bone lengths come from.
+/// Which rig the file uses (named after where its bone lengths come from).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BoneLengths {
-    /// The median over frames of the motion's own bone lengths (reproduces the positions).
-    Median,
-    /// The skeleton's canonical lengths (a retarget onto the dataset's standard body).
+    /// The dataset's fixed rig, the same for every clip (canonical lengths and rest shape).
     Canonical,
+    /// A rig fitted to the clip: median lengths over the frames and the clip's own shape of the
+    /// branching joints' bones; reproduces the clip's positions, differs per clip.
+    Median,
 }
 
 /// Options of the BVH writer.
 #[derive(Clone, Debug)]
 pub struct BvhOptions {
-    /// Source of the bone lengths.
+    /// Which rig (default: the dataset's fixed one).
     pub bone_lengths: BoneLengths,
     /// Digits after the decimal point for offsets, positions and angles.
     pub precision: usize,
@@ -59,23 +52,14 @@ pub struct BvhOptions {
 impl Default for BvhOptions {
     fn default() -> Self {
         BvhOptions {
-            bone_lengths: BoneLengths::Median,
+            bone_lengths: BoneLengths::Canonical,
             precision: 6,
         }
     }
 }
 
-/// The rig of an export: rest offsets (from each joint's parent), end-site offsets of leaves.
-#[derive(Clone, Debug)]
-pub struct BvhRig {
-    /// Rest offset of each joint from its parent (root: zero), in the parent's frame.
-    pub offsets: Vec<DVec3>,
-    /// End-site offset of each leaf joint (`None` for joints with children).
-    pub end_sites: Vec<Option<DVec3>>,
-}
-
 // ---------------------------------------------------------------------------------------------
-// Euler angles and statistics
+// Euler angles
 
 /// Decomposes `q` as `Rz(z)·Ry(y)·Rx(x)`; returns `[z, y, x]` in radians.
 pub fn quat_to_euler_zyx(q: DQuat) -> [f64; 3] {
@@ -96,140 +80,6 @@ pub fn quat_to_euler_zyx(q: DQuat) -> [f64; 3] {
 /// `Rz(z)·Ry(y)·Rx(x)` from `[z, y, x]` in radians.
 pub fn euler_zyx_to_quat(a: [f64; 3]) -> DQuat {
     DQuat::from_rotation_z(a[0]) * DQuat::from_rotation_y(a[1]) * DQuat::from_rotation_x(a[2])
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Writer
-
-fn positions(motion: &Motion) -> Vec<Vec<DVec3>> {
-    (0..motion.num_frames())
-        .map(|t| {
-            (0..motion.num_joints())
-                .map(|j| {
-                    let p = motion.joint(t, j);
-                    DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
-                })
-                .collect()
-        })
-        .collect()
-}
-
-/// Builds the rest rig of `motion` (see the module docs).
-pub fn build_rig(motion: &Motion, lengths: BoneLengths) -> Result<BvhRig> {
-    motion.validate()?;
-    let sk = &motion.skeleton;
-    let nj = sk.num_joints();
-    let pos = positions(motion);
-    let dirs: Vec<DVec3> = sk
-        .tpose_directions()
-        .iter()
-        .map(|d| DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64).normalize_or_zero())
-        .collect();
-    let mut len = vec![0.0f64; nj];
-    for j in 1..nj {
-        let p = sk.parent(j).expect("non-root has a parent");
-        len[j] = match lengths {
-            BoneLengths::Median if !pos.is_empty() => {
-                median(pos.iter().map(|f| (f[j] - f[p]).length()).collect())
-            }
-            _ => sk.bone_lengths[j] as f64,
-        };
-    }
-    let mut offsets: Vec<DVec3> = (0..nj).map(|j| dirs[j] * len[j]).collect();
-    offsets[0] = DVec3::ZERO;
-    // Joints with several children: rigid rest shape measured from the clip.
-    for p in 0..nj {
-        let ch = sk.children(p);
-        if ch.len() < 2 || pos.is_empty() {
-            continue;
-        }
-        let template: Vec<DVec3> = ch.iter().map(|&c| dirs[c] * len[c]).collect();
-        let mut rest = template.clone();
-        for _iter in 0..4 {
-            let mut mean = vec![DVec3::ZERO; ch.len()];
-            for f in &pos {
-                let obs: Vec<DVec3> = ch.iter().map(|&c| f[c] - f[p]).collect();
-                let g = fit_rotation(&rest, &obs).conjugate();
-                for (m, o) in mean.iter_mut().zip(&obs) {
-                    *m += g * *o;
-                }
-            }
-            let shaped: Vec<DVec3> = mean
-                .iter()
-                .zip(&ch)
-                .map(|(m, &c)| m.normalize_or_zero() * len[c])
-                .collect();
-            let anchor = anchor_rotation(&shaped, &ch.iter().map(|&c| dirs[c]).collect::<Vec<_>>());
-            rest = shaped.iter().map(|v| anchor * *v).collect();
-        }
-        for (k, &c) in ch.iter().enumerate() {
-            offsets[c] = rest[k];
-        }
-    }
-    let end_sites = (0..nj)
-        .map(|j| {
-            if sk.children(j).is_empty() && j != 0 {
-                Some(offsets[j].normalize_or_zero() * (0.5 * len[j]))
-            } else {
-                None
-            }
-        })
-        .collect();
-    Ok(BvhRig { offsets, end_sites })
-}
-
-/// Solves the local rotation of every joint at every frame (see the module docs).
-/// Returns `local[t][j]` and the forward-kinematics positions `fk[t][j]` of the rig.
-pub fn solve_rotations(motion: &Motion, rig: &BvhRig) -> (Vec<Vec<DQuat>>, Vec<Vec<DVec3>>) {
-    let sk = &motion.skeleton;
-    let nj = sk.num_joints();
-    let children: Vec<Vec<usize>> = (0..nj).map(|j| sk.children(j)).collect();
-    let pos = positions(motion);
-    let mut locals = Vec::with_capacity(pos.len());
-    let mut fks = Vec::with_capacity(pos.len());
-    for obs in &pos {
-        let mut global = vec![DQuat::IDENTITY; nj];
-        let mut local = vec![DQuat::IDENTITY; nj];
-        let mut fk = vec![DVec3::ZERO; nj];
-        fk[0] = obs[0];
-        for p in 0..nj {
-            let gpp = sk.parent(p).map_or(DQuat::IDENTITY, |pp| global[pp]);
-            let ch = &children[p];
-            let g = match ch.len() {
-                0 => gpp,
-                1 => {
-                    let c = ch[0];
-                    (swing(gpp * rig.offsets[c], obs[c] - fk[p]) * gpp).normalize()
-                }
-                _ => {
-                    let src: Vec<DVec3> = ch.iter().map(|&c| rig.offsets[c]).collect();
-                    let dst: Vec<DVec3> = ch.iter().map(|&c| obs[c] - fk[p]).collect();
-                    fit_rotation(&src, &dst)
-                }
-            };
-            global[p] = g;
-            local[p] = (gpp.conjugate() * g).normalize();
-            for &c in ch {
-                fk[c] = fk[p] + g * rig.offsets[c];
-            }
-        }
-        locals.push(local);
-        fks.push(fk);
-    }
-    (locals, fks)
 }
 
 /// Picks, among the angle triples equivalent to `e` (±360° and the mirrored ZYX solution), the
@@ -256,39 +106,28 @@ fn continuous_euler(e: [f64; 3], prev: Option<[f64; 3]>) -> [f64; 3] {
     }
 }
 
-/// Renders `motion` as BVH text.
-pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
-    let rig = build_rig(motion, opts.bone_lengths)?;
-    let (locals, _fk) = solve_rotations(motion, &rig);
-    let sk = &motion.skeleton;
-    let nj = sk.num_joints();
-    let children: Vec<Vec<usize>> = (0..nj).map(|j| sk.children(j)).collect();
-    let prec = opts.precision;
-    let mut s = String::with_capacity(64 * 1024);
-    let v3 = |v: DVec3| format!("{:.p$} {:.p$} {:.p$}", v.x, v.y, v.z, p = prec);
-    // Hierarchy, depth first; remember the order joints' channels are written in.
-    let mut order = Vec::with_capacity(nj);
-    s.push_str("HIERARCHY\n");
-    struct Ctx<'a> {
-        sk: &'a Skeleton,
-        rig: &'a BvhRig,
-        children: &'a [Vec<usize>],
-        v3: &'a dyn Fn(DVec3) -> String,
-    }
-    fn node(s: &mut String, j: usize, depth: usize, cx: &Ctx, order: &mut Vec<usize>) {
-        let Ctx {
-            sk,
-            rig,
-            children,
-            v3,
-        } = *cx;
+// ---------------------------------------------------------------------------------------------
+// Writer
+
+/// The HIERARCHY block of `rig`, joints depth first with children in index order, and that
+/// order (the order of the joints' channels in every frame line).
+fn hierarchy(rig: &Rig, prec: usize) -> (String, Vec<usize>) {
+    fn node(
+        s: &mut String,
+        rig: &Rig,
+        j: usize,
+        depth: usize,
+        prec: usize,
+        order: &mut Vec<usize>,
+    ) {
         let ind = "\t".repeat(depth);
+        let v3 = |v: [f32; 3]| {
+            let v = v.map(f64::from);
+            format!("{:.p$} {:.p$} {:.p$}", v[0], v[1], v[2], p = prec)
+        };
         order.push(j);
-        if j == 0 {
-            let _ = writeln!(s, "{ind}ROOT {}", sk.joint_names[j]);
-        } else {
-            let _ = writeln!(s, "{ind}JOINT {}", sk.joint_names[j]);
-        }
+        let kind = if j == 0 { "ROOT" } else { "JOINT" };
+        let _ = writeln!(s, "{ind}{kind} {}", rig.joint_names[j]);
         let _ = writeln!(s, "{ind}{{");
         let _ = writeln!(s, "{ind}\tOFFSET {}", v3(rig.offsets[j]));
         if j == 0 {
@@ -299,8 +138,8 @@ pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
         } else {
             let _ = writeln!(s, "{ind}\tCHANNELS 3 Zrotation Yrotation Xrotation");
         }
-        for &c in &children[j] {
-            node(s, c, depth + 1, cx, order);
+        for c in rig.children(j) {
+            node(s, rig, c, depth + 1, prec, order);
         }
         if let Some(e) = rig.end_sites[j] {
             let _ = writeln!(s, "{ind}\tEnd Site");
@@ -310,26 +149,38 @@ pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
         }
         let _ = writeln!(s, "{ind}}}");
     }
-    node(
-        &mut s,
-        0,
-        0,
-        &Ctx {
-            sk,
-            rig: &rig,
-            children: &children,
-            v3: &v3,
-        },
-        &mut order,
-    );
-    let t_len = motion.num_frames();
+    let mut s = String::from("HIERARCHY\n");
+    let mut order = Vec::with_capacity(rig.num_joints());
+    node(&mut s, rig, 0, 0, prec, &mut order);
+    (s, order)
+}
+
+/// The HIERARCHY block a BVH file of `rig` starts with (`precision` digits after the point).
+pub fn encode_hierarchy(rig: &Rig, precision: usize) -> String {
+    hierarchy(rig, precision).0
+}
+
+/// Renders `motion` as BVH text.
+pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
+    let fitted;
+    let (rig, aim) = match opts.bone_lengths {
+        BoneLengths::Canonical => (Rig::for_dataset(motion.skeleton.dataset), Aim::Directions),
+        BoneLengths::Median => {
+            fitted = Rig::from_clip(motion)?;
+            (&fitted, Aim::Positions)
+        }
+    };
+    let rm = rig::solve_aimed(motion, rig, aim)?;
+    let prec = opts.precision;
+    let (mut s, order) = hierarchy(rig, prec);
+    s.reserve(64 * 1024);
     let _ = writeln!(s, "MOTION");
-    let _ = writeln!(s, "Frames: {t_len}");
+    let _ = writeln!(s, "Frames: {}", rm.num_frames());
     let _ = writeln!(s, "Frame Time: {:.6}", 1.0 / motion.fps as f64);
-    let mut prev: Vec<Option<[f64; 3]>> = vec![None; nj];
-    for (t, local) in locals.iter().enumerate() {
-        let root = motion.joint(t, 0);
-        let mut line = String::with_capacity(nj * 40);
+    let mut prev: Vec<Option<[f64; 3]>> = vec![None; rig.num_joints()];
+    for pose in &rm.frames {
+        let root = pose.root_position.map(f64::from);
+        let mut line = String::with_capacity(order.len() * 40);
         let _ = write!(
             line,
             "{:.p$} {:.p$} {:.p$}",
@@ -339,8 +190,9 @@ pub fn encode_bvh(motion: &Motion, opts: &BvhOptions) -> Result<String> {
             p = prec
         );
         for &j in &order {
-            let e = quat_to_euler_zyx(local[j]).map(f64::to_degrees);
-            let e = continuous_euler(e, prev[j]);
+            let r = pose.rotations[j].map(f64::from);
+            let q = DQuat::from_xyzw(r[0], r[1], r[2], r[3]).normalize();
+            let e = continuous_euler(quat_to_euler_zyx(q).map(f64::to_degrees), prev[j]);
             prev[j] = Some(e);
             let _ = write!(line, " {:.p$} {:.p$} {:.p$}", e[0], e[1], e[2], p = prec);
         }

@@ -61,6 +61,11 @@ impl Motion {
             self.joints.data[o + 2],
         ]
     }
+    /// The motion as rotations on its dataset's fixed rig ([`super::rig`]: root position, root
+    /// yaw and local unit quaternions per frame).
+    pub fn rig_motion(&self) -> Result<super::rig::RigMotion> {
+        super::rig::solve(self, super::rig::Rig::for_dataset(self.skeleton.dataset))
+    }
     /// Checks that the joints tensor and the skeleton agree and that every value is finite.
     pub fn validate(&self) -> Result<()> {
         check_joints(&self.joints, self.skeleton.num_joints())?;

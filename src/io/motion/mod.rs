@@ -1,15 +1,18 @@
 //! Motion output: features → joint positions ([`joints`]), the dataset skeletons ([`skeleton`]),
-//! and the exporters: BVH ([`bvh`]), JSON ([`json`]), animated stick-figure GIF ([`gif`]) and
-//! `.npy` joints. [`export`] picks the exporter from the file extension.
+//! the fixed rig of each dataset and motions as rotations on it ([`rig`]), and the exporters:
+//! BVH ([`bvh`]), JSON ([`json`]), animated stick-figure GIF ([`gif`]) and `.npy` joints.
+//! [`export`] picks the exporter from the file extension.
 
 pub mod bvh;
 pub mod gif;
 pub mod joints;
 pub mod json;
+pub mod rig;
 mod rotation;
 pub mod skeleton;
 
 pub use joints::{denormalize, normalize, recover_from_ric, recover_from_ric_reference, Motion};
+pub use rig::{Pose, Rig, RigMotion};
 pub use skeleton::{Dataset, Skeleton};
 
 use crate::error::{Error, Result};

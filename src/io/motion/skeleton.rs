@@ -193,8 +193,9 @@ const KIT_RAW: [[f32; 3]; 21] = [
 ];
 
 /// Approximate bone lengths of an adult MMM body in millimetres [inference: anatomical
-/// proportions, not measured on KIT data]. Exporters use the motion's own bone lengths; these
-/// only serve where a motion provides none.
+/// proportions, not measured on KIT data]. They are the lengths of KIT's fixed rig
+/// (`rig::Rig::for_dataset`), so BVH files of KIT motions are retargeted onto this body unless
+/// the clip's own rig is asked for (`BoneLengths::Median`).
 const KIT_LENGTHS: [f32; 21] = [
     0.0, 100.0, 180.0, 180.0, 120.0, 180.0, 290.0, 260.0, 180.0, 290.0, 260.0, 90.0, 420.0, 410.0,
     100.0, 80.0, 90.0, 420.0, 410.0, 100.0, 80.0,
@@ -278,9 +279,10 @@ impl Skeleton {
             .map(|(d, &l)| [d[0] * l, d[1] * l, d[2] * l])
             .collect()
     }
-    /// Unit bone directions of a T-pose for exported rigs (BVH): the raw offsets, except that the
-    /// arms point sideways (left +X, right −X) and the head points up. This only fixes how the
-    /// rest pose looks; it does not change any posed joint position.
+    /// Unit bone directions of a T-pose, the rest directions of the fixed rigs (`rig::Rig`, BVH
+    /// exports): the raw offsets, except that the arms point sideways (left +X, right −X) and the
+    /// head points up. This only fixes how the rest pose looks; it does not change any posed
+    /// joint position.
     pub fn tpose_directions(&self) -> Vec<[f32; 3]> {
         let mut d = self.raw_offsets.to_vec();
         let set = |d: &mut Vec<[f32; 3]>, names: &[&str], v: [f32; 3]| {
