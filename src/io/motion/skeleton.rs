@@ -140,10 +140,13 @@ const T2M_RAW: [[f32; 3]; 22] = [
     [0.0, -1.0, 0.0],
 ];
 
-/// Bone lengths of HumanML3D's target skeleton (clip 000021, measured on 012314), metres.
+/// Bone lengths of HumanML3D's target skeleton (clip 000021), metres: the median over the frames
+/// of clip 012314 (HumanML3D retargets every clip onto this skeleton; 012314's lengths vary by
+/// less than 1.5 µm over its frames).
 const T2M_LENGTHS: [f32; 22] = [
-    0.0, 0.1031, 0.1099, 0.1316, 0.3936, 0.3902, 0.1432, 0.4324, 0.4256, 0.0574, 0.1434, 0.1494,
-    0.2194, 0.1375, 0.1434, 0.1030, 0.1316, 0.1230, 0.2568, 0.2631, 0.2660, 0.2699,
+    0.0, 0.103074, 0.1098834, 0.1315682, 0.3936232, 0.3901882, 0.1431902, 0.432433, 0.4256434,
+    0.0573647, 0.1433818, 0.1494191, 0.21936, 0.1374868, 0.1433828, 0.1030392, 0.131614, 0.1229844,
+    0.2568399, 0.2630919, 0.2660118, 0.2698763,
 ];
 
 const T2M_CHAINS: [&[usize]; 5] = [
@@ -190,8 +193,9 @@ const KIT_RAW: [[f32; 3]; 21] = [
 ];
 
 /// Approximate bone lengths of an adult MMM body in millimetres [inference: anatomical
-/// proportions, not measured on KIT data]. Exporters use the motion's own bone lengths; these
-/// only serve where a motion provides none.
+/// proportions, not measured on KIT data]. They are the lengths of KIT's fixed rig
+/// (`rig::Rig::for_dataset`), so BVH files of KIT motions are retargeted onto this body unless
+/// the clip's own rig is asked for (`BoneLengths::Median`).
 const KIT_LENGTHS: [f32; 21] = [
     0.0, 100.0, 180.0, 180.0, 120.0, 180.0, 290.0, 260.0, 180.0, 290.0, 260.0, 90.0, 420.0, 410.0,
     100.0, 80.0, 90.0, 420.0, 410.0, 100.0, 80.0,
@@ -275,9 +279,10 @@ impl Skeleton {
             .map(|(d, &l)| [d[0] * l, d[1] * l, d[2] * l])
             .collect()
     }
-    /// Unit bone directions of a T-pose for exported rigs (BVH): the raw offsets, except that the
-    /// arms point sideways (left +X, right −X) and the head points up. This only fixes how the
-    /// rest pose looks; it does not change any posed joint position.
+    /// Unit bone directions of a T-pose, the rest directions of the fixed rigs (`rig::Rig`, BVH
+    /// exports): the raw offsets, except that the arms point sideways (left +X, right −X) and the
+    /// head points up. This only fixes how the rest pose looks; it does not change any posed
+    /// joint position.
     pub fn tpose_directions(&self) -> Vec<[f32; 3]> {
         let mut d = self.raw_offsets.to_vec();
         let set = |d: &mut Vec<[f32; 3]>, names: &[&str], v: [f32; 3]| {
