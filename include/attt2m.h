@@ -8,9 +8,13 @@
  * are plain data, readable from any thread until freed. attt2m_last_error() is per thread.
  * No call lets a panic cross this boundary: an internal failure is ATTT2M_ERR_INTERNAL.
  *
- * Conventions of the motion data: metres; Y up; the character faces +Z at yaw 0; a
- * right-handed frame (X = the character's left at yaw 0). Quaternions are x, y, z, w, unit
- * length, each joint's rotation relative to its parent (the root's relative to the world).
+ * Conventions of the motion data (docs/formats.md, "Rig and rotations"): the dataset's unit
+ * (HumanML3D metres, KIT millimetres); Y up; the body faces +Z at frame 0 and +X is its left:
+ * (X, Y, Z) = (left, up, forward), a right-handed frame. Quaternions are x y z w, unit length,
+ * rotating column vectors, each joint's rotation relative to its parent (the root's to the
+ * world): world[root] = q[root], world[j] = world[parent] * q[j]; position[root] = root
+ * position, position[j] = position[parent] + world[parent] * rest_offset[j]. The rig (rest
+ * offsets, parents, names) is fixed per dataset: the same for every motion.
  */
 #ifndef ATTT2M_H
 #define ATTT2M_H
@@ -87,13 +91,15 @@ int attt2m_generate(attt2m_engine *engine, const char *text, const attt2m_genera
 uint32_t attt2m_motion_frames(const attt2m_motion *motion);
 uint32_t attt2m_motion_joints(const attt2m_motion *motion);
 float attt2m_motion_fps(const attt2m_motion *motion);
-/* frames x joints x 3 joint positions (metres). */
+/* frames x joints x 3 joint positions. */
 const float *attt2m_motion_positions(const attt2m_motion *motion);
 /* frames x joints x 4 local rotations (x y z w) on the fixed rig of the dataset. */
 const float *attt2m_motion_rotations(const attt2m_motion *motion);
-/* frames x 3 root positions (metres). */
+/* frames x 3 root positions. */
 const float *attt2m_motion_root_positions(const attt2m_motion *motion);
-/* joints x 3 rest offsets of the fixed rig (metres, in the parent's frame; the root's is 0). */
+/* frames root headings about +Y (radians; positive turns +Z toward +X; unwrapped over frames). */
+const float *attt2m_motion_root_yaws(const attt2m_motion *motion);
+/* joints x 3 rest offsets of the fixed rig (in the parent's frame; the root's is 0). */
 const float *attt2m_motion_rest_offsets(const attt2m_motion *motion);
 /* joints parent indices in topological order (the root's is -1). */
 const int32_t *attt2m_motion_parents(const attt2m_motion *motion);

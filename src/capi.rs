@@ -45,7 +45,6 @@ fn code(kind: ErrorKind) -> c_int {
         ErrorKind::Gpu => ATTT2M_ERR_GPU,
         ErrorKind::Io => ATTT2M_ERR_IO,
         ErrorKind::Cancelled | ErrorKind::Interrupted => ATTT2M_ERR_CANCELLED,
-        _ => ATTT2M_ERR_INTERNAL,
     }
 }
 
@@ -109,6 +108,7 @@ pub struct attt2m_motion {
     positions: Vec<f32>,
     rotations: Vec<f32>,
     root_positions: Vec<f32>,
+    root_yaws: Vec<f32>,
     rest_offsets: Vec<f32>,
     parents: Vec<i32>,
     names: Vec<CString>,
@@ -247,7 +247,7 @@ pub unsafe extern "C" fn attt2m_generate(engine: *mut attt2m_engine, text_utf8: 
             None => true,
         });
         let mut engine = lock(e);
-        let gen = engine.generate_with(&[prompt], &GenerateOptions { sampling, samples: 1, batch_size: Some(1) }, &mut hooks)?;
+        let gen = engine.generate_with(&[prompt], &GenerateOptions { sampling, samples: 1, batch_size: Some(1), per_prompt: Vec::new() }, &mut hooks)?;
         let g = gen.motions.into_iter().next().ok_or_else(|| Failure(ATTT2M_ERR_INTERNAL, "no motion generated".into()))?;
         *out = Box::into_raw(Box::new(motion_handle(&g.motion, g.codes)?));
         Ok(())
@@ -256,18 +256,19 @@ pub unsafe extern "C" fn attt2m_generate(engine: *mut attt2m_engine, text_utf8: 
 
 /// The arrays of a motion handle: positions, and the pose on the dataset's fixed rig.
 fn motion_handle(m: &crate::io::motion::Motion, codes: Vec<u32>) -> Result<attt2m_motion, Failure> {
-    let pose = crate::io::motion::rig::solve(m)?;
-    let rig = pose.rig;
+    let pose = m.rig_motion()?;
+    let rig = crate::io::motion::Rig::for_dataset(pose.dataset);
     Ok(attt2m_motion {
         frames: m.num_frames() as u32,
         joints: m.num_joints() as u32,
         fps: m.fps,
         positions: m.joints.data.clone(),
-        rotations: pose.rotations.iter().flatten().flatten().copied().collect(),
-        root_positions: pose.root_positions.iter().flatten().copied().collect(),
-        rest_offsets: rig.rest_offsets.iter().flatten().copied().collect(),
-        parents: rig.parents.iter().map(|p| p.map_or(-1, |p| p as i32)).collect(),
-        names: rig.names.iter().map(|n| CString::new(*n).unwrap_or_default()).collect(),
+        rotations: pose.frames.iter().flat_map(|f| f.rotations.iter().flatten().copied()).collect(),
+        root_positions: pose.frames.iter().flat_map(|f| f.root_position).collect(),
+        root_yaws: pose.frames.iter().map(|f| f.root_yaw).collect(),
+        rest_offsets: rig.offsets.iter().flatten().copied().collect(),
+        parents: rig.parents.to_vec(),
+        names: rig.joint_names.iter().map(|n| CString::new(*n).unwrap_or_default()).collect(),
         codes,
     })
 }
@@ -290,6 +291,7 @@ getter!(attt2m_motion_fps, f32, 0.0, |m| m.fps);
 getter!(attt2m_motion_positions, *const f32, std::ptr::null(), |m| m.positions.as_ptr());
 getter!(attt2m_motion_rotations, *const f32, std::ptr::null(), |m| m.rotations.as_ptr());
 getter!(attt2m_motion_root_positions, *const f32, std::ptr::null(), |m| m.root_positions.as_ptr());
+getter!(attt2m_motion_root_yaws, *const f32, std::ptr::null(), |m| m.root_yaws.as_ptr());
 getter!(attt2m_motion_rest_offsets, *const f32, std::ptr::null(), |m| m.rest_offsets.as_ptr());
 getter!(attt2m_motion_parents, *const i32, std::ptr::null(), |m| m.parents.as_ptr());
 getter!(attt2m_motion_code_count, u32, 0, |m| m.codes.len() as u32);

@@ -7,6 +7,7 @@
 //! [`diag`] selftest, bench and the tuner.
 
 pub mod backend;
+pub mod capi;
 pub mod cli;
 pub mod diag;
 pub mod engine;
