@@ -20,4 +20,7 @@ pub mod reference;
 pub mod tensor;
 
 pub use error::{Error, ErrorKind, Result};
+/// The wgpu this crate is built on, for [`gpu::Gpu::from_device`] (an application's own device
+/// must come from the same wgpu).
+pub use wgpu;
 pub use tensor::{Rng, Tensor};

@@ -194,3 +194,42 @@ fn a_motion_depends_on_its_prompt_and_options_not_on_its_batch_row() {
     let err = e.generate(&texts, &GenerateOptions { per_prompt: per[..1].to_vec(), ..o.clone() }).unwrap_err();
     assert!(matches!(err, Error::BadOption { option: "per_prompt", .. }), "{err:?}");
 }
+
+#[test]
+fn an_application_device_and_runtime_options_instead_of_environment_variables() {
+    use attt2m::gpu::{AdapterFilter, BackendKind, DeviceKind, RuntimeOptions};
+    use attt2m::wgpu;
+    let store = {
+        let (t, m) = attt2m::io::synth::synth_bundle(attt2m::io::bundle::Dataset::T2m, 6, true);
+        WeightStore::from_parts("synthetic", t, m)
+    };
+    let codes = |gpu: Gpu| {
+        let mut e = Engine::load(GpuBackend::new(Arc::new(gpu), WeightDType::F32), &store, ClipTokenizer::embedded().unwrap()).unwrap();
+        e.generate(&["a person walks"], &opts(1)).unwrap().motions.into_iter().map(|m| m.codes).collect::<Vec<_>>()
+    };
+    let want = codes(Gpu::with_options(&RuntimeOptions::default()).unwrap());
+    // The application's own instance, adapter, device and queue.
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).unwrap();
+    let desc = wgpu::DeviceDescriptor {
+        label: Some("the application's device"),
+        required_features: adapter.features() & (wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64),
+        required_limits: adapter.limits(),
+        ..Default::default()
+    };
+    let (device, queue) = pollster::block_on(adapter.request_device(&desc)).unwrap();
+    let gpu = Gpu::from_device(device, queue, adapter.get_info(), &RuntimeOptions::default()).unwrap();
+    assert_eq!(codes(gpu), want, "the same motions on the application's device");
+    // Adapter selection by backend, device type and index; an impossible one is NoAdapter.
+    let by = |f: AdapterFilter| Gpu::with_options(&RuntimeOptions { adapter: f, ..RuntimeOptions::default() });
+    let g = by(AdapterFilter { backend: Some(BackendKind::Vulkan), device_type: Some(DeviceKind::Cpu), index: Some(0), ..Default::default() }).unwrap();
+    assert_eq!(g.info.backend, wgpu::Backend::Vulkan);
+    let err = by(AdapterFilter { backend: Some(BackendKind::Metal), ..Default::default() }).err().unwrap();
+    assert_eq!(err.kind(), attt2m::ErrorKind::NoAdapter, "{err}");
+    assert!(err.to_string().contains("Metal"), "{err}");
+    assert!(by(AdapterFilter { index: Some(99), ..Default::default() }).is_err());
+    // Knobs are fields: no subgroups means the portable kernels, and the same motions.
+    let plain = Gpu::with_options(&RuntimeOptions { subgroups: false, ..RuntimeOptions::default() }).unwrap();
+    assert_eq!((plain.lanes, plain.subgroup_ops), (0, false));
+    assert_eq!(codes(plain), want);
+}

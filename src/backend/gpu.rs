@@ -51,10 +51,7 @@ impl GpuBackend {
     /// A backend on `gpu`.
     pub fn new(gpu: Arc<Gpu>, dtype: WeightDType) -> Self {
         let graph = Graph::for_gpu(&gpu);
-        let pipelined = match std::env::var("ATTT2M_PIPELINE") {
-            Ok(v) => v != "0",
-            Err(_) => gpu.coalesced,
-        };
+        let pipelined = gpu.options.pipeline.unwrap_or(gpu.coalesced);
         let (interleave, textures, fuse_textures) = (gpu.interleave, gpu.textures, gpu.fuse_textures);
         GpuBackend {
             gpu,

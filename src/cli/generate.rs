@@ -166,7 +166,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         bail!("{}: no such file.\n{NO_WEIGHTS_HELP}", weights.display());
     }
     let pb = spinner(args.quiet, &format!("loading {}", weights.display()));
-    let opts = EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: args.tokenizer.clone() };
+    let opts = EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: args.tokenizer.clone(), runtime: None };
     let mut engine = Engine::open(&weights, &opts)?;
     pb.finish_and_clear();
     let sampling = SampleOptions {

@@ -156,10 +156,12 @@ pub fn choices_of(entry: &TuneEntry, gpu: &Gpu, path: &Path) -> Choices {
 }
 
 /// The choices for `gpu`: a matching entry of the cache at `path` (default
-/// [`default_cache_path`]) unless `ATTT2M_TUNE=0`, else the adapter profile's defaults.
+/// [`RuntimeOptions::tune_cache`](crate::gpu::RuntimeOptions), else [`default_cache_path`])
+/// unless tuning is off ([`RuntimeOptions::tune`](crate::gpu::RuntimeOptions), `ATTT2M_TUNE=0`),
+/// else the adapter profile's defaults.
 pub fn choices_for(gpu: &Gpu, path: Option<&Path>) -> Result<Choices> {
-    let path = match path.map(Path::to_path_buf).or_else(default_cache_path) {
-        Some(p) if std::env::var("ATTT2M_TUNE").as_deref() != Ok("0") => p,
+    let path = match path.map(Path::to_path_buf).or_else(|| gpu.options.tune_cache.clone()).or_else(default_cache_path) {
+        Some(p) if gpu.options.tune => p,
         _ => return Ok(Choices::for_gpu(gpu)),
     };
     let cache = TuneCache::load(&path)?;

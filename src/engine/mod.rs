@@ -9,7 +9,7 @@
 //! ```
 
 use crate::backend::{Backend, GpuBackend};
-use crate::gpu::{Gpu, WeightDType};
+use crate::gpu::{Gpu, RuntimeOptions, WeightDType};
 use crate::io::motion::joints::{denormalize, Motion};
 use crate::io::tokenizer::ClipTokenizer;
 use crate::io::weights::WeightStore;
@@ -31,6 +31,9 @@ pub struct EngineOptions {
     pub f16: bool,
     /// A HuggingFace `tokenizer.json` instead of the embedded CLIP tokenizer.
     pub tokenizer: Option<std::path::PathBuf>,
+    /// The runtime's knobs; None: the defaults with the `ATTT2M_*` variables applied
+    /// ([`RuntimeOptions::from_env`]). `adapter` above, where given, overrides its adapter name.
+    pub runtime: Option<RuntimeOptions>,
 }
 
 mod batch;
@@ -209,14 +212,30 @@ impl Model<GpuBackend> {
         let store = WeightStore::open(path)?;
         // A bad file is refused before the device is touched.
         check_bundle(&store)?;
-        let gpu = Arc::new(Gpu::new(opts.adapter.as_deref())?);
+        let mut runtime = match &opts.runtime {
+            Some(r) => r.clone(),
+            None => RuntimeOptions::from_env()?,
+        };
+        if let Some(a) = opts.adapter.as_ref().filter(|a| !a.is_empty()) {
+            runtime.adapter.name = Some(a.clone());
+        }
+        Self::open_on(Arc::new(Gpu::with_options(&runtime)?), &store, opts, t)
+    }
+
+    /// Opens a bundle already read on a device of the application's ([`Gpu::from_device`]).
+    pub fn open_store_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions) -> Result<Arc<Self>> {
+        check_bundle(store)?;
+        Self::open_on(gpu, store, opts, Instant::now())
+    }
+
+    fn open_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions, t: Instant) -> Result<Arc<Self>> {
         let dtype = if opts.f16 { WeightDType::F16 } else { WeightDType::F32 };
         let tokenizer = match &opts.tokenizer {
             Some(p) => ClipTokenizer::from_file(p)?,
             None => ClipTokenizer::embedded()?,
         };
         // The kernels `attt2m tune` measured fastest on this adapter and build, else its profile's.
-        let mut m = Model::load_checked(crate::diag::tune::backend(gpu.clone(), dtype)?, &store, tokenizer)?;
+        let mut m = Model::load_checked(crate::diag::tune::backend(gpu.clone(), dtype)?, store, tokenizer)?;
         gpu.wait()?;
         m.load_time = t.elapsed();
         Ok(Arc::new(m))

@@ -1,6 +1,7 @@
 //! Which adapter to open (`--adapter`, `$ATTT2M_ADAPTER`, else the best device type), and the
 //! fixed subgroup width the subgroup kernels are built for.
 
+use super::options::{AdapterFilter, BackendKind, DeviceKind};
 use crate::error::{Error, Result};
 
 /// Every adapter wgpu can see, as `(name, backend, device type)`.
@@ -23,46 +24,62 @@ fn instance() -> wgpu::Instance {
     wgpu::Instance::new(desc)
 }
 
-/// The adapter `want` (or `$ATTT2M_ADAPTER` when `want` is None) names, as the first whose name
-/// contains it case-insensitively; otherwise a real GPU before a CPU one.
-pub(super) fn pick(want: Option<&str>) -> Result<wgpu::Adapter> {
-    let env = std::env::var("ATTT2M_ADAPTER").ok();
-    let want = want.map(str::to_string).or(env).filter(|s| !s.is_empty());
+/// The adapter `filter` picks: of those meeting its name (a case-insensitive substring),
+/// backend and device type, the `index`-th in enumeration order, or else a real GPU before a CPU
+/// one. GL adapters only with `allow_gl` (`WGPU_BACKEND=gl`): without subgroups they run the
+/// portable kernels.
+pub(super) fn pick(filter: &AdapterFilter, allow_gl: bool) -> Result<wgpu::Adapter> {
     let instance = instance();
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-    // GL adapters only where asked for (`WGPU_BACKEND=gl`): without subgroups they run the
-    // portable kernels.
-    let gl_ok = std::env::var_os("WGPU_BACKEND").is_some() || std::env::var_os("ATTT2M_ALLOW_GL").is_some();
-    let adapters: Vec<_> = adapters.into_iter().filter(|a| a.get_info().backend != wgpu::Backend::Gl || gl_ok).collect();
+    let adapters: Vec<_> = adapters.into_iter().filter(|a| a.get_info().backend != wgpu::Backend::Gl || allow_gl).collect();
     let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
-    let adapter = match &want {
-        Some(w) => {
-            let wl = w.to_lowercase();
-            adapters
-                .into_iter()
-                .find(|a| a.get_info().name.to_lowercase().contains(&wl))
-                .ok_or_else(|| {
-                    Error::NoAdapter(format!(" matching `{w}` (available: {})", if names.is_empty() { "none".into() } else { names.join(", ") }))
-                })?
-        }
-        None => {
-            let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
-                wgpu::DeviceType::DiscreteGpu => 0,
-                wgpu::DeviceType::IntegratedGpu => 1,
-                wgpu::DeviceType::VirtualGpu => 2,
-                wgpu::DeviceType::Other => 3,
-                wgpu::DeviceType::Cpu => 4,
-            };
-            let mut v = adapters;
-            v.sort_by_key(rank);
-            let why = match std::env::var("WGPU_BACKEND") {
-                Ok(b) => format!(" for WGPU_BACKEND={b} (unset it to search Vulkan, Metal and DX12)"),
-                Err(_) => String::new(),
-            };
-            v.into_iter().next().ok_or(Error::NoAdapter(why))?
-        }
+    let wanted = |a: &wgpu::Adapter| {
+        let i = a.get_info();
+        filter.name.as_ref().is_none_or(|w| i.name.to_lowercase().contains(&w.to_lowercase()))
+            && filter.backend.is_none_or(|b| BackendKind::of(i.backend) == Some(b))
+            && filter.device_type.is_none_or(|t| DeviceKind::of(i.device_type) == t)
     };
-    Ok(adapter)
+    let mut v: Vec<_> = adapters.into_iter().filter(wanted).collect();
+    let described = {
+        let mut parts = Vec::new();
+        if let Some(n) = &filter.name {
+            parts.push(format!("matching `{n}`"));
+        }
+        if let Some(b) = filter.backend {
+            parts.push(format!("on {b:?}"));
+        }
+        if let Some(t) = filter.device_type {
+            parts.push(format!("of type {t:?}"));
+        }
+        if let Some(i) = filter.index {
+            parts.push(format!("at index {i}"));
+        }
+        parts.join(" ")
+    };
+    let none = || {
+        let mut why = if described.is_empty() { String::new() } else { format!(" {described}") };
+        if !described.is_empty() {
+            why.push_str(&format!(" (available: {})", if names.is_empty() { "none".into() } else { names.join(", ") }));
+        }
+        if let Ok(b) = std::env::var("WGPU_BACKEND") {
+            why.push_str(&format!(" for WGPU_BACKEND={b} (unset it to search Vulkan, Metal and DX12)"));
+        }
+        Error::NoAdapter(why)
+    };
+    if let Some(i) = filter.index {
+        return if i < v.len() { Ok(v.swap_remove(i)) } else { Err(none()) };
+    }
+    if filter.name.is_none() {
+        let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
+            wgpu::DeviceType::DiscreteGpu => 0,
+            wgpu::DeviceType::IntegratedGpu => 1,
+            wgpu::DeviceType::VirtualGpu => 2,
+            wgpu::DeviceType::Other => 3,
+            wgpu::DeviceType::Cpu => 4,
+        };
+        v.sort_by_key(rank);
+    }
+    v.into_iter().next().ok_or_else(none)
 }
 
 /// The subgroup width of [`Gpu::lanes`]: the adapter's, where it is fixed at a width the subgroup

@@ -134,7 +134,7 @@ impl Choices {
         let sub = Variant { family: KernelFamily::Subgroup, wide: true, texture: true }.clamp(gpu);
         let coalesced = Variant { family: KernelFamily::Coalesced, wide: false, texture: false };
         let cpu = gpu.info.device_type == wgpu::DeviceType::Cpu;
-        if std::env::var_os("ATTT2M_COALESCED").is_some() {
+        if gpu.options.coalesced.is_some() {
             let v = if gpu.coalesced { coalesced } else if gpu.lanes != 0 { sub } else { Variant::PORTABLE };
             return Choices::uniform(v, Why::Forced);
         }

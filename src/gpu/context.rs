@@ -4,6 +4,7 @@
 
 use super::pass::{PassCacheStats, Prepared};
 use super::textures::TextureUploads;
+use super::options::RuntimeOptions;
 use super::shaders::{expand, Kernel};
 use super::weights::{write_rows, GpuWeight, WeightDType, WeightStore};
 use crate::error::{Error, Result};
@@ -76,6 +77,8 @@ pub struct Gpu {
     pub(super) texture_upload: Mutex<TextureUploads>,
     /// The input textures of [`Gpu::input_texture`] and their sizes.
     pub(super) input_textures: Mutex<[Option<super::textures::SizedView>; 2]>,
+    /// The options it was opened with.
+    pub options: RuntimeOptions,
     /// Device loss and errors no scope caught ([`Gpu::check_health`]).
     pub(super) faults: Arc<Mutex<super::memory::Faults>>,
 }
@@ -95,17 +98,6 @@ pub enum BoundsChecks {
     None,
 }
 
-impl BoundsChecks {
-    /// From `ATTT2M_CHECKED` (unset: [`BoundsChecks::Launchers`]).
-    fn from_env() -> Result<BoundsChecks> {
-        match std::env::var("ATTT2M_CHECKED").as_deref() {
-            Err(_) | Ok("") => Ok(BoundsChecks::Launchers),
-            Ok("1") => Ok(BoundsChecks::All),
-            Ok("0") => Ok(BoundsChecks::None),
-            Ok(v) => Err(Error::invalid(format!("ATTT2M_CHECKED={v}: expected 1 (bounds checks in every kernel) or 0 (in none)"))),
-        }
-    }
-}
 
 /// A family of kernel variants (see [`Gpu::lanes`] and [`Gpu::coalesced`] for which one a
 /// device gets by default).
@@ -135,20 +127,24 @@ impl KernelFamily {
 }
 
 impl Gpu {
-    /// Opens a device. `want` (or `$ATTT2M_ADAPTER` when `want` is None) picks the first adapter
-    /// whose name contains it, case-insensitively; otherwise a real GPU is preferred over a CPU one.
+    /// Opens a device with the CLI's options ([`RuntimeOptions::from_env`]): `want` (or
+    /// `$ATTT2M_ADAPTER` when `want` is None) picks the first adapter whose name contains it,
+    /// case-insensitively; otherwise a real GPU is preferred over a CPU one.
     pub fn new(want: Option<&str>) -> Result<Gpu> {
+        Gpu::with_options(&RuntimeOptions::from_env_with_adapter(want)?)
+    }
+
+    /// Opens a device on the adapter `opts.adapter` picks, with `opts`.
+    pub fn with_options(opts: &RuntimeOptions) -> Result<Gpu> {
         // A kernel development directory must hold every shader (no silent fall back).
         super::shaders::load_shader_dir()?;
-        let adapter = super::adapter::pick(want)?;
+        let adapter = super::adapter::pick(&opts.adapter, opts.allow_gl)?;
         let info = adapter.get_info();
         let limits = adapter.limits();
         let features = adapter.features();
         // Storage buffers that are also mappable live in host-visible memory: only CPU devices,
         // where all memory is, get them.
-        let direct_upload = info.device_type == wgpu::DeviceType::Cpu
-            && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS)
-            && std::env::var("ATTT2M_DIRECT_UPLOAD").map(|v| v != "0").unwrap_or(true);
+        let direct_upload = info.device_type == wgpu::DeviceType::Cpu && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS) && opts.direct_upload;
         // f16 weights are unpacked from u32 pairs, so `shader-f16` is not needed.
         let mut wanted = wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
         if direct_upload {
@@ -164,24 +160,34 @@ impl Gpu {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
+        Gpu::from_device(device, queue, info, opts)
+    }
+
+    /// Runs on an application's own device and queue (of the adapter `info` describes): the
+    /// kernels use what the device was created with (its features, such as `SUBGROUP` and
+    /// `SHADER_INT64`, and its limits), so request the adapter's limits for full speed. The
+    /// device's uncaptured-error and device-lost handlers are replaced by the engine's
+    /// ([`Gpu::check_health`]).
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo, opts: &RuntimeOptions) -> Result<Gpu> {
+        super::shaders::load_shader_dir()?;
+        let features = device.features();
+        let limits = device.limits();
         let faults = super::memory::watch(&device);
-        let checks = BoundsChecks::from_env()?;
-        let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && std::env::var("ATTT2M_SUBGROUPS").map(|v| v != "0").unwrap_or(true);
+        let checks = opts.bounds_checks;
+        let cpu = info.device_type == wgpu::DeviceType::Cpu;
+        let direct_upload = cpu && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS) && opts.direct_upload;
+        let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && opts.subgroups;
         let lanes = super::adapter::fixed_lanes(&info, subgroup_ops);
-        let int64 = features.contains(wgpu::Features::SHADER_INT64) && std::env::var("ATTT2M_INT64").map(|v| v != "0").unwrap_or(true);
-        let wide = lanes != 0 && int64 && std::env::var("ATTT2M_WIDE").map(|v| v != "0").unwrap_or(true);
-        let interleave = wide && std::env::var("ATTT2M_INTERLEAVE").map(|v| v != "0").unwrap_or(true);
-        let textures = interleave
-            && info.device_type == wgpu::DeviceType::Cpu
-            && std::env::var("ATTT2M_TEXTURES").map(|v| v != "0").unwrap_or(true);
-        let kv_textures = textures && std::env::var("ATTT2M_KV_TEXTURES").map(|v| v != "0").unwrap_or(true);
-        let fuse_textures = textures && std::env::var("ATTT2M_FUSE_TEXTURES").map(|v| v != "0").unwrap_or(true);
-        let coalesced = match std::env::var("ATTT2M_COALESCED") {
-            Ok(v) => v != "0",
-            Err(_) => info.device_type != wgpu::DeviceType::Cpu,
-        };
+        let int64 = features.contains(wgpu::Features::SHADER_INT64) && opts.int64;
+        let wide = lanes != 0 && int64 && opts.wide;
+        let interleave = wide && opts.interleave;
+        let textures = interleave && cpu && opts.textures;
+        let kv_textures = textures && opts.kv_textures;
+        let fuse_textures = textures && opts.fuse_textures;
+        let coalesced = opts.coalesced.unwrap_or(!cpu);
         Ok(Gpu {
             device, queue, info, limits, checks, lanes, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
+            options: opts.clone(),
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),

@@ -198,7 +198,7 @@ impl Graph {
         }
         gpu.queue.write_buffer(&p.params, 0, &params);
 
-        if std::env::var("ATTT2M_PROFILE").as_deref() == Ok("2") {
+        if gpu.options.profile == 2 {
             // Profiling only: each dispatch in its own submission, timed.
             for (i, d) in self.dispatches.iter().enumerate() {
                 let t = std::time::Instant::now();
@@ -303,7 +303,7 @@ impl Submitted {
         if let Some(st) = self.staging {
             gpu.give_staging(st);
         }
-        if std::env::var_os("ATTT2M_PROFILE").is_some() {
+        if gpu.options.profile > 0 {
             let s = gpu.pass_cache_stats();
             eprintln!(
                 "graph: {} dispatches, device objects {} in {:?}, encoded at {:?}, total {:?} (passes reused {}, prepared {})",

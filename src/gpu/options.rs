@@ -1,0 +1,192 @@
+//! Every runtime knob of the engine as one options struct: which adapter, which kernel families
+//! and layouts, bounds checks, pipelining, autotuning. A library sets the fields; the CLI starts
+//! from [`RuntimeOptions::from_env`], where the `ATTT2M_*` variables override the defaults.
+//! (`ATTT2M_SHADER_DIR`, a kernel-development directory read once per process, stays an
+//! environment variable.)
+
+use super::BoundsChecks;
+use crate::error::{Error, Result};
+use std::path::PathBuf;
+
+/// A graphics API, as wgpu calls them (the crate's own names, so its API does not follow wgpu's).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum BackendKind {
+    /// Vulkan (Linux, Windows, Android; Mesa lavapipe).
+    Vulkan,
+    /// Metal (macOS, iOS).
+    Metal,
+    /// Direct3D 12 (Windows).
+    Dx12,
+    /// OpenGL / GLES compute (no subgroups: the portable kernels).
+    Gl,
+}
+
+impl BackendKind {
+    pub(crate) fn of(b: wgpu::Backend) -> Option<Self> {
+        match b {
+            wgpu::Backend::Vulkan => Some(BackendKind::Vulkan),
+            wgpu::Backend::Metal => Some(BackendKind::Metal),
+            wgpu::Backend::Dx12 => Some(BackendKind::Dx12),
+            wgpu::Backend::Gl => Some(BackendKind::Gl),
+            _ => None,
+        }
+    }
+}
+
+/// What kind of device an adapter is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum DeviceKind {
+    /// A discrete GPU.
+    DiscreteGpu,
+    /// A GPU sharing the host's memory.
+    IntegratedGpu,
+    /// A virtualised GPU.
+    VirtualGpu,
+    /// A CPU (Mesa lavapipe / llvmpipe).
+    Cpu,
+    /// Anything else.
+    Other,
+}
+
+impl DeviceKind {
+    pub(crate) fn of(t: wgpu::DeviceType) -> Self {
+        match t {
+            wgpu::DeviceType::DiscreteGpu => DeviceKind::DiscreteGpu,
+            wgpu::DeviceType::IntegratedGpu => DeviceKind::IntegratedGpu,
+            wgpu::DeviceType::VirtualGpu => DeviceKind::VirtualGpu,
+            wgpu::DeviceType::Cpu => DeviceKind::Cpu,
+            wgpu::DeviceType::Other => DeviceKind::Other,
+        }
+    }
+}
+
+/// Which adapter to open: every criterion given must hold; among those left, a real GPU comes
+/// before a CPU one. `index` counts the adapters meeting the other criteria, in enumeration order.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct AdapterFilter {
+    /// A substring of the adapter's name (case-insensitive).
+    pub name: Option<String>,
+    /// The n-th adapter matching the rest.
+    pub index: Option<usize>,
+    /// Only this graphics API.
+    pub backend: Option<BackendKind>,
+    /// Only this kind of device.
+    pub device_type: Option<DeviceKind>,
+}
+
+/// Every runtime knob. `Default` is the engine's own choice for each (what a device gets
+/// without any `ATTT2M_*` variable); set fields with `..RuntimeOptions::default()`, so new
+/// knobs do not break the build.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RuntimeOptions {
+    /// Which adapter (`--adapter`, `ATTT2M_ADAPTER`).
+    pub adapter: AdapterFilter,
+    /// Whether GL adapters may be chosen (`ATTT2M_ALLOW_GL`; also when `WGPU_BACKEND` is set).
+    pub allow_gl: bool,
+    /// Which kernels keep wgpu's bounds checks (`ATTT2M_CHECKED=1/0`).
+    pub bounds_checks: BoundsChecks,
+    /// Subgroup operations where the adapter has them (`ATTT2M_SUBGROUPS=0` turns them off).
+    pub subgroups: bool,
+    /// 64-bit f16 weight loads (`ATTT2M_INT64=0`).
+    pub int64: bool,
+    /// 32-byte weight words in the subgroup kernels (`ATTT2M_WIDE=0`).
+    pub wide: bool,
+    /// The interleaved weight layout (`ATTT2M_INTERLEAVE=0`).
+    pub interleave: bool,
+    /// Weights in textures on CPU devices (`ATTT2M_TEXTURES=0`).
+    pub textures: bool,
+    /// KV caches in textures (`ATTT2M_KV_TEXTURES=0`).
+    pub kv_textures: bool,
+    /// Kernels writing their matmul's input texture (`ATTT2M_FUSE_TEXTURES=0`).
+    pub fuse_textures: bool,
+    /// Weights written in place through a mapping on CPU devices (`ATTT2M_DIRECT_UPLOAD=0`).
+    pub direct_upload: bool,
+    /// Force the coalesced family on (true) or the CPU-shaped ones (false); None: by device
+    /// (`ATTT2M_COALESCED=1/0`).
+    pub coalesced: Option<bool>,
+    /// Keep one decode step in flight; None: on GPUs (`ATTT2M_PIPELINE=1/0`).
+    pub pipeline: Option<bool>,
+    /// Use the kernels `attt2m tune` cached for this adapter (`ATTT2M_TUNE=0` turns it off).
+    pub tune: bool,
+    /// The tune cache file; None: `$XDG_CACHE_HOME/attt2m/tune.json` (`ATTT2M_TUNE_CACHE`).
+    pub tune_cache: Option<PathBuf>,
+    /// Print pass timings (1), or time every dispatch (2) (`ATTT2M_PROFILE`).
+    pub profile: u8,
+}
+
+impl Default for RuntimeOptions {
+    fn default() -> Self {
+        RuntimeOptions {
+            adapter: AdapterFilter::default(),
+            allow_gl: false,
+            bounds_checks: BoundsChecks::Launchers,
+            subgroups: true,
+            int64: true,
+            wide: true,
+            interleave: true,
+            textures: true,
+            kv_textures: true,
+            fuse_textures: true,
+            direct_upload: true,
+            coalesced: None,
+            pipeline: None,
+            tune: true,
+            tune_cache: None,
+            profile: 0,
+        }
+    }
+}
+
+fn flag(name: &str) -> Option<bool> {
+    std::env::var_os(name).map(|v| v != "0")
+}
+
+impl RuntimeOptions {
+    /// The defaults with the `ATTT2M_*` variables (and `WGPU_BACKEND`) applied: the CLI's way.
+    pub fn from_env() -> Result<Self> {
+        let mut o = RuntimeOptions::default();
+        o.adapter.name = std::env::var("ATTT2M_ADAPTER").ok().filter(|s| !s.is_empty());
+        o.allow_gl = std::env::var_os("WGPU_BACKEND").is_some() || std::env::var_os("ATTT2M_ALLOW_GL").is_some();
+        o.bounds_checks = match std::env::var("ATTT2M_CHECKED").as_deref() {
+            Err(_) | Ok("") => BoundsChecks::Launchers,
+            Ok("1") => BoundsChecks::All,
+            Ok("0") => BoundsChecks::None,
+            Ok(v) => return Err(Error::invalid(format!("ATTT2M_CHECKED={v}: expected 1 (bounds checks in every kernel) or 0 (in none)"))),
+        };
+        for (name, field) in [
+            ("ATTT2M_SUBGROUPS", &mut o.subgroups),
+            ("ATTT2M_INT64", &mut o.int64),
+            ("ATTT2M_WIDE", &mut o.wide),
+            ("ATTT2M_INTERLEAVE", &mut o.interleave),
+            ("ATTT2M_TEXTURES", &mut o.textures),
+            ("ATTT2M_KV_TEXTURES", &mut o.kv_textures),
+            ("ATTT2M_FUSE_TEXTURES", &mut o.fuse_textures),
+            ("ATTT2M_DIRECT_UPLOAD", &mut o.direct_upload),
+            ("ATTT2M_TUNE", &mut o.tune),
+        ] {
+            if let Some(v) = flag(name) {
+                *field = v;
+            }
+        }
+        o.coalesced = flag("ATTT2M_COALESCED");
+        o.pipeline = flag("ATTT2M_PIPELINE");
+        o.tune_cache = std::env::var_os("ATTT2M_TUNE_CACHE").filter(|p| !p.is_empty()).map(PathBuf::from);
+        o.profile = match std::env::var("ATTT2M_PROFILE").as_deref() {
+            Err(_) | Ok("") | Ok("0") => 0,
+            Ok("2") => 2,
+            Ok(_) => 1,
+        };
+        Ok(o)
+    }
+
+    /// [`RuntimeOptions::from_env`], with `name` (a CLI's `--adapter`) over `ATTT2M_ADAPTER`.
+    pub fn from_env_with_adapter(name: Option<&str>) -> Result<Self> {
+        let mut o = Self::from_env()?;
+        if let Some(n) = name.filter(|n| !n.is_empty()) {
+            o.adapter.name = Some(n.to_string());
+        }
+        Ok(o)
+    }
+}
