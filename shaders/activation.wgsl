@@ -1,4 +1,5 @@
-// Elementwise activation: ReLU, GELU (exact erf, as torch's default) or QuickGELU (CLIP).
+// Elementwise activation: ReLU, GELU (exact erf, as torch's default), QuickGELU (CLIP) or
+// LeakyReLU(0.2) (the T2M evaluator).
 // The same functions are fused into the matmul and conv epilogues.
 
 struct Params { n: u32, act: u32 }

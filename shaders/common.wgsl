@@ -26,14 +26,18 @@ fn erf_f32(x: f32) -> f32 {
 fn relu(v: f32) -> f32 { return max(v, 0.0); }
 fn gelu(v: f32) -> f32 { return 0.5 * v * (1.0 + erf_f32(v * 0.70710678118654752)); }
 fn quick_gelu(v: f32) -> f32 { return v / (1.0 + exp(-1.702 * v)); }
+// nn.LeakyReLU(0.2), the T2M evaluator's (Act::LeakyRelu, ops::LEAKY_SLOPE).
+const LEAKY_SLOPE: f32 = 0.2;
+fn leaky_relu(v: f32) -> f32 { return select(LEAKY_SLOPE * v, v, v >= 0.0); }
 
-// By a run-time code, `Act as u32`: 0 none, 1 ReLU, 2 GELU, 3 QuickGELU (the standalone activation
-// kernel).
+// By a run-time code, `Act as u32`: 0 none, 1 ReLU, 2 GELU, 3 QuickGELU, 4 LeakyReLU (the
+// standalone activation kernel).
 fn activate(v: f32, act: u32) -> f32 {
     switch act {
         case 1u: { return relu(v); }
         case 2u: { return gelu(v); }
         case 3u: { return quick_gelu(v); }
+        case 4u: { return leaky_relu(v); }
         default: { return v; }
     }
 }
@@ -51,7 +55,11 @@ fn act_fixed(v: f32) -> f32 {
 #ifdef ACT_QUICK_GELU
     return quick_gelu(v);
 #else
+#ifdef ACT_LEAKY_RELU
+    return leaky_relu(v);
+#else
     return v;
+#endif
 #endif
 #endif
 #endif

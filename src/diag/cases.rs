@@ -161,6 +161,7 @@ fn unary<B: Backend>(b: &mut B, which: &str, x: &Tensor, y: &Tensor, reps: usize
         "GELU" => repeat(b, reps, |b| b.activation(&xt, Act::Gelu)),
         "QuickGELU" => repeat(b, reps, |b| b.activation(&xt, Act::QuickGelu)),
         "ReLU" => repeat(b, reps, |b| b.activation(&xt, Act::Relu)),
+        "LeakyReLU" => repeat(b, reps, |b| b.activation(&xt, Act::LeakyRelu)),
         "softmax" => repeat(b, reps, |b| b.softmax(&xt)),
         "elementwise" => repeat(b, reps, |b| b.axpby(&xt, &yt, 11.3, 1.0)),
         "upsample" => {
@@ -178,7 +179,7 @@ fn unary<B: Backend>(b: &mut B, which: &str, x: &Tensor, y: &Tensor, reps: usize
 fn unary_case(op: &'static str, rows: usize, c: usize, bytes_per: f64) -> Case {
     let (x, y) = (rand(12, &[rows, c], 3.0), rand(13, &[c], 1.0));
     // The activations share one kernel.
-    let kernel = if matches!(op, "GELU" | "QuickGELU" | "ReLU") { "activation" } else { op };
+    let kernel = if matches!(op, "GELU" | "QuickGELU" | "ReLU" | "LeakyReLU") { "activation" } else { op };
     Case {
         op,
         kernel,
@@ -278,6 +279,7 @@ pub fn full() -> Vec<Case> {
         conv_case(200, 512, 512, spec(3, 1, 9, 9), F32),
         conv_case(200, 512, 512, spec(3, 1, 9, 9), F16),
         conv_case(64, 640, 512, spec(4, 2, 1, 1), F32),
+        conv_case(196, 259, 512, spec(4, 2, 1, 1), F32),
         layernorm_case(77, 512),
         layernorm_case(51, 1024),
         layernorm_case(1, 1024),
@@ -295,6 +297,7 @@ pub fn full() -> Vec<Case> {
         unary_case("GELU", 51, 4096, 8.0),
         unary_case("QuickGELU", 77, 2048, 8.0),
         unary_case("ReLU", 49, 512, 8.0),
+        unary_case("LeakyReLU", 64, 1024, 8.0),
         unary_case("softmax", 8, 513, 8.0),
         unary_case("elementwise", 196 * 23, 128, 12.0),
         unary_case("upsample", 100, 512, 12.0),
@@ -329,6 +332,7 @@ pub fn quick() -> Vec<Case> {
         unary_case("GELU", 3, 50, 8.0),
         unary_case("QuickGELU", 5, 7, 8.0),
         unary_case("ReLU", 2, 9, 8.0),
+        unary_case("LeakyReLU", 3, 11, 8.0),
         unary_case("softmax", 3, 17, 8.0),
         unary_case("copy", 7, 33, 8.0),
         codebook_case(5, 12, 31),

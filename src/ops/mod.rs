@@ -110,7 +110,7 @@ pub fn is_subgroup_kernel(shader: &str) -> bool {
 pub const WEIGHT_SHADERS: [&str; 11] = ["matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop", "conv1d", "conv1d_sg", "conv1d_wg"];
 
 /// The defines of a compiled-in epilogue (input ReLU, bias, activation, split output).
-pub const EPILOGUE_DEFINES: [&str; 7] = ["X_RELU", "BIAS", "ACT_RELU", "ACT_GELU", "ACT_QUICK_GELU", "SPLIT", "SPLIT_TEX"];
+pub const EPILOGUE_DEFINES: [&str; 8] = ["X_RELU", "BIAS", "ACT_RELU", "ACT_GELU", "ACT_QUICK_GELU", "ACT_LEAKY_RELU", "SPLIT", "SPLIT_TEX"];
 
 /// Every epilogue a weight-reading kernel variant can be built with, the empty one first: the
 /// convs take an input ReLU and an activation; the linear kernels also a bias and a split output
@@ -125,7 +125,7 @@ pub fn epilogues(k: &crate::gpu::Kernel) -> Vec<&'static [&'static str]> {
     };
     let mut v = Vec::new();
     for x_relu in [false, true] {
-        for act in [None, Some("ACT_RELU"), Some("ACT_GELU"), Some("ACT_QUICK_GELU")] {
+        for act in [None, Some("ACT_RELU"), Some("ACT_GELU"), Some("ACT_QUICK_GELU"), Some("ACT_LEAKY_RELU")] {
             for bias in if conv { &[false][..] } else { &[false, true][..] } {
                 for split in 0..splits {
                     let list: Vec<&'static str> = [x_relu.then_some("X_RELU"), bias.then_some("BIAS"), act, (split >= 1).then_some("SPLIT"), (split == 2).then_some("SPLIT_TEX")].into_iter().flatten().collect();

@@ -12,7 +12,14 @@ pub enum Act {
     Gelu = 2,
     /// x sigmoid(1.702 x), CLIP's QuickGELU.
     QuickGelu = 3,
+    /// max(x, 0) + 0.2 min(x, 0): `nn.LeakyReLU(0.2)`, the T2M evaluator's activation
+    /// ([`LEAKY_SLOPE`]).
+    LeakyRelu = 4,
 }
+
+/// The negative slope of [`Act::LeakyRelu`] (`LEAKY_SLOPE` in `shaders/common.wgsl`): the only
+/// one the models use.
+pub const LEAKY_SLOPE: f32 = 0.2;
 
 impl Act {
     /// The define that fixes this activation in a kernel's epilogue (`act_fixed` in
@@ -23,6 +30,7 @@ impl Act {
             Act::Relu => Some("ACT_RELU"),
             Act::Gelu => Some("ACT_GELU"),
             Act::QuickGelu => Some("ACT_QUICK_GELU"),
+            Act::LeakyRelu => Some("ACT_LEAKY_RELU"),
         }
     }
 }

@@ -34,6 +34,7 @@ pub fn activate(v: f32, act: Act) -> f32 {
         Act::Relu => v.max(0.0),
         Act::Gelu => (0.5 * v as f64 * (1.0 + erf(v as f64 / std::f64::consts::SQRT_2))) as f32,
         Act::QuickGelu => v / (1.0 + (-1.702 * v).exp()),
+        Act::LeakyRelu => if v >= 0.0 { v } else { crate::ops::LEAKY_SLOPE * v },
     }
 }
 

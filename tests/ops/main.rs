@@ -10,6 +10,7 @@ mod conv1d;
 mod elementwise;
 mod fuse;
 mod layernorm;
+mod leaky_relu;
 mod linear;
 mod misc;
 mod pass_cache;
