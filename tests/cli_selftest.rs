@@ -13,7 +13,7 @@ fn selftest_json_names_the_models_operators() {
     assert!(j["subgroups"].is_string());
     let rows = j["operators"].as_array().unwrap();
     let ops: Vec<&str> = rows.iter().map(|r| r["op"].as_str().unwrap()).collect();
-    for name in ["body-part attention", "cross-attention", "causal self-attention", "GELU", "QuickGELU", "ReLU", "LeakyReLU", "layernorm", "temporal conv", "codebook nearest-neighbour"] {
+    for name in ["body-part attention", "cross-attention", "causal self-attention", "GELU", "QuickGELU", "ReLU", "LeakyReLU", "GRU step", "layernorm", "temporal conv", "codebook nearest-neighbour"] {
         assert!(ops.contains(&name), "no `{name}` row in {ops:?}");
     }
     assert!(!ops.iter().any(|o| *o == "attention" || *o == "activation"), "kernel-group names as operators: {ops:?}");

@@ -100,6 +100,12 @@ impl Backend for CpuBackend {
         let c = *x.shape.last().unwrap();
         wrap(x.shape.clone(), r::softmax::softmax(&x.data, x.numel() / c, c))
     }
+    fn gru_cell(&mut self, gi: &CpuTensor, gh: &CpuTensor, h: &CpuTensor, lens: &CpuTensor, step: usize, reverse: bool) -> CpuTensor {
+        let (gi, gh, h) = (gi.borrow(), gh.borrow(), h.borrow());
+        let (batch, t_len, hidden) = (gi.shape[0], gi.shape[1], gi.shape[2] / 3);
+        let lens: Vec<u32> = lens.borrow().data.iter().map(|&v| v as u32).collect();
+        wrap(vec![batch, hidden], r::gru::gru_cell(&gi.data, &gh.data, &h.data, &lens, batch, t_len, hidden, step, reverse))
+    }
     fn attention(&mut self, q: View<CpuTensor>, k: View<CpuTensor>, v: View<CpuTensor>, spec: &AttnSpec, mask: Option<&CpuTensor>) -> CpuTensor {
         let m = mask.filter(|_| spec.mask == MaskKind::Additive).map(|m| m.borrow().data.clone());
         let out = r::attention::attention(&q.0.borrow().data, q.1, &k.0.borrow().data, k.1, &v.0.borrow().data, v.1, spec, m.as_deref());

@@ -285,6 +285,11 @@ impl Backend for GpuBackend {
         let out = ops::softmax::softmax(&mut self.graph, &x);
         self.wrap(out)
     }
+    fn gru_cell(&mut self, gi: &GpuTensor, gh: &GpuTensor, h: &GpuTensor, lens: &GpuTensor, step: usize, reverse: bool) -> GpuTensor {
+        let (gi, gh, h, lens) = (self.get(gi).clone(), self.get(gh).clone(), self.get(h).clone(), self.get(lens).clone());
+        let out = ops::gru::gru_cell(&mut self.graph, &gi, &gh, &h, &lens, step, reverse);
+        self.wrap(out)
+    }
     fn attention(&mut self, q: View<GpuTensor>, k: View<GpuTensor>, v: View<GpuTensor>, spec: &AttnSpec, mask: Option<&GpuTensor>) -> GpuTensor {
         let (qt, kt, vt) = (self.get(q.0).clone(), self.get(k.0).clone(), self.get(v.0).clone());
         let m = mask.map(|m| self.get(m).clone());

@@ -90,6 +90,12 @@ pub trait Backend {
     fn activation(&mut self, x: &Self::T, act: crate::ops::Act) -> Self::T;
     /// Softmax over the last dimension.
     fn softmax(&mut self, x: &Self::T) -> Self::T;
+    /// One step of a GRU direction over packed sequences (see [`crate::ops::gru::gru_cell`]):
+    /// `gi` `[batch, t, 3h]` input projections of every step, `gh` `[batch, 3h]` this step's
+    /// hidden projection, `h` `[batch, h]`, `lens` `[batch]` ids (each at most `t`); returns the
+    /// next `[batch, h]` state.
+    #[allow(clippy::too_many_arguments)] // an op's operands and spec, as its kernel takes them
+    fn gru_cell(&mut self, gi: &Self::T, gh: &Self::T, h: &Self::T, lens: &Self::T, step: usize, reverse: bool) -> Self::T;
     /// Multi-head attention, output `[batch, q_len, heads * head_dim]`.
     fn attention(&mut self, q: View<Self::T>, k: View<Self::T>, v: View<Self::T>, spec: &AttnSpec, mask: Option<&Self::T>) -> Self::T;
     /// Attention weights `[batch, heads, q_len, kv_len]`.

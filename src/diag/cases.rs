@@ -192,6 +192,30 @@ fn unary_case(op: &'static str, rows: usize, c: usize, bytes_per: f64) -> Case {
     }
 }
 
+fn gru<B: Backend>(b: &mut B, gi: &Tensor, gh: &Tensor, h: &Tensor, lens: &[u32], reps: usize) -> Result<(Tensor, f64)> {
+    let (git, ght, ht, lt) = (b.input(gi), b.input(gh), b.input(h), b.input_ids(lens));
+    let step = (*lens.iter().min().unwrap_or(&1) as usize).saturating_sub(1);
+    repeat(b, reps, |b| b.gru_cell(&git, &ght, &ht, &lt, step, true))
+}
+
+/// One step of a GRU direction (the evaluator's text and motion encoders) over `batch` packed
+/// sequences of up to `t` steps.
+fn gru_case(batch: usize, t: usize, hidden: usize) -> Case {
+    let (gi, gh, h) = (rand(23, &[batch, t, 3 * hidden], 3.0), rand(24, &[batch, 3 * hidden], 3.0), rand(25, &[batch, hidden], 1.0));
+    let mut rng = crate::Rng::new(26);
+    let lens: Vec<u32> = (0..batch).map(|_| 1 + rng.below(t) as u32).collect();
+    Case {
+        op: "GRU step",
+        kernel: "gru",
+        shape: format!("b{batch} t{t} h{hidden}"),
+        dtype: WeightDType::F32,
+        atol: 2e-6,
+        rtol: 1e-5,
+        work: Work::Bytes(4.0 * (8 * batch * hidden) as f64),
+        run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| gru(b, &gi, &gh, &h, &lens, reps))),
+    }
+}
+
 fn indexing<B: Backend>(b: &mut B, which: &str, x: &Tensor, table: &Tensor, map: &[u32], reps: usize) -> Result<(Tensor, f64)> {
     let xt = b.input(x);
     match which {
@@ -298,6 +322,8 @@ pub fn full() -> Vec<Case> {
         unary_case("QuickGELU", 77, 2048, 8.0),
         unary_case("ReLU", 49, 512, 8.0),
         unary_case("LeakyReLU", 64, 1024, 8.0),
+        gru_case(64, 49, 1024),
+        gru_case(32, 22, 512),
         unary_case("softmax", 8, 513, 8.0),
         unary_case("elementwise", 196 * 23, 128, 12.0),
         unary_case("upsample", 100, 512, 12.0),
@@ -333,6 +359,7 @@ pub fn quick() -> Vec<Case> {
         unary_case("QuickGELU", 5, 7, 8.0),
         unary_case("ReLU", 2, 9, 8.0),
         unary_case("LeakyReLU", 3, 11, 8.0),
+        gru_case(3, 5, 13),
         unary_case("softmax", 3, 17, 8.0),
         unary_case("copy", 7, 33, 8.0),
         codebook_case(5, 12, 31),

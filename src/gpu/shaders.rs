@@ -61,6 +61,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("attention_dec", include_str!("../../shaders/attention_dec.wgsl")),
     ("elementwise", include_str!("../../shaders/elementwise.wgsl")),
     ("gather", include_str!("../../shaders/gather.wgsl")),
+    ("gru", include_str!("../../shaders/gru.wgsl")),
     ("embedding", include_str!("../../shaders/embedding.wgsl")),
     ("upsample", include_str!("../../shaders/upsample.wgsl")),
     ("codebook", include_str!("../../shaders/codebook.wgsl")),

@@ -40,6 +40,7 @@ pub mod attention_map;
 pub mod bundle;
 pub mod checkpoint;
 pub mod convert;
+pub mod evaluator;
 pub mod motion;
 pub mod npy;
 pub mod output;

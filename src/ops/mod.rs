@@ -10,6 +10,7 @@ pub mod copy;
 pub mod elementwise;
 pub mod embedding;
 pub mod gather;
+pub mod gru;
 pub mod layernorm;
 pub mod linear;
 pub mod sample;
@@ -54,6 +55,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("attention_dec", "main", &["ATT_KV_TEX"]),
         ("elementwise", "main", &[]),
         ("gather", "main", &[]),
+        ("gru", "main", &[]),
         ("embedding", "main", &[]),
         ("embedding", "main", &["W_F16"]),
         ("embedding", "main", &["W_IL"]),

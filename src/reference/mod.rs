@@ -9,6 +9,7 @@ pub mod copy;
 pub mod elementwise;
 pub mod embedding;
 pub mod gather;
+pub mod gru;
 pub mod layernorm;
 pub mod linear;
 pub mod sample;

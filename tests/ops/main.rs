@@ -9,6 +9,7 @@ mod codebook;
 mod conv1d;
 mod elementwise;
 mod fuse;
+mod gru;
 mod layernorm;
 mod leaky_relu;
 mod linear;
