@@ -4,13 +4,14 @@
 //! [`ops`] the kernel launchers (one module per operator, each dispatching the `shaders/*.wgsl`
 //! kernels and variants of its op), [`mod@reference`] the scalar CPU reference of every op,
 //! [`backend`] both behind one trait, [`model`] the paper's stages, [`io`] files in and out,
-//! [`diag`] selftest, bench and the tuner.
+//! [`diag`] selftest, bench and the tuner, [`eval`] the paper's evaluation protocol.
 
 pub mod backend;
 pub mod cli;
 pub mod diag;
 pub mod engine;
 pub mod error;
+pub mod eval;
 pub mod gpu;
 pub mod io;
 pub mod model;

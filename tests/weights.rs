@@ -672,6 +672,7 @@ fn synth_small_file_round_trips() {
         seed: 3,
         small: true,
         dtype: FloatDType::F16,
+        evaluator: false,
         out: out.clone(),
     })
     .unwrap();

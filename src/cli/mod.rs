@@ -2,6 +2,7 @@
 
 pub mod clip;
 pub mod convert;
+pub mod eval;
 pub mod generate;
 pub mod inspect;
 pub mod joints;
@@ -55,6 +56,13 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Joint positions (and BVH / JSON / GIF / npy exports) from 263/251-d features.
     Joints(joints::JointsArgs),
+    /// Table 1 of the paper on a test split: R-precision, FID, MM-Dist, Diversity (and
+    /// MultiModality) of generated motions (or, with --vq, VQ-VAE reconstructions) and of the real ones.
+    Eval(eval::EvalArgs),
+    /// The T2M evaluator's text and motion embeddings of given inputs (the official `get_co_embeddings`).
+    EvalEmbed(eval::EvalEmbedArgs),
+    /// The official metrics (FID, R-precision, MM-Dist, Diversity) of given embeddings.
+    Metrics(eval::MetricsArgs),
     /// Print the buffer plan of one forward step (dispatches, shared allocations, peak memory).
     Plan(plan::PlanArgs),
     /// List the adapters wgpu can see.
@@ -63,7 +71,7 @@ pub enum Command {
 
 /// Parses a count argument in `lo..=hi` (clap value parser): sizes from the command line are
 /// bounded before anything is allocated from them.
-fn count_in(s: &str, lo: usize, hi: usize) -> Result<usize, String> {
+pub(crate) fn count_in(s: &str, lo: usize, hi: usize) -> Result<usize, String> {
     let v: usize = s.trim().parse().map_err(|_| format!("`{s}` is not a whole number"))?;
     if v < lo || v > hi {
         return Err(format!("{v} is outside {lo}..={hi}"));
@@ -98,6 +106,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a),
         Command::Joints(a) => joints::run(&a),
+        Command::Eval(a) => eval::run_eval(&a),
+        Command::EvalEmbed(a) => eval::run_eval_embed(&a),
+        Command::Metrics(a) => eval::run_metrics(&a),
         Command::Plan(a) => plan::run(&a),
         Command::Adapters => {
             let list = crate::gpu::list_adapters();

@@ -23,6 +23,10 @@ pub struct SynthArgs {
     /// Float storage: f32 or f16 (codebook and mean/std stay f32).
     #[arg(long, default_value = "f32")]
     pub dtype: FloatDType,
+    /// Write a T2M evaluator (text and motion encoders, for `attt2m eval`) of the released
+    /// sizes (or, with --small, those of the test fixture) instead of a bundle.
+    #[arg(long)]
+    pub evaluator: bool,
     /// Output safetensors file.
     #[arg(long)]
     pub out: PathBuf,
@@ -31,6 +35,15 @@ pub struct SynthArgs {
 /// Generates, validates and writes the bundle.
 pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
     super::paths::check_outputs(&[], &[("--out", &args.out)])?;
+    if args.evaluator {
+        use crate::io::evaluator::{synthetic_evaluator, EvaluatorSizes};
+        let c = args.dataset.channels();
+        let sizes = if args.small { EvaluatorSizes::small(c) } else { EvaluatorSizes::released(c) };
+        let store = synthetic_evaluator(sizes, args.seed);
+        write_safetensors(&args.out, &store.tensors, &store.metadata)?;
+        println!("wrote {} (T2M evaluator, {} tensors, {:.1} MB, synthetic, seed {})", args.out.display(), store.tensors.len(), store.nbytes() as f64 / 1e6, args.seed);
+        return Ok(());
+    }
     let (mut tensors, mut meta) = synth_bundle(args.dataset, args.seed, args.small);
     if args.dtype == FloatDType::F16 {
         cast_floats_f16(&mut tensors, keeps_f32);

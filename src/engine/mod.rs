@@ -34,6 +34,7 @@ pub struct EngineOptions {
 }
 
 mod batch;
+mod eval;
 pub use batch::DEFAULT_MAX_ROWS;
 
 /// How to generate.

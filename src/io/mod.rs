@@ -41,6 +41,7 @@ pub mod bundle;
 pub mod checkpoint;
 pub mod convert;
 pub mod evaluator;
+pub mod glove;
 pub mod motion;
 pub mod npy;
 pub mod output;

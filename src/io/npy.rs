@@ -101,6 +101,33 @@ fn npyz_vec<T: npyz::Deserialize>(path: &Path, header: NpyHeader, data: &[u8]) -
 /// [`Tensor`] with the file's shape. A 0-d array becomes shape `[]` with one value.
 pub fn read_npy_f32(path: impl AsRef<Path>) -> Result<Tensor> {
     let path = path.as_ref();
+    let (shape, data) = read_floats(path)?;
+    let data = match data {
+        Floats::F32(v) => v,
+        Floats::F64(v) => v.into_iter().map(|x| x as f32).collect(),
+    };
+    Tensor::new(shape, data).map_err(|e| Error::format(path, e.to_string()))
+}
+
+/// [`read_npy_f32`] keeping f64 precision (f16 and f32 widen exactly): the shape and the values
+/// in row-major order.
+pub fn read_npy_f64(path: impl AsRef<Path>) -> Result<(Vec<usize>, Vec<f64>)> {
+    let (shape, data) = read_floats(path.as_ref())?;
+    let data = match data {
+        Floats::F32(v) => v.into_iter().map(f64::from).collect(),
+        Floats::F64(v) => v,
+    };
+    Ok((shape, data))
+}
+
+/// Float data as stored (f16 widened to f32).
+enum Floats {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// The shape and row-major values of a float array.
+fn read_floats(path: &Path) -> Result<(Vec<usize>, Floats)> {
     let bytes = read_bytes(path)?;
     let p = parse(path, &bytes)?;
     let shape = shape_usize(path, &p.header)?;
@@ -117,32 +144,31 @@ pub fn read_npy_f32(path: impl AsRef<Path>) -> Result<Tensor> {
             ))
         }
     };
-    let data: Vec<f32> = match ts.size_field() {
+    let data = match ts.size_field() {
         2 => {
             let raw = data_slice(path, &bytes, &p, 2)?;
             let big = ts.endianness() == Endianness::Big;
-            raw.chunks_exact(2)
-                .map(|c| {
-                    let b = [c[0], c[1]];
-                    let h = if big {
-                        half::f16::from_be_bytes(b)
-                    } else {
-                        half::f16::from_le_bytes(b)
-                    };
-                    h.to_f32()
-                })
-                .collect()
+            Floats::F32(
+                raw.chunks_exact(2)
+                    .map(|c| {
+                        let b = [c[0], c[1]];
+                        let h = if big {
+                            half::f16::from_be_bytes(b)
+                        } else {
+                            half::f16::from_le_bytes(b)
+                        };
+                        h.to_f32()
+                    })
+                    .collect(),
+            )
         }
         4 => {
             let raw = data_slice(path, &bytes, &p, 4)?;
-            npyz_vec::<f32>(path, p.header.clone(), raw)?
+            Floats::F32(npyz_vec::<f32>(path, p.header.clone(), raw)?)
         }
         8 => {
             let raw = data_slice(path, &bytes, &p, 8)?;
-            npyz_vec::<f64>(path, p.header.clone(), raw)?
-                .into_iter()
-                .map(|v| v as f32)
-                .collect()
+            Floats::F64(npyz_vec::<f64>(path, p.header.clone(), raw)?)
         }
         s => {
             return Err(Error::format(
@@ -154,12 +180,12 @@ pub fn read_npy_f32(path: impl AsRef<Path>) -> Result<Tensor> {
             ))
         }
     };
-    let data = if p.header.order() == Order::Fortran {
-        fortran_to_c(&shape, data)
-    } else {
-        data
+    let data = match (p.header.order() == Order::Fortran, data) {
+        (false, d) => d,
+        (true, Floats::F32(v)) => Floats::F32(fortran_to_c(&shape, v)),
+        (true, Floats::F64(v)) => Floats::F64(fortran_to_c(&shape, v)),
     };
-    Tensor::new(shape, data).map_err(|e| Error::format(path, e.to_string()))
+    Ok((shape, data))
 }
 
 /// Reads an integer array (signed or unsigned, 1 to 8 bytes; int32 and int64 are the usual ones)
