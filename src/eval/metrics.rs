@@ -24,6 +24,16 @@ pub fn euclidean_distance_matrix(a: &[f64], b: &[f64], d: usize) -> Vec<f64> {
     out
 }
 
+/// `np.sort`'s order: NaN (of either sign, as `sqrt` of a negative gives) after every number.
+fn nan_last(a: f64, b: f64) -> std::cmp::Ordering {
+    match (a.is_nan(), b.is_nan()) {
+        (true, true) => std::cmp::Ordering::Equal,
+        (true, false) => std::cmp::Ordering::Greater,
+        (false, true) => std::cmp::Ordering::Less,
+        (false, false) => a.partial_cmp(&b).expect("not NaN"),
+    }
+}
+
 /// R-precision of one batch (`calculate_R_precision(..., top_k, sum_all=True)`): how many rows
 /// have their own motion among the k nearest, for k = 1..=top_k (cumulative), and the matching
 /// score sum (the trace of the distance matrix). Rows are ranked as `np.argsort` ranks them
@@ -36,8 +46,7 @@ pub fn r_precision(text: &[f64], motion: &[f64], d: usize, top_k: usize) -> (Vec
     for i in 0..n {
         let row = &dist[i * n..(i + 1) * n];
         let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by(|&x, &y| row[x].total_cmp(&row[y]).then(x.cmp(&y)));
-        // total_cmp puts NaN (positive) last, as argsort does.
+        order.sort_by(|&x, &y| nan_last(row[x], row[y]).then(x.cmp(&y)));
         if let Some(rank) = order.iter().position(|&j| j == i) {
             for c in counts.iter_mut().skip(rank) {
                 *c += 1;
@@ -197,6 +206,17 @@ mod tests {
         let (c, s) = r_precision(&t, &m, 2, 3);
         assert_eq!(c, vec![2, 2, 3]);
         assert!((s - (0.1 + 0.1 + 6.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn nan_distances_rank_last() {
+        // sqrt of a negative rounding residue is a NaN with the sign bit set: still last.
+        let neg_nan = (-1e-18f64).sqrt();
+        assert!(neg_nan.is_nan());
+        let mut v = [2.0, neg_nan, 1.0, f64::NAN, 0.5];
+        v.sort_by(|a, b| nan_last(*a, *b));
+        assert_eq!(&v[..3], &[0.5, 1.0, 2.0]);
+        assert!(v[3].is_nan() && v[4].is_nan());
     }
 
     #[test]
