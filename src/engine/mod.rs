@@ -37,6 +37,7 @@ pub struct EngineOptions {
 }
 
 mod batch;
+mod eval;
 mod progress;
 pub use batch::DEFAULT_MAX_ROWS;
 pub use progress::{CancelToken, Hooks, Progress};
