@@ -82,8 +82,8 @@ pub struct Gpu {
 /// Which shader modules wgpu compiles with its injected bounds checks (`ATTT2M_CHECKED`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BoundsChecks {
-    /// The default: every kernel but those whose launchers check every binding's range
-    /// ([`crate::ops::launcher_checks_ranges`], `gpu/bounds.rs`).
+    /// The default: every kernel but those of [`crate::ops::UNCHECKED_SHADERS`], whose launchers
+    /// check every binding's range (`gpu/bounds.rs`).
     Launchers,
     /// Every kernel (`ATTT2M_CHECKED=1`).
     All,
@@ -243,7 +243,7 @@ impl Gpu {
         match self.checks {
             BoundsChecks::All => true,
             BoundsChecks::None => false,
-            BoundsChecks::Launchers => !crate::ops::launcher_checks_ranges(kernel),
+            BoundsChecks::Launchers => !crate::ops::compiled_unchecked(kernel),
         }
     }
 

@@ -195,7 +195,7 @@ impl Graph {
         assert!(params.len() * 4 <= PARAM_SLOT as usize, "too many params");
         // Only kernels whose launcher states every range may run without wgpu's checks.
         assert!(
-            !crate::ops::launcher_checks_ranges(&kernel) || binds.iter().all(|b| b.reach != super::bounds::Reach::Unknown),
+            !crate::ops::compiled_unchecked(&kernel) || binds.iter().all(|b| b.reach != super::bounds::Reach::Unknown),
             "{op}: {kernel:?} is compiled unchecked, so its launcher must give every binding's range"
         );
         if self.refused.is_some() {

@@ -14,7 +14,7 @@ pub fn gather(g: &mut Graph, sources: &[&GTensor], map: &GTensor, shape: &[usize
     let s = |i: usize| &sources[i.min(sources.len() - 1)].buf;
     let k = Kernel { shader: "gather", entry: "main", defines: &[] };
     // The sources are read where the map says, which only the device knows: this kernel keeps
-    // wgpu's bounds checks (ops::RANGE_CHECKED_SHADERS).
+    // wgpu's bounds checks (ops::UNCHECKED_SHADERS).
     let binds = [
         Bind::read_unknown("a", s(0)),
         Bind::read_unknown("b", s(1)),

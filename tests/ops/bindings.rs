@@ -1,7 +1,8 @@
 //! Binding ranges (`gpu/bounds.rs`): every launcher refuses a spec that reaches past a bound
 //! buffer (too small a buffer, an offset or stride that runs off its end) with an error naming the
-//! op, the binding and the sizes, and nothing of that pass runs; the next pass runs as usual. The
-//! kernels whose launchers do not check every range (the gather) keep wgpu's bounds checks.
+//! op, the binding and the sizes, and nothing of that pass runs; the next pass runs as usual. Only
+//! kernels whose launchers check every range run without wgpu's bounds checks by default (not the
+//! gather, nor the per-query attention, which is faster checked).
 
 use crate::harness::*;
 use attt2m::backend::{strides, Backend, GpuBackend};
@@ -318,10 +319,12 @@ fn elementwise_launchers_refuse_tensors_larger_than_their_buffers() {
 fn only_kernels_whose_launchers_check_ranges_run_unchecked() {
     let gpu = gpu();
     let gather = attt2m::gpu::Kernel { shader: "gather", entry: "main", defines: &[] };
-    assert!(!attt2m::ops::launcher_checks_ranges(&gather), "the gather's indices come from device memory");
+    let attention = attt2m::gpu::Kernel { shader: "attention", entry: "main", defines: &[] };
+    assert!(!attt2m::ops::compiled_unchecked(&gather), "the gather's indices come from device memory");
+    assert!(!attt2m::ops::compiled_unchecked(&attention), "the per-query attention runs faster checked");
     for k in attt2m::ops::all_kernels() {
         let want = match gpu.checks {
-            BoundsChecks::Launchers => !attt2m::ops::launcher_checks_ranges(&k),
+            BoundsChecks::Launchers => !attt2m::ops::compiled_unchecked(&k),
             BoundsChecks::All => true,
             BoundsChecks::None => false,
         };
@@ -329,7 +332,9 @@ fn only_kernels_whose_launchers_check_ranges_run_unchecked() {
     }
     if std::env::var_os("ATTT2M_CHECKED").is_none() {
         assert_eq!(gpu.checks, BoundsChecks::Launchers);
-        assert!(gpu.is_checked(&gather), "the gather must keep wgpu's bounds checks by default");
+        assert!(gpu.is_checked(&gather) && gpu.is_checked(&attention), "the gather and the per-query attention keep wgpu's bounds checks by default");
+        let gemv = attt2m::ops::all_kernels().into_iter().find(|k| k.shader == "gemv_wide").unwrap();
+        assert!(!gpu.is_checked(&gemv), "a range-checked kernel runs unchecked by default");
     }
     // A gather over a map is still refused where the map's own length is wrong.
     let _g = lock();
