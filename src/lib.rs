@@ -8,6 +8,7 @@
 
 pub mod backend;
 pub mod capi;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod diag;
 pub mod engine;

@@ -6,7 +6,7 @@ use super::pass::{PassCacheStats, Prepared};
 use super::textures::TextureUploads;
 use super::options::RuntimeOptions;
 use super::shaders::{expand, Kernel};
-use super::weights::{write_rows, GpuWeight, WeightDType, WeightStore};
+use super::weights::{write_rows, GpuWeight, WeightDType, WeightMemory};
 use crate::error::{Error, Result};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -45,7 +45,7 @@ pub struct Gpu {
     /// memory instead of 64 rows. `ATTT2M_INTERLEAVE=0` turns this off.
     pub interleave: bool,
     /// Whether interleaved matrices, and conv weights with whole 16-channel blocks, go into
-    /// textures ([`crate::gpu::WeightStore::Texture`]) on CPU devices, read as read-only storage
+    /// textures ([`crate::gpu::WeightMemory::Texture`]) on CPU devices, read as read-only storage
     /// textures: llvmpipe loads a texel with one straight-line load per lane, 4-8x the bytes
     /// per second of its storage-buffer loads.
     /// `ATTT2M_TEXTURES=0` turns this off.
@@ -333,7 +333,7 @@ impl Gpu {
         let stride = cols.next_multiple_of(4);
         let len = (rows * stride * dtype.bytes()) as u64;
         let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, stride, dtype, false, out))?;
-        Ok(GpuWeight { store: WeightStore::Buffer(buf), rows, cols, stride, dtype, interleaved: false })
+        Ok(GpuWeight { store: WeightMemory::Buffer(buf), rows, cols, stride, dtype, interleaved: false })
     }
 
     /// Uploads a `[rows, cols]` weight matrix in the interleaved layout of the 32-byte-word
@@ -342,7 +342,7 @@ impl Gpu {
         assert!(cols.is_multiple_of(32), "{label}: the interleaved layout needs a multiple of 32 columns, got {cols}");
         let len = (rows.next_multiple_of(super::weights::INTERLEAVE_ROWS) * cols * dtype.bytes()) as u64;
         let buf = self.filled_buffer(label, len, |out| write_rows(data, rows, cols, cols, dtype, true, out))?;
-        Ok(GpuWeight { store: WeightStore::Buffer(buf), rows, cols, stride: cols, dtype, interleaved: true })
+        Ok(GpuWeight { store: WeightMemory::Buffer(buf), rows, cols, stride: cols, dtype, interleaved: true })
     }
 
     /// Waits until the queue is idle, pending buffer writes (weight uploads) included.
@@ -449,7 +449,7 @@ mod tests {
                 assert_eq!(got, want, "interleaved {dtype:?} weight, direct={direct}");
                 // The texture store: the same bytes in order, the last texture row zero-padded.
                 let t = gpu.weight_texture("w", &data, rows, cols, dtype).unwrap();
-                let WeightStore::Texture { texture, bytes: tex_bytes, .. } = &t.store else { panic!("a texture weight") };
+                let WeightMemory::Texture { texture, bytes: tex_bytes, .. } = &t.store else { panic!("a texture weight") };
                 let got = read_texture(&gpu, texture);
                 assert_eq!(got.len() as u64, *tex_bytes);
                 assert_eq!(texture.width() as usize, super::super::weights::texture_row());

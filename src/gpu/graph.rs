@@ -16,7 +16,7 @@ pub enum BufRef {
     Temp(usize),
     /// A persistent device buffer (weights, KV caches, uploaded inputs kept across runs).
     Fixed(Arc<wgpu::Buffer>),
-    /// A weight matrix in a texture (see [`super::WeightStore::Texture`]); read-only, bound
+    /// A weight matrix in a texture (see [`super::WeightMemory::Texture`]); read-only, bound
     /// as a read-only `texture_storage_2d<rgba32uint, read>`. Texels of 16 bytes: `bytes` is texels x 16.
     Texture(Arc<wgpu::TextureView>, u64),
     /// One of the device's two input textures (`Gpu::input_texture`), of at least the graph's

@@ -26,7 +26,7 @@ pub use memory::host_available;
 pub use options::{AdapterFilter, BackendKind, DeviceKind, RuntimeOptions};
 pub use pass::PassCacheStats;
 pub use shaders::Kernel;
-pub use weights::{texture_row, GpuWeight, WeightDType, WeightStore};
+pub use weights::{texture_row, GpuWeight, WeightDType, WeightMemory};
 
 /// Invocations per workgroup used by every 1-D kernel; shaders declare the same number as `WG`.
 pub const WG: u32 = 64;

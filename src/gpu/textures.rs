@@ -2,7 +2,7 @@
 //! matmuls' and convs' input textures, and KV caches, all `rgba32uint` with whole rows of
 //! [`super::weights::texture_row`] texels.
 
-use super::weights::{write_rows, GpuWeight, WeightDType, WeightStore};
+use super::weights::{write_rows, GpuWeight, WeightDType, WeightMemory};
 use super::Gpu;
 use crate::error::{Error, Result};
 use std::sync::Arc;
@@ -21,7 +21,7 @@ pub(super) struct TextureUploads {
 }
 
 impl Gpu {
-    /// [`Gpu::weight_interleaved`] into a texture ([`WeightStore::Texture`]): the bytes are
+    /// [`Gpu::weight_interleaved`] into a texture ([`WeightMemory::Texture`]): the bytes are
     /// written into an upload buffer (kept for the next matrix) and copied into the texture on
     /// the device.
     pub fn weight_texture(&self, label: &str, data: &[f32], rows: usize, cols: usize, dtype: WeightDType) -> Result<GpuWeight> {
@@ -89,7 +89,7 @@ impl Gpu {
         let done = self.queue.submit([enc.finish()]);
         uploads.bufs[slot] = Some((src, done));
         let view = Arc::new(texture.create_view(&wgpu::TextureViewDescriptor::default()));
-        Ok(GpuWeight { store: WeightStore::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride, dtype, interleaved })
+        Ok(GpuWeight { store: WeightMemory::Texture { texture: Arc::new(texture), view, bytes }, rows, cols, stride, dtype, interleaved })
     }
 
     /// A texture of at least `bytes` (16-byte `rgba32uint` texels, [`super::weights::texture_row`]

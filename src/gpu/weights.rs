@@ -31,7 +31,7 @@ pub const INTERLEAVE_BLOCK: usize = 16;
 #[derive(Clone, Debug)]
 pub struct GpuWeight {
     /// Where the values are.
-    pub store: WeightStore,
+    pub store: WeightMemory,
     /// Output features (PyTorch's `out_features`).
     pub rows: usize,
     /// Input features as the kernel sees them (conv: `k * cin_padded`).
@@ -50,7 +50,7 @@ pub struct GpuWeight {
 
 /// Device memory holding a weight matrix.
 #[derive(Clone, Debug)]
-pub enum WeightStore {
+pub enum WeightMemory {
     /// A storage buffer.
     Buffer(Arc<wgpu::Buffer>),
     /// An `rgba32uint` texture holding the buffer's bytes in order, [`texture_row`] 16-byte
@@ -81,29 +81,29 @@ impl GpuWeight {
     /// Bytes on the device.
     pub fn bytes(&self) -> u64 {
         match &self.store {
-            WeightStore::Buffer(b) => b.size(),
-            WeightStore::Texture { bytes, .. } => *bytes,
+            WeightMemory::Buffer(b) => b.size(),
+            WeightMemory::Texture { bytes, .. } => *bytes,
         }
     }
 
     /// Whether the matrix is in a texture.
     pub fn is_texture(&self) -> bool {
-        matches!(self.store, WeightStore::Texture { .. })
+        matches!(self.store, WeightMemory::Texture { .. })
     }
 
     /// The storage buffer, for the kernels that read nothing else (the codebook search).
     pub fn buffer(&self, what: &str) -> &Arc<wgpu::Buffer> {
         match &self.store {
-            WeightStore::Buffer(b) => b,
-            WeightStore::Texture { .. } => panic!("{what} reads its weights from a storage buffer, not a texture"),
+            WeightMemory::Buffer(b) => b,
+            WeightMemory::Texture { .. } => panic!("{what} reads its weights from a storage buffer, not a texture"),
         }
     }
 
     /// The binding of the kernels that read a buffer or a texture (linear, conv1d, embedding).
     pub fn binding(&self) -> crate::gpu::BufRef {
         match &self.store {
-            WeightStore::Buffer(b) => crate::gpu::BufRef::Fixed(b.clone()),
-            WeightStore::Texture { view, bytes, .. } => crate::gpu::BufRef::Texture(view.clone(), *bytes),
+            WeightMemory::Buffer(b) => crate::gpu::BufRef::Fixed(b.clone()),
+            WeightMemory::Texture { view, bytes, .. } => crate::gpu::BufRef::Texture(view.clone(), *bytes),
         }
     }
 }

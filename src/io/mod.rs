@@ -36,10 +36,14 @@ pub fn read_text(path: &Path) -> Result<String> {
 
 pub use output::{check_destination, staged, write_atomic};
 
+#[cfg(feature = "gif")]
 pub mod attention_map;
 pub mod bundle;
+#[cfg(feature = "pth")]
 pub mod checkpoint;
+#[cfg(feature = "pth")]
 pub mod convert;
+#[cfg(feature = "pth")]
 pub mod evaluator;
 pub mod finite;
 pub mod glove;

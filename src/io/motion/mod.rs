@@ -4,6 +4,7 @@
 //! [`export`] picks the exporter from the file extension.
 
 pub mod bvh;
+#[cfg(feature = "gif")]
 pub mod gif;
 pub mod joints;
 pub mod json;
@@ -40,7 +41,10 @@ pub fn export(motion: &Motion, path: &Path, caption: &str) -> Result<()> {
             crate::io::npy::write_npy_f32(path, &motion.joints)
         }
         Some("json") => json::write_json(motion, path, caption),
+        #[cfg(feature = "gif")]
         Some("gif") => gif::write_gif(motion, path, caption, &gif::GifOptions::default()),
+        #[cfg(not(feature = "gif"))]
+        Some("gif") => Err(Error::invalid(format!("{}: GIF export is not built in (the `gif` feature)", path.display()))),
         other => Err(Error::invalid(format!(
             "{}: unsupported output format {}; supported extensions: {}",
             path.display(),
