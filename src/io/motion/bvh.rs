@@ -463,15 +463,7 @@ mod tests {
     use super::*;
     use crate::tensor::Rng;
 
-    fn rand_quat(rng: &mut Rng) -> DQuat {
-        DQuat::from_xyzw(
-            rng.range(-1.0, 1.0) as f64,
-            rng.range(-1.0, 1.0) as f64,
-            rng.range(-1.0, 1.0) as f64,
-            rng.range(-1.0, 1.0) as f64,
-        )
-        .normalize()
-    }
+    use super::super::rotation::rand_quat;
 
     #[test]
     fn euler_round_trip() {

@@ -150,19 +150,17 @@ impl Rig {
     pub fn num_joints(&self) -> usize {
         self.joint_names.len()
     }
-    /// Parent of joint `j`, `None` for the root.
+    /// Parent of joint `j`, `None` for the root (the dataset skeleton's hierarchy).
     pub fn parent(&self, j: usize) -> Option<usize> {
-        usize::try_from(self.parents[j]).ok()
+        Skeleton::for_dataset(self.dataset).parent(j)
     }
     /// Children of joint `j`, in index order.
     pub fn children(&self, j: usize) -> Vec<usize> {
-        (0..self.num_joints())
-            .filter(|&c| self.parent(c) == Some(j))
-            .collect()
+        Skeleton::for_dataset(self.dataset).children(j)
     }
     /// Index of the joint called `name`.
     pub fn joint_index(&self, name: &str) -> Option<usize> {
-        self.joint_names.iter().position(|n| *n == name)
+        Skeleton::for_dataset(self.dataset).joint_index(name)
     }
     /// Position of every joint in the rest pose, root at the origin.
     pub fn rest_positions(&self) -> Vec<[f32; 3]> {

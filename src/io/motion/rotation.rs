@@ -140,20 +140,16 @@ pub(crate) fn anchor_rotation(shape: &[DVec3], dirs: &[DVec3]) -> DQuat {
     fit_rotation(shape, dirs)
 }
 
+/// A random unit quaternion (tests here and in bvh.rs).
+#[cfg(test)]
+pub(super) fn rand_quat(rng: &mut crate::tensor::Rng) -> DQuat {
+    DQuat::from_xyzw(rng.range(-1.0, 1.0) as f64, rng.range(-1.0, 1.0) as f64, rng.range(-1.0, 1.0) as f64, rng.range(-1.0, 1.0) as f64).normalize()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::tensor::Rng;
-
-    fn rand_quat(rng: &mut Rng) -> DQuat {
-        DQuat::from_xyzw(
-            rng.range(-1.0, 1.0) as f64,
-            rng.range(-1.0, 1.0) as f64,
-            rng.range(-1.0, 1.0) as f64,
-            rng.range(-1.0, 1.0) as f64,
-        )
-        .normalize()
-    }
 
     #[test]
     fn horn_fit_recovers_rotation() {
