@@ -12,7 +12,8 @@ fn last_error() -> String {
 }
 
 fn bundle() -> CString {
-    let p = std::env::temp_dir().join(format!("attt2m-capi-{}.safetensors", std::process::id()));
+    // In the target's scratch directory (not /tmp, where each run would leave 18 MB behind).
+    let p = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("attt2m-capi-{}.safetensors", std::process::id()));
     let (t, m) = attt2m::io::synth::synth_bundle(attt2m::io::bundle::Dataset::T2m, 8, true);
     attt2m::io::weights::write_safetensors(&p, &t, &m).unwrap();
     CString::new(p.to_str().unwrap()).unwrap()
@@ -51,6 +52,8 @@ fn the_c_abi_opens_generates_cancels_and_reports() {
         assert_eq!(attt2m_engine_open(b.as_ptr(), &open, &mut engine), ATTT2M_ERR_INVALID_ARGUMENT);
         attt2m_open_options_default(&mut open);
         assert_eq!(attt2m_engine_open(b.as_ptr(), &open, &mut engine), ATTT2M_OK, "{}", last_error());
+        // The engine holds the weights now.
+        let _ = std::fs::remove_file(b.to_str().unwrap());
         assert_eq!(last_error(), "");
         assert_eq!(attt2m_engine_warm_up(engine), ATTT2M_OK);
 

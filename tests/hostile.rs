@@ -92,6 +92,9 @@ fn inputs(dir: &Path) -> BTreeMap<&'static str, PathBuf> {
     w("prompts.txt", b"a person walks\n", &mut put);
     w("blank-prompts.txt", b"\n   \n\n", &mut put);
     w("bad-tokenizer.json", b"{\"model\": 3}", &mut put);
+    w("script.txt", b"a person walks#2\na person sits#\n", &mut put);
+    w("bad-script.txt", b"a person walks#2\na person jumps#soon\n", &mut put);
+    w("blank-script.txt", b"\n  \n// only a comment\n", &mut put);
     w("codes.json", b"[1, 2, 3]", &mut put);
     w("codes-neg.json", b"[1, -2, 3]", &mut put);
     w("codes-big.json", b"[1, 99999, 3]", &mut put);
@@ -188,6 +191,30 @@ const CASES: &[Case] = &[
     c(&["generate", "--weights", "@bundle.st", "--text", "x", "--out", "^a.bvh", "--tokenizer", "@fifo"], 1, &["fifo", "not a regular file"]),
     c(&["generate", "--weights", "@bundle.st", "--text", "x", "--out", "^a.bvh", "--adapter", "no-such-adapter-xyz"], 1, &["no-such-adapter-xyz"]),
     c(&["generate", "--weights", "@bundle.st", "--text", "x", "--out", "^a.bvh", "--seed", "-1"], 2, &["--seed"]),
+    // generate: long motions
+    c(&["generate", "--weights", "@bundle.st", "--compose", "walk#abc", "--out", "^m.bvh"], 1, &["--compose", "walk#abc", "seconds"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose", "walk#-3", "--out", "^m.bvh"], 1, &["--compose", "-3"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose", "walk#0", "--out", "^m.bvh"], 1, &["--compose", "positive"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose", "#4", "--out", "^m.bvh"], 1, &["--compose", "no text"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose", "walk#4", "--text", "x", "--out", "^m.bvh"], 2, &["--compose", "--text"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose-file", "@bad-script.txt", "--out", "^m.bvh"], 1, &["bad-script.txt:2", "soon"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose-file", "@blank-script.txt", "--out", "^m.bvh"], 1, &["blank-script.txt", "no segments"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose-file", "^missing-script.txt", "--out", "^m.bvh"], 1, &["missing-script.txt"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose-file", "@script.txt", "--out", "@script.txt"], 1, &["--out", "--compose-file"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose-file", "@script.txt", "--out", "^m.bvh", "--keep", "50"], 1, &["--keep", "50"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose-file", "@script.txt", "--out", "^m.bvh", "--keep", "-1"], 2, &["--keep"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose-file", "@script.txt", "--out", "^m.bvh", "--segments-out", "^s.txt"], 1, &["--segments-out", ".json"]),
+    c(&["generate", "--weights", "@bundle.st", "--text", "x", "--out", "^m.bvh", "--segments-out", "^s.json"], 1, &["--segments-out", "--compose"]),
+    c(&["generate", "--weights", "@bundle.st", "--continue-from", "@f.npy", "--out", "^m.bvh"], 1, &["--continue-from", "--text"]),
+    c(&["generate", "--weights", "@bundle.st", "--continue-from", "@features-100.npy", "--text", "x", "--out", "^m.bvh"], 1, &["features-100.npy", "263"]),
+    c(&["generate", "--weights", "@bundle.st", "--continue-from", "@nan-features.npy", "--text", "x", "--out", "^m.bvh"], 1, &["nan-features.npy", "non-finite"]),
+    c(&["generate", "--weights", "@bundle.st", "--continue-from", "@features-0.npy", "--text", "x", "--out", "^m.bvh"], 1, &["features-0.npy"]),
+    c(&["generate", "--weights", "@bundle.st", "--continue-from", "^missing.npy", "--text", "x", "--out", "^m.bvh"], 1, &["missing.npy"]),
+    c(&["generate", "--weights", "@bundle.st", "--continue-from", "@f.npy", "--text", "x", "--out", "@f.npy"], 1, &["--out", "--continue-from"]),
+    c(&["seams", "--weights", "@bundle.st"], 1, &["no segments", "--compose"]),
+    c(&["seams", "--weights", "@bundle.st", "--compose", "walk#x"], 1, &["--compose", "walk#x"]),
+    c(&["seams", "--weights", "@bundle.st", "--compose", "walk#2", "--samples", "0"], 2, &["--samples"]),
+    c(&["seams", "--weights", "@bundle.st", "--compose", "walk#2", "--json", "@bundle.st"], 1, &["--json", "--weights"]),
     // tokenize, embed-text
     c(&["tokenize", "--tokenizer", "@bad-tokenizer.json", "hello"], 1, &["bad-tokenizer.json"]),
     c(&["tokenize", "--tokenizer", "^missing.json", "hello"], 1, &["missing.json"]),
@@ -215,6 +242,12 @@ const CASES: &[Case] = &[
     c(&["encode", "--vqvae", "@clip.st", "--motion", "@f.npy", "--out", "^c.json"], 1, &["clip.st"]),
     c(&["encode", "--vqvae", "@vq.st", "--motion", "@f.npy", "--std", "@std.npy", "--out", "^c.json"], 1, &["--mean", "--std"]),
     c(&["encode", "--vqvae", "@vq.st", "--motion", "@f.npy", "--out", "@f.npy"], 1, &["--out", "--motion"]),
+    c(&["encode", "--vqvae", "@vq.st", "--features", "@f.npy", "--out", "^c.json"], 1, &["vq.st", "mean", "--features"]),
+    c(&["encode", "--weights", "@bundle.st", "--features", "@features-100.npy", "--out", "^c.json"], 1, &["features-100.npy", "263"]),
+    c(&["encode", "--weights", "@bundle.st", "--motion", "@f.npy", "--features", "@f.npy", "--out", "^c.json"], 2, &["--motion", "--features"]),
+    c(&["encode", "--weights", "@bundle.st", "--out", "^c.json"], 2, &["--motion", "--features"]),
+    c(&["encode", "--features", "@f.npy", "--out", "^c.json"], 2, &["--vqvae", "--weights"]),
+    c(&["encode", "--weights", "@garbage.bin", "--features", "@f.npy", "--out", "^c.json"], 1, &["garbage.bin"]),
     // decode
     c(&["decode", "--vqvae", "@vq.st", "--codes", "^missing.json", "--out", "^f.npy"], 1, &["missing.json"]),
     c(&["decode", "--vqvae", "@vq.st", "--codes", "@codes-text.json", "--out", "^f.npy"], 1, &["codes-text.json"]),

@@ -33,6 +33,25 @@ pub struct GenerateArgs {
     /// A file with one prompt per line (blank lines skipped).
     #[arg(long)]
     pub prompts: Option<PathBuf>,
+    /// A segment of one long motion, `TEXT#SECONDS` (`TEXT#`: END decides), repeatable, in
+    /// order: each segment is sampled under its own text after the codes before it.
+    #[arg(long, value_name = "TEXT#SECONDS", conflicts_with_all = ["text", "prompts"])]
+    pub compose: Vec<String>,
+    /// The segments of one long motion from a file, one `TEXT#SECONDS` a line (blank lines and
+    /// lines starting with `//` skipped); after any --compose.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["text", "prompts"])]
+    pub compose_file: Option<PathBuf>,
+    /// Continue this clip of dataset features (T, 263 or 251) `.npy`, as `joints --features`
+    /// takes: it is normalised with the bundle's statistics and encoded, and its codes start
+    /// the motion. With --text, each prompt continues it (END decides the length).
+    #[arg(long, value_name = "CLIP.npy")]
+    pub continue_from: Option<PathBuf>,
+    /// Codes kept as context when a long motion's window slides or its text changes.
+    #[arg(long, default_value_t = crate::model::compose::DEFAULT_KEEP, value_parser = super::keep, allow_hyphen_values = true)]
+    pub keep: usize,
+    /// Also write each long motion's segments (.json): text, codes, frames and seconds of each.
+    #[arg(long, value_name = "FILE.json")]
+    pub segments_out: Option<PathBuf>,
     /// Output file(s); the format follows the extension: .bvh, .npy (joints), .json, .gif.
     /// With several motions, `walk.bvh` becomes `walk-p0-s0.bvh`, `walk-p0-s1.bvh`, … (prompt, sample).
     #[arg(long, required = true)]
@@ -113,11 +132,23 @@ pub fn numbered(base: &Path, many: bool, prompt: usize, sample: usize) -> PathBu
     base.with_file_name(format!("{stem}-p{prompt}-s{sample}{ext}"))
 }
 
-fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
+/// Checks every output of `generate` against its inputs and each other, and their formats.
+pub(crate) fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
     let mut outputs: Vec<super::paths::Named> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
-    outputs.extend(super::paths::given(&[("--features-out", args.features_out.as_deref()), ("--codes-out", args.codes_out.as_deref()), ("--attention-png", args.attention_png.as_deref())]));
+    outputs.extend(super::paths::given(&[
+        ("--features-out", args.features_out.as_deref()),
+        ("--codes-out", args.codes_out.as_deref()),
+        ("--attention-png", args.attention_png.as_deref()),
+        ("--segments-out", args.segments_out.as_deref()),
+    ]));
     let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
-    let inputs = super::paths::given(&[("--weights", weights.as_deref()), ("--prompts", args.prompts.as_deref()), ("--tokenizer", args.tokenizer.as_deref())]);
+    let inputs = super::paths::given(&[
+        ("--weights", weights.as_deref()),
+        ("--prompts", args.prompts.as_deref()),
+        ("--tokenizer", args.tokenizer.as_deref()),
+        ("--compose-file", args.compose_file.as_deref()),
+        ("--continue-from", args.continue_from.as_deref()),
+    ]);
     super::paths::check_outputs(&inputs, &outputs)?;
     for o in &args.out {
         let ext = o.extension().and_then(|e| e.to_str()).map(str::to_lowercase).unwrap_or_default();
@@ -127,12 +158,31 @@ fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
         }
     }
     // Side outputs have one format each.
-    for (flag, p, ext) in [("--features-out", &args.features_out, "npy"), ("--codes-out", &args.codes_out, "json"), ("--attention-png", &args.attention_png, "png")] {
+    for (flag, p, ext) in [("--features-out", &args.features_out, "npy"), ("--codes-out", &args.codes_out, "json"), ("--attention-png", &args.attention_png, "png"), ("--segments-out", &args.segments_out, "json")] {
         if let Some(p) = p.as_deref().filter(|p| !p.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext))) {
             bail!("{}: {flag} writes a `.{ext}` file; give it a `.{ext}` name", p.display());
         }
     }
     Ok(())
+}
+
+/// Opens the engine on `--weights` (or `$ATTT2M_WEIGHTS`) with a spinner.
+pub(crate) fn open_engine(args: &GenerateArgs) -> anyhow::Result<Engine<crate::backend::GpuBackend>> {
+    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
+    let Some(weights) = weights else { bail!(NO_WEIGHTS_HELP) };
+    if !weights.exists() {
+        bail!("{}: no such file.\n{NO_WEIGHTS_HELP}", weights.display());
+    }
+    let pb = spinner(args.quiet, &format!("loading {}", weights.display()));
+    let opts = EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: args.tokenizer.clone(), runtime: None };
+    let engine = Engine::open(&weights, &opts)?;
+    pb.finish_and_clear();
+    Ok(engine)
+}
+
+/// The sampling flags.
+pub(crate) fn sampling(args: &GenerateArgs) -> SampleOptions {
+    SampleOptions { greedy: args.greedy, seed: args.seed, temperature: args.temperature, top_k: args.top_k, min_tokens: args.min_tokens, max_tokens: args.max_tokens }
 }
 
 /// A progress bar over the request's motions (hidden for one batch, where the spinner shows).
@@ -145,7 +195,7 @@ fn progress(hidden: bool, rows: u64) -> ProgressBar {
     pb
 }
 
-fn spinner(quiet: bool, msg: &str) -> ProgressBar {
+pub(crate) fn spinner(quiet: bool, msg: &str) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
     }
@@ -158,25 +208,16 @@ fn spinner(quiet: bool, msg: &str) -> ProgressBar {
 
 /// Runs `attt2m generate`.
 pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
+    if super::compose::is_long(args) {
+        return super::compose::run(args);
+    }
+    if args.segments_out.is_some() {
+        bail!("--segments-out describes a long motion's segments: give --compose, --compose-file or --continue-from");
+    }
     let texts = prompts(args)?;
     check_outputs(args)?;
-    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
-    let Some(weights) = weights else { bail!(NO_WEIGHTS_HELP) };
-    if !weights.exists() {
-        bail!("{}: no such file.\n{NO_WEIGHTS_HELP}", weights.display());
-    }
-    let pb = spinner(args.quiet, &format!("loading {}", weights.display()));
-    let opts = EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: args.tokenizer.clone(), runtime: None };
-    let mut engine = Engine::open(&weights, &opts)?;
-    pb.finish_and_clear();
-    let sampling = SampleOptions {
-        greedy: args.greedy,
-        seed: args.seed,
-        temperature: args.temperature,
-        top_k: args.top_k,
-        min_tokens: args.min_tokens,
-        max_tokens: args.max_tokens,
-    };
+    let mut engine = open_engine(args)?;
+    let sampling = sampling(args);
     let opts = GenerateOptions { sampling, samples: args.samples, batch_size: args.batch_size, per_prompt: Vec::new() };
     let batches = engine.batches(texts.len(), &opts)?;
     let rows = batches.last().map_or(0, |b| b.end);

@@ -1,6 +1,7 @@
 //! The command line: one small module per command; `main.rs` only parses and dispatches.
 
 pub mod clip;
+pub mod compose;
 pub mod convert;
 pub mod eval;
 pub mod generate;
@@ -9,6 +10,7 @@ pub mod joints;
 pub mod paths;
 pub mod plan;
 pub mod sample;
+pub mod seams;
 pub mod selftest;
 pub mod synth;
 pub mod tune;
@@ -63,6 +65,9 @@ pub enum Command {
     EvalEmbed(eval::EvalEmbedArgs),
     /// The official metrics (FID, R-precision, MM-Dist, Diversity) of given embeddings.
     Metrics(eval::MetricsArgs),
+    /// Seams of long motions: joint speed and acceleration around text switches and window
+    /// slides of composed motions, against the same inside segments.
+    Seams(seams::SeamsArgs),
     /// Print the buffer plan of one forward step (dispatches, shared allocations, peak memory).
     Plan(plan::PlanArgs),
     /// List the adapters wgpu can see.
@@ -82,6 +87,11 @@ pub(crate) fn count_in(s: &str, lo: usize, hi: usize) -> Result<usize, String> {
 /// A batch size: 1 to 1024 sequences.
 pub(crate) fn batch_size(s: &str) -> Result<usize, String> {
     count_in(s, 1, 1024)
+}
+
+/// Codes kept when a long motion's window slides: 0 to 1000 (the model's window bounds it further).
+pub(crate) fn keep(s: &str) -> Result<usize, String> {
+    count_in(s, 0, 1000)
 }
 
 /// A repetition count: 1 to 100000.
@@ -109,6 +119,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run_eval(&a),
         Command::EvalEmbed(a) => eval::run_eval_embed(&a),
         Command::Metrics(a) => eval::run_metrics(&a),
+        Command::Seams(a) => seams::run(&a),
         Command::Plan(a) => plan::run(&a),
         Command::Adapters => {
             let list = crate::gpu::list_adapters();

@@ -49,13 +49,23 @@ impl StatsArgs {
 
 /// `attt2m encode`: motion features to code ids.
 #[derive(clap::Args, Debug, Clone)]
+#[command(group(clap::ArgGroup::new("model").required(true).args(["vqvae", "weights"])))]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["motion", "features"])))]
 pub struct EncodeArgs {
     /// VQ-VAE weights (safetensors, official `vqvae.*` names).
     #[arg(long, value_name = "FILE")]
-    pub vqvae: PathBuf,
+    pub vqvae: Option<PathBuf>,
+    /// A bundle (`attt2m convert … --out BUNDLE`): its VQ-VAE, and its statistics for --features.
+    #[arg(long, value_name = "BUNDLE")]
+    pub weights: Option<PathBuf>,
     /// Motion features, (T, C) or (1, T, C) f32 `.npy` (normalised unless --mean/--std).
     #[arg(long, value_name = "IN.npy")]
-    pub motion: PathBuf,
+    pub motion: Option<PathBuf>,
+    /// Dataset features, (T, C) f32 `.npy`, de-normalised (as `joints --features` and
+    /// `generate --continue-from` take): normalised with the bundle's statistics (or
+    /// --mean/--std). The codes are those `generate --continue-from` starts with.
+    #[arg(long, value_name = "CLIP.npy", conflicts_with = "motion")]
+    pub features: Option<PathBuf>,
     /// Output: a JSON array of code ids.
     #[arg(long, value_name = "CODES.json")]
     pub out: PathBuf,
@@ -146,6 +156,17 @@ fn load_motion(path: &Path, stats: &Option<(Tensor, Tensor)>) -> anyhow::Result<
         Some((mean, std)) => normalize(&m, mean, std).with_context(|| format!("normalising {}", path.display()))?,
         None => m,
     })
+}
+
+/// A bundle's `mean` and `std` (for raw `--features`), checked as `inspect` checks them.
+fn bundle_stats(path: &Path, flag: &str) -> anyhow::Result<(Tensor, Tensor)> {
+    let store = WeightStore::open(path)?;
+    if !store.contains("mean") || !store.contains("std") {
+        bail!("{}: {flag} holds no `mean`/`std` statistics, so --features (dataset features) cannot be normalised: give a bundle, --mean M.npy --std S.npy, or normalised --motion", path.display());
+    }
+    crate::io::validate::for_load(&store, &[Component::Vqvae])?;
+    let c = store.shape("mean").map(|s| s.iter().product()).unwrap_or(0);
+    Ok((store.f32_shaped("mean", &[c])?, store.f32_shaped("std", &[c])?))
 }
 
 /// Fails at the first NaN or infinity of a (T, C) array, naming the file, frame and channel.
@@ -244,12 +265,32 @@ impl Job for Reconstruct<'_> {
 
 /// `attt2m encode`: writes the code ids of the motion as a JSON array.
 pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
-    let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--motion", args.motion.as_path())];
+    let mut inputs = super::paths::given(&[
+        ("--vqvae", args.vqvae.as_deref()),
+        ("--weights", args.weights.as_deref()),
+        ("--motion", args.motion.as_deref()),
+        ("--features", args.features.as_deref()),
+    ]);
     inputs.extend(args.stats.named());
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
-    let stats = load_stats(&args.stats)?;
-    let motion = load_motion(&args.motion, &stats)?;
-    let codes = dispatch(&args.device, &args.vqvae, Encode(motion, &args.motion))?;
+    let (model, flag) = match (&args.vqvae, &args.weights) {
+        (Some(v), _) => (v, "--vqvae"),
+        (None, Some(w)) => (w, "--weights"),
+        (None, None) => bail!("give the model: --vqvae FILE or --weights BUNDLE"),
+    };
+    let mut stats = load_stats(&args.stats)?;
+    let input = match (&args.motion, &args.features) {
+        (Some(m), _) => m,
+        (None, Some(f)) => {
+            if stats.is_none() {
+                stats = Some(bundle_stats(model, flag)?);
+            }
+            f
+        }
+        (None, None) => bail!("give the input: --motion IN.npy (normalised) or --features CLIP.npy (dataset features)"),
+    };
+    let motion = load_motion(input, &stats)?;
+    let codes = dispatch(&args.device, model, Encode(motion, input))?;
     write_codes(&args.out, &codes)?;
     eprintln!("{} codes -> {}", codes.len(), args.out.display());
     Ok(())

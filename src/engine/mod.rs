@@ -37,9 +37,12 @@ pub struct EngineOptions {
 }
 
 mod batch;
+mod compose;
 mod eval;
 mod progress;
+pub use crate::model::compose::{WindowSpan, DEFAULT_KEEP};
 pub use batch::DEFAULT_MAX_ROWS;
+pub use compose::{ComposeOptions, Composed, ComposedSegment, Composition, Prefix, Segment, SegmentProgress, DEFAULT_DECODE_CHUNK};
 pub use progress::{CancelToken, Hooks, Progress};
 
 /// How to generate.
@@ -279,6 +282,11 @@ impl<B: Backend> Model<B> {
     pub fn tokenizer(&self) -> &ClipTokenizer {
         &self.tokenizer
     }
+
+    /// Motion frames per code out of the decoder (4 for the released VQ-VAE).
+    pub fn frames_per_code(&self) -> usize {
+        self.vqvae.config().frames_per_code()
+    }
 }
 
 impl Engine<GpuBackend> {
@@ -425,7 +433,7 @@ impl<B: Backend> Engine<B> {
         let seqs: Vec<SequenceDraw> = rows.clone().map(|row| self.sequence(opts, row / samples, row % samples)).collect::<Result<_>>()?;
         let cap = m.transformer.config.block_size - 1;
         let max_steps = seqs.iter().map(|q| q.options.max_tokens.unwrap_or(cap)).max().unwrap_or(cap);
-        let mut on_step = |step: usize, codes: &[Vec<u32>]| hooks.step(&Progress { step, max_steps, rows: rows.clone(), total_rows: total, codes });
+        let mut on_step = |step: usize, codes: &[Vec<u32>]| hooks.step(&Progress { step, max_steps, rows: rows.clone(), total_rows: total, codes, segment: None });
         let codes = generate_sequences(&mut self.backend, &m.transformer, &conds, &seqs, &mut times.step_done, &mut on_step)?;
         times.sample = t.elapsed();
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;

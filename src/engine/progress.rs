@@ -42,6 +42,10 @@ pub struct Progress<'a> {
     pub total_rows: usize,
     /// Codes so far of each row of the current batch (a finished row keeps its codes).
     pub codes: &'a [Vec<u32>],
+    /// In a composition ([`super::Engine::compose`]): the segment being sampled. `step` then
+    /// counts the motion's sampled codes, `max_steps` its planned length (free-length segments
+    /// at their cap), and `codes` holds the one motion so far.
+    pub segment: Option<super::compose::SegmentProgress>,
 }
 
 /// A per-step callback: `false` cancels.

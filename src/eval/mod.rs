@@ -9,3 +9,4 @@ pub mod linalg;
 pub mod metrics;
 pub mod protocol;
 pub mod words;
+pub mod seams;

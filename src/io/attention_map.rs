@@ -1,6 +1,7 @@
 //! The motion-word attention picture of the paper's visualisation section, as a PNG: one panel
 //! per cross-attention block, rows the text tokens (by their strings), columns the generated
-//! codes, cells the head-averaged attention weight (each column scaled to its maximum).
+//! codes, cells the head-averaged attention weight (each column scaled to its maximum). A
+//! composed motion gets a row of panels per segment.
 
 use crate::error::Result;
 use crate::io::motion::gif::{glyph, glyph_drop};
@@ -59,11 +60,50 @@ impl Canvas {
 /// Renders the maps (`[codes, words]` each) with row labels `tokens` (one per word position;
 /// only rows up to the last one any code can see, or EOT, are drawn).
 pub fn render_png(maps: &[Tensor], tokens: &[String], caption: &str) -> Result<Vec<u8>> {
+    encode(&draw(maps, tokens, caption, 0))
+}
+
+/// The maps of one segment of a composed motion: its blocks' maps, its tokens, a caption and
+/// the index of its first code in the motion (the column labels).
+pub struct SegmentMaps<'a> {
+    /// One `[codes, words]` map per cross-attention block.
+    pub maps: &'a [Tensor],
+    /// Row labels.
+    pub tokens: &'a [String],
+    /// The panel's caption.
+    pub caption: String,
+    /// Index of the segment's first code in the whole motion.
+    pub first_code: usize,
+}
+
+/// One picture of a composed motion: a row of panels per segment, stacked in order.
+pub fn render_segments_png(segments: &[SegmentMaps<'_>]) -> Result<Vec<u8>> {
+    let parts: Vec<Canvas> = segments.iter().map(|s| draw(s.maps, s.tokens, &s.caption, s.first_code)).collect();
+    let w = parts.iter().map(|c| c.w).max().unwrap_or(1);
+    let h = parts.iter().map(|c| c.h).sum::<usize>().max(1);
+    let mut out = Canvas { w, h, px: vec![255; w * h * 3] };
+    let mut y0 = 0;
+    for c in &parts {
+        for y in 0..c.h {
+            let (src, dst) = (y * c.w * 3, ((y0 + y) * w) * 3);
+            out.px[dst..dst + c.w * 3].copy_from_slice(&c.px[src..src + c.w * 3]);
+        }
+        y0 += c.h;
+    }
+    encode(&out)
+}
+
+/// [`render_segments_png`] written atomically to `path`.
+pub fn write_segments_png(path: &Path, segments: &[SegmentMaps<'_>]) -> Result<()> {
+    crate::io::write_atomic(path, &render_segments_png(segments)?)
+}
+
+fn draw(maps: &[Tensor], tokens: &[String], caption: &str, first_code: usize) -> Canvas {
     let k = maps.first().map_or(0, |m| m.shape[0]);
     let words = maps.first().map_or(0, |m| m.shape[1]);
     let eot = tokens.iter().position(|t| t == "<eot>").unwrap_or(words.saturating_sub(1));
     let rows = (eot + 1).max(k.min(words)).min(words);
-    let panel_w = LABEL_W + k * CELL_W;
+    let panel_w = LABEL_W + k.max(16) * CELL_W;
     let width = (maps.len() * (panel_w + GAP)).max(6 * caption.len().min(120) + 8);
     let height = TOP + 14 + rows * CELL_H + 24;
     let mut c = Canvas { w: width, h: height, px: vec![255; width * height * 3] };
@@ -83,13 +123,17 @@ pub fn render_png(maps: &[Tensor], tokens: &[String], caption: &str) -> Result<V
             }
         }
         for j in (0..k).step_by(5) {
-            c.text(x0 + LABEL_W + j * CELL_W, TOP + rows * CELL_H + 4, &j.to_string(), 3);
+            c.text(x0 + LABEL_W + j * CELL_W, TOP + rows * CELL_H + 4, &(first_code + j).to_string(), 4);
         }
         c.text(x0 + LABEL_W, TOP + rows * CELL_H + 14, "generated code", 20);
     }
+    c
+}
+
+fn encode(c: &Canvas) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     {
-        let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
+        let mut enc = png::Encoder::new(&mut out, c.w as u32, c.h as u32);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut wr = enc.write_header().map_err(|e| crate::Error::invalid(format!("png: {e}")))?;

@@ -113,6 +113,32 @@ pub fn generate_sequences<B: Backend>(
     step_done: &mut Vec<Duration>,
     on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
 ) -> Result<Vec<Vec<u32>>> {
+    generate_window(b, t, conds, seqs, &Window::default(), step_done, on_step)
+}
+
+/// Where in a longer motion a call to [`generate_window`] samples: after `prefix` (the same
+/// number of codes for every sequence, batch-major), with draw `first_step` for its first code.
+/// Lengths (`min_tokens`, `max_tokens`) count the codes this call adds.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Window<'a> {
+    /// Codes already in the window, `batch * k` ids; each sequence's first `k` positions.
+    pub prefix: &'a [u32],
+    /// Index of the first draw in each sequence's stream: a motion sampled over several windows
+    /// never draws the same random number twice.
+    pub first_step: u32,
+}
+
+/// [`generate_sequences`] after a prefix of codes: the window holds `block_size - 1` codes,
+/// so at most `block_size - 1 - k` new ones per sequence (`max_tokens` may not ask for more).
+pub fn generate_window<B: Backend>(
+    b: &mut B,
+    t: &Transformer<B>,
+    conds: &[(Tensor, Tensor)],
+    seqs: &[SequenceDraw],
+    window: &Window,
+    step_done: &mut Vec<Duration>,
+    on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
+) -> Result<Vec<Vec<u32>>> {
     let start = Instant::now();
     step_done.clear();
     let cfg = t.config;
@@ -122,24 +148,42 @@ pub fn generate_sequences<B: Backend>(
     if seqs.len() != conds.len() {
         return Err(Error::invalid(format!("{} conditions but {} sequence options", conds.len(), seqs.len())));
     }
+    let prefix = window.prefix;
+    if !prefix.len().is_multiple_of(conds.len()) {
+        return Err(Error::invalid(format!("{} prefix codes do not split over {} sequences", prefix.len(), conds.len())));
+    }
+    let k = prefix.len() / conds.len();
     let cap = cfg.block_size - 1;
-    let maxes: Vec<usize> = seqs.iter().map(|s| max_codes(&s.options, cap)).collect::<Result<_>>()?;
-    let max = maxes.iter().copied().max().unwrap_or(cap);
+    if k >= cap {
+        return Err(Error::invalid(format!("a prefix of {k} codes leaves no room in the model's window of {cap}")));
+    }
+    let room = cap - k;
+    if let Some(m) = seqs.iter().filter_map(|s| s.options.max_tokens).find(|&m| k > 0 && m > room) {
+        return Err(Error::option("max_tokens", format!("max tokens {m} exceeds the {room} codes left in the window after a prefix of {k}")));
+    }
+    let maxes: Vec<usize> = seqs.iter().map(|s| max_codes(&s.options, room)).collect::<Result<_>>()?;
+    let max = maxes.iter().copied().max().unwrap_or(room);
     let (word, sentence) = stack_conditions(t, conds)?;
     let (batch, words) = (word.shape[0], word.shape[1]);
     let mut dec = t.decoder(b, batch, words)?;
     let (wt, st) = (b.input(&word), b.input(&sentence));
-    let mut logits = dec.prefill(b, t, &Conditioning { word: &wt, sentence: &st }, &[], false)?;
+    let mut logits = dec.prefill(b, t, &Conditioning { word: &wt, sentence: &st }, prefix, false)?;
     let end = cfg.end_id();
-    // Every live sequence has `step` codes at step `step`: END is masked while below its minimum.
+    let first = window.first_step;
+    if first.checked_add(room as u32).is_none() {
+        return Err(Error::invalid(format!("draw index {first} is too late in the stream for {room} more codes")));
+    }
+    // Every live sequence has `step` new codes at step `first + step`: END is masked while
+    // below its minimum.
     let draws: Vec<RowDraw> = seqs
         .iter()
         .map(|s| {
             let o = &s.options;
-            RowDraw { greedy: o.greedy, seed: o.seed, stream: s.stream, temperature: o.temperature, top_k: o.top_k, min_tokens: o.min_tokens.min(u32::MAX as usize) as u32 }
+            let min_tokens = (first as usize).saturating_add(o.min_tokens).min(u32::MAX as usize) as u32;
+            RowDraw { greedy: o.greedy, seed: o.seed, stream: s.stream, temperature: o.temperature, top_k: o.top_k, min_tokens }
         })
         .collect();
-    let spec_at = |step: u32| SampleSpec { step, mask_id: Some(end), rows: draws.clone() };
+    let spec_at = |step: u32| SampleSpec { step: first + step, mask_id: Some(end), rows: draws.clone() };
     let mut codes = Codes { out: vec![Vec::new(); batch], done: vec![false; batch], end, max: maxes };
     if b.pipelines_decode() {
         // Step s + 1 embeds step s's ids from the device state and is in flight while the host

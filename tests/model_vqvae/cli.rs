@@ -41,7 +41,7 @@ fn encode_decode_reconstruct_golden_motion() {
     let want: Vec<u32> = open("official/vqvae_t2m.io.safetensors").i32s("codes").unwrap().1.iter().map(|&c| c as u32).collect();
     let codes = tmp("golden_codes.json");
     let _g = lock();
-    run_encode(&EncodeArgs { vqvae: weights(), motion: motion.clone(), out: codes.clone(), stats: StatsArgs::default(), device: DeviceArgs::default() }).unwrap();
+    run_encode(&EncodeArgs { vqvae: Some(weights()), weights: None, motion: Some(motion.clone()), features: None, out: codes.clone(), stats: StatsArgs::default(), device: DeviceArgs::default() }).unwrap();
     assert_eq!(read_codes(&codes).unwrap(), want);
     let text = std::fs::read_to_string(&codes).unwrap();
     assert!(text.trim_start().starts_with('[') && text.trim_end().ends_with(']'), "{text}");
@@ -64,7 +64,7 @@ fn real_clip_with_statistics_and_npy_codes() {
     let clip = fixture("humanml3d/012314_features.npy");
     let codes = tmp("clip_codes.json");
     let _g = lock();
-    run_encode(&EncodeArgs { vqvae: weights(), motion: clip.clone(), out: codes.clone(), stats: stats(), device: DeviceArgs::default() }).unwrap();
+    run_encode(&EncodeArgs { vqvae: Some(weights()), weights: None, motion: Some(clip.clone()), features: None, out: codes.clone(), stats: stats(), device: DeviceArgs::default() }).unwrap();
     let ids = read_codes(&codes).unwrap();
     assert_eq!(ids.len(), 42);
     // The same ids as an int64 .npy decode to the same de-normalised features.
@@ -109,23 +109,23 @@ fn failures_leave_no_output() {
     let kit = tmp("kit_motion.npy");
     write_npy_f32(&kit, &rng.tensor(&[16, 251], 1.0)).unwrap();
     let out = tmp("never.json");
-    let e = run_encode(&EncodeArgs { vqvae: weights(), motion: kit, out: out.clone(), stats: StatsArgs::default(), device: cpu() }).unwrap_err();
+    let e = run_encode(&EncodeArgs { vqvae: Some(weights()), weights: None, motion: Some(kit), features: None, out: out.clone(), stats: StatsArgs::default(), device: cpu() }).unwrap_err();
     assert!(format!("{e:#}").contains("251"), "{e:#}");
     assert!(!out.exists());
     // Too short, and non-finite.
     let short = tmp("short.npy");
     write_npy_f32(&short, &rng.tensor(&[3, 263], 1.0)).unwrap();
-    assert!(run_encode(&EncodeArgs { vqvae: weights(), motion: short, out: out.clone(), stats: StatsArgs::default(), device: cpu() }).is_err());
+    assert!(run_encode(&EncodeArgs { vqvae: Some(weights()), weights: None, motion: Some(short), features: None, out: out.clone(), stats: StatsArgs::default(), device: cpu() }).is_err());
     let mut m = rng.tensor(&[8, 263], 1.0);
     m.data[100] = f32::NAN;
     let nan = tmp("nan.npy");
     write_npy_f32(&nan, &m).unwrap();
-    let e = run_encode(&EncodeArgs { vqvae: weights(), motion: nan.clone(), out: out.clone(), stats: StatsArgs::default(), device: cpu() }).unwrap_err();
+    let e = run_encode(&EncodeArgs { vqvae: Some(weights()), weights: None, motion: Some(nan.clone()), features: None, out: out.clone(), stats: StatsArgs::default(), device: cpu() }).unwrap_err();
     assert!(format!("{e:#}").contains("non-finite"), "{e:#}");
     assert!(!out.exists());
     // Only one of --mean / --std.
     let half = StatsArgs { mean: Some(fixture("humanml3d/Mean.npy")), std: None };
-    let e = run_encode(&EncodeArgs { vqvae: weights(), motion: fixture("humanml3d/012314_features.npy"), out: out.clone(), stats: half, device: cpu() }).unwrap_err();
+    let e = run_encode(&EncodeArgs { vqvae: Some(weights()), weights: None, motion: Some(fixture("humanml3d/012314_features.npy")), features: None, out: out.clone(), stats: half, device: cpu() }).unwrap_err();
     assert!(format!("{e:#}").contains("--mean and --std"), "{e:#}");
     assert!(!out.exists());
     // Codes: out of range, negative, empty, not integers.

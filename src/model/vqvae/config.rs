@@ -183,6 +183,40 @@ impl VqConfig {
     pub fn frames_per_code(&self) -> usize {
         2usize.pow(self.down_t as u32)
     }
+    /// How many codes on each side reach one decoded frame: the decoder's receptive radius, in
+    /// codes, rounded up (conv_in; per up stage its Resnet1D's dilations and the conv after the
+    /// ×2 upsample, at that stage's rate; conv_mid and conv_out at the frame rate; kernels 3).
+    /// Decoding a window with this many extra codes each side gives its frames exactly.
+    pub fn decoder_radius(&self) -> usize {
+        // In output frames (2^down_t per code), to stay in integers.
+        let fpc = self.frames_per_code();
+        let res: usize = self.dilations().iter().sum();
+        let mut frames = fpc; // conv_in, k3 at the code rate
+        for i in 0..self.down_t {
+            let rate = fpc >> i; // frames per sample at stage i
+            frames += res * rate + (rate / 2).max(1); // Resnet1D, then the conv after the upsample
+        }
+        frames += 2; // conv_mid, conv_out
+        // One more code for the nearest upsample's alignment within a code.
+        frames.div_ceil(fpc) + 1
+    }
+    /// The encoder's receptive radius in codes, rounded up (conv_in; per down stage its strided
+    /// conv and Resnet1D; conv_out), for encoding a long clip in windows exactly.
+    pub fn encoder_radius(&self) -> usize {
+        let res: usize = self.dilations().iter().sum();
+        let (mut frames, mut rate) = (1, 1); // conv_in, k3 at the frame rate
+        for _ in 0..self.down_t {
+            frames += 2 * self.stride_t * rate; // the strided conv's kernel of 2 stride_t
+            rate *= self.stride_t;
+            frames += res * rate;
+        }
+        frames += rate; // conv_out, k3 at the code rate
+        frames.div_ceil(rate.max(1)) + 1
+    }
+    /// Input frames per code of the encoder (`stride_t^down_t`).
+    pub fn encoder_frames_per_code(&self) -> usize {
+        self.stride_t.pow(self.down_t as u32).max(1)
+    }
     /// Latents the encoder gives for `frames` input frames (each down conv floors, like torch).
     pub fn latents(&self, frames: usize) -> usize {
         let spec = crate::ops::ConvSpec { ksize: 2 * self.stride_t, stride: self.stride_t, pad: self.stride_t / 2, dil: 1, up: 1 };

@@ -134,6 +134,30 @@ impl<B: Backend> VqVae<B> {
         b.read_ids(&ids)
     }
 
+    /// [`VqVae::encode`] of a clip of any length, in windows of `chunk` codes plus the encoder's
+    /// receptive radius ([`VqConfig::encoder_radius`]) each side: the same codes, with device
+    /// memory bounded by the window.
+    pub fn encode_long(&self, b: &mut B, motion: &Tensor, chunk: usize) -> Result<Vec<u32>> {
+        let m = self.check_motion(motion)?;
+        let (frames, c) = (m.shape[0], m.shape[1]);
+        let (fpc, margin, chunk) = (self.cfg.encoder_frames_per_code(), self.cfg.encoder_radius(), chunk.max(1));
+        let n = self.cfg.latents(frames);
+        if n <= chunk + 2 * margin {
+            return self.encode(b, &m);
+        }
+        let mut codes = Vec::with_capacity(n);
+        for s in (0..n).step_by(chunk) {
+            let e = (s + chunk).min(n);
+            let (lo, hi) = (s.saturating_sub(margin), e + margin);
+            // The last window runs to the clip's end, its trailing frames included, as one pass would.
+            let end = if hi >= n { frames } else { hi * fpc };
+            let x = Tensor::new(vec![end - lo * fpc, c], m.data[lo * fpc * c..end * c].to_vec())?;
+            let got = self.encode(b, &x)?;
+            codes.extend_from_slice(&got[s - lo..e - lo]);
+        }
+        Ok(codes)
+    }
+
     /// [`VqVae::encode`] keeping the BPST features and the TCN output.
     pub fn encode_parts(&self, b: &mut B, motion: &Tensor) -> Result<EncodeParts> {
         let m = self.check_motion(motion)?;
@@ -186,6 +210,29 @@ impl<B: Backend> VqVae<B> {
             }
         }
         Ok(result.into_iter().map(|t| t.expect("every sequence decoded")).collect())
+    }
+
+    /// Decodes one long code sequence in windows of at most `chunk` codes plus the decoder's
+    /// receptive radius ([`VqConfig::decoder_radius`]) each side, one pass per window, so device
+    /// memory is bounded by the window whatever the length. Each window keeps the frames of its
+    /// own codes only, and those see exactly the codes they would see in one decode, so the
+    /// result equals [`VqVae::decode`] (no seams between windows).
+    pub fn decode_long(&self, b: &mut B, codes: &[u32], chunk: usize) -> Result<Tensor> {
+        self.check_codes(codes)?;
+        let chunk = chunk.max(1);
+        let margin = self.cfg.decoder_radius();
+        if codes.len() <= chunk + 2 * margin {
+            return self.decode(b, codes);
+        }
+        let (fpc, c) = (self.cfg.frames_per_code(), self.cfg.channels);
+        let mut out = Vec::with_capacity(codes.len() * fpc * c);
+        for s in (0..codes.len()).step_by(chunk) {
+            let e = (s + chunk).min(codes.len());
+            let (lo, hi) = (s.saturating_sub(margin), (e + margin).min(codes.len()));
+            let f = self.decode(b, &codes[lo..hi])?;
+            out.extend_from_slice(&f.data[(s - lo) * fpc * c..(e - lo) * fpc * c]);
+        }
+        Tensor::new(vec![codes.len() * fpc, c], out)
     }
 
     /// Encode then decode in one pass (the VQ-VAE forward at inference).
