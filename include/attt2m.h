@@ -88,6 +88,31 @@ void attt2m_generate_options_default(attt2m_generate_options *opts);
  * with *out NULL, and the engine stays usable. */
 int attt2m_generate(attt2m_engine *engine, const char *text, const attt2m_generate_options *opts, attt2m_motion **out);
 
+/* One segment of a long motion: a prompt (UTF-8) and its duration in seconds (rounded to whole
+ * codes; 0 or less: END decides, within the generate options' min_codes/max_codes). */
+typedef struct attt2m_segment {
+    const char *text;
+    float seconds;
+} attt2m_segment;
+
+typedef struct attt2m_compose_options {
+    uint32_t struct_size;          /* sizeof(attt2m_compose_options), set by the _default function */
+    uint32_t keep;                 /* codes kept as context when the window slides or the text changes (24) */
+    const uint32_t *prefix_codes;  /* optional: the motion starts with these codes ... */
+    uint32_t prefix_code_count;
+    const float *clip_features;    /* ... or with the codes of this clip: frames x channels dataset */
+    uint32_t clip_frames;          /* features (263 HumanML3D, 251 KIT), de-normalised */
+    uint32_t clip_channels;
+} attt2m_compose_options;
+
+void attt2m_compose_options_default(attt2m_compose_options *opts);
+
+/* One continuous motion from `segment_count` segments, each sampled under its own prompt after
+ * the codes before it, of any length (the model's 50-code window slides). opts and compose may
+ * be NULL. The motion's segments: attt2m_motion_segment_count / _segment_frames. */
+int attt2m_compose(attt2m_engine *engine, const attt2m_segment *segments, uint32_t segment_count,
+                   const attt2m_generate_options *opts, const attt2m_compose_options *compose, attt2m_motion **out);
+
 uint32_t attt2m_motion_frames(const attt2m_motion *motion);
 uint32_t attt2m_motion_joints(const attt2m_motion *motion);
 float attt2m_motion_fps(const attt2m_motion *motion);
@@ -108,6 +133,10 @@ const char *attt2m_motion_joint_name(const attt2m_motion *motion, uint32_t j);
 /* The motion codes (the VQ-VAE ids the motion was decoded from) and their count. */
 uint32_t attt2m_motion_code_count(const attt2m_motion *motion);
 const uint32_t *attt2m_motion_codes(const attt2m_motion *motion);
+/* The motion's segments (1 for attt2m_generate) and their first frames, then its frame count:
+ * segment k is frames [f[k], f[k + 1]); frames before f[0] are the prefix. */
+uint32_t attt2m_motion_segment_count(const attt2m_motion *motion);
+const uint32_t *attt2m_motion_segment_frames(const attt2m_motion *motion);
 void attt2m_motion_free(attt2m_motion *motion);
 
 #ifdef __cplusplus

@@ -6,7 +6,7 @@
 #![allow(clippy::missing_safety_doc)] // the header documents each function's contract
 
 use crate::backend::GpuBackend;
-use crate::engine::{Engine, EngineOptions, GenerateOptions, Hooks};
+use crate::engine::{ComposeOptions, Engine, EngineOptions, GenerateOptions, Hooks, Length, Prefix, Segment};
 use crate::model::sampler::SampleOptions;
 use crate::{Error, ErrorKind};
 use std::cell::RefCell;
@@ -113,6 +113,8 @@ pub struct attt2m_motion {
     parents: Vec<i32>,
     names: Vec<CString>,
     codes: Vec<u32>,
+    /// Each segment's first frame, then the last frame + 1.
+    segment_frames: Vec<u32>,
 }
 
 #[repr(C)]
@@ -134,6 +136,23 @@ pub struct attt2m_generate_options {
     pub greedy: c_int,
     pub progress: Option<extern "C" fn(step: u32, total: u32, user_data: *mut c_void) -> c_int>,
     pub user_data: *mut c_void,
+}
+
+#[repr(C)]
+pub struct attt2m_segment {
+    pub text: *const c_char,
+    pub seconds: f32,
+}
+
+#[repr(C)]
+pub struct attt2m_compose_options {
+    pub struct_size: u32,
+    pub keep: u32,
+    pub prefix_codes: *const u32,
+    pub prefix_code_count: u32,
+    pub clip_features: *const f32,
+    pub clip_frames: u32,
+    pub clip_channels: u32,
 }
 
 #[no_mangle]
@@ -216,6 +235,111 @@ pub unsafe extern "C" fn attt2m_engine_warm_up(engine: *mut attt2m_engine) -> c_
 }
 
 #[no_mangle]
+pub unsafe extern "C" fn attt2m_compose_options_default(opts: *mut attt2m_compose_options) {
+    if let Some(o) = opts.as_mut() {
+        *o = attt2m_compose_options {
+            struct_size: size_of::<attt2m_compose_options>() as u32,
+            keep: crate::engine::DEFAULT_KEEP as u32,
+            prefix_codes: std::ptr::null(),
+            prefix_code_count: 0,
+            clip_features: std::ptr::null(),
+            clip_frames: 0,
+            clip_channels: 0,
+        };
+    }
+}
+
+/// The generate options at `opts` (or the defaults), their struct size checked.
+unsafe fn generate_options(opts: *const attt2m_generate_options, d: &mut std::mem::MaybeUninit<attt2m_generate_options>) -> Result<&attt2m_generate_options, Failure> {
+    attt2m_generate_options_default(d.as_mut_ptr());
+    match opts.as_ref() {
+        Some(o) if (o.struct_size as usize) < size_of::<attt2m_generate_options>() => {
+            Err(invalid("attt2m_generate_options.struct_size is too small: fill it with attt2m_generate_options_default"))
+        }
+        Some(o) => Ok(o),
+        None => Ok(&*d.as_ptr()),
+    }
+}
+
+fn sampling(o: &attt2m_generate_options) -> SampleOptions {
+    SampleOptions {
+        greedy: o.greedy != 0,
+        seed: o.seed,
+        temperature: o.temperature,
+        top_k: o.top_k as usize,
+        min_tokens: o.min_codes as usize,
+        max_tokens: (o.max_codes > 0).then_some(o.max_codes as usize),
+    }
+}
+
+fn progress_hooks<'a>(o: &attt2m_generate_options) -> Hooks<'a> {
+    let (progress, user_data) = (o.progress, o.user_data as usize);
+    Hooks::progress(move |p| match progress {
+        Some(f) => f(p.step as u32, p.max_steps as u32, user_data as *mut c_void) == 0,
+        None => true,
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn attt2m_compose(
+    engine: *mut attt2m_engine,
+    segments: *const attt2m_segment,
+    segment_count: u32,
+    opts: *const attt2m_generate_options,
+    compose: *const attt2m_compose_options,
+    out: *mut *mut attt2m_motion,
+) -> c_int {
+    guard(|| {
+        if out.is_null() {
+            return Err(invalid("attt2m_compose: out is NULL"));
+        }
+        *out = std::ptr::null_mut();
+        let e = engine.as_ref().ok_or_else(|| invalid("engine is NULL"))?;
+        if segments.is_null() || segment_count == 0 {
+            return Err(invalid("attt2m_compose: no segments (segments is NULL or segment_count is 0)"));
+        }
+        let mut script = Vec::with_capacity(segment_count as usize);
+        for (k, s) in std::slice::from_raw_parts(segments, segment_count as usize).iter().enumerate() {
+            let t = text(s.text, &format!("segments[{k}].text"), false)?.unwrap_or_default();
+            // seconds <= 0: END decides; NaN or infinite is refused as an option.
+            let length = (s.seconds > 0.0 || !s.seconds.is_finite()).then_some(Length::Seconds(s.seconds));
+            script.push(Segment::new(t, length));
+        }
+        let mut d = std::mem::MaybeUninit::uninit();
+        let o = generate_options(opts, &mut d)?;
+        let mut dc = std::mem::MaybeUninit::<attt2m_compose_options>::uninit();
+        attt2m_compose_options_default(dc.as_mut_ptr());
+        let c = match compose.as_ref() {
+            Some(c) if (c.struct_size as usize) < size_of::<attt2m_compose_options>() => {
+                return Err(invalid("attt2m_compose_options.struct_size is too small: fill it with attt2m_compose_options_default"))
+            }
+            Some(c) => c,
+            None => &*dc.as_ptr(),
+        };
+        let prefix = match (c.prefix_code_count, c.clip_frames) {
+            (0, 0) => Prefix::None,
+            (n, 0) if !c.prefix_codes.is_null() => Prefix::Codes(std::slice::from_raw_parts(c.prefix_codes, n as usize).to_vec()),
+            (0, f) if !c.clip_features.is_null() && c.clip_channels > 0 => {
+                let len = (f as usize).checked_mul(c.clip_channels as usize).ok_or_else(|| invalid("clip_frames x clip_channels overflows"))?;
+                let data = std::slice::from_raw_parts(c.clip_features, len).to_vec();
+                Prefix::Clip(crate::Tensor::new(vec![f as usize, c.clip_channels as usize], data)?)
+            }
+            (n, f) if n > 0 && f > 0 => return Err(invalid("attt2m_compose_options: give prefix_codes or clip_features, not both")),
+            _ => return Err(invalid("attt2m_compose_options: a count without its array (prefix_codes or clip_features is NULL, or clip_channels is 0)")),
+        };
+        let opts = ComposeOptions { sampling: sampling(o), samples: 1, keep: c.keep as usize, prefix, ..ComposeOptions::default() };
+        let mut hooks = progress_hooks(o);
+        let mut engine = lock(e);
+        let comp = engine.compose_with(&script, &opts, &mut hooks)?;
+        let m = comp.motions.into_iter().next().ok_or_else(|| Failure(ATTT2M_ERR_INTERNAL, "no motion composed".into()))?;
+        let mut h = motion_handle(&m.motion, m.codes)?;
+        h.segment_frames = m.segments.iter().map(|s| s.frames.start as u32).chain([h.frames]).collect();
+        *out = Box::into_raw(Box::new(h));
+        Ok(())
+    })
+}
+
+#[no_mangle]
 pub unsafe extern "C" fn attt2m_generate(engine: *mut attt2m_engine, text_utf8: *const c_char, opts: *const attt2m_generate_options, out: *mut *mut attt2m_motion) -> c_int {
     guard(|| {
         if out.is_null() {
@@ -224,32 +348,15 @@ pub unsafe extern "C" fn attt2m_generate(engine: *mut attt2m_engine, text_utf8: 
         *out = std::ptr::null_mut();
         let e = engine.as_ref().ok_or_else(|| invalid("engine is NULL"))?;
         let prompt = text(text_utf8, "text", false)?.unwrap_or_default();
-        let mut d = std::mem::MaybeUninit::<attt2m_generate_options>::uninit();
-        attt2m_generate_options_default(d.as_mut_ptr());
-        let o = match opts.as_ref() {
-            Some(o) if (o.struct_size as usize) < size_of::<attt2m_generate_options>() => {
-                return Err(invalid("attt2m_generate_options.struct_size is too small: fill it with attt2m_generate_options_default"))
-            }
-            Some(o) => o,
-            None => &*d.as_ptr(),
-        };
-        let sampling = SampleOptions {
-            greedy: o.greedy != 0,
-            seed: o.seed,
-            temperature: o.temperature,
-            top_k: o.top_k as usize,
-            min_tokens: o.min_codes as usize,
-            max_tokens: (o.max_codes > 0).then_some(o.max_codes as usize),
-        };
-        let (progress, user_data) = (o.progress, o.user_data as usize);
-        let mut hooks = Hooks::progress(move |p| match progress {
-            Some(f) => f(p.step as u32, p.max_steps as u32, user_data as *mut c_void) == 0,
-            None => true,
-        });
+        let mut d = std::mem::MaybeUninit::uninit();
+        let o = generate_options(opts, &mut d)?;
+        let mut hooks = progress_hooks(o);
         let mut engine = lock(e);
-        let gen = engine.generate_with(&[prompt], &GenerateOptions { sampling, samples: 1, batch_size: Some(1), per_prompt: Vec::new() }, &mut hooks)?;
+        let gen = engine.generate_with(&[prompt], &GenerateOptions { sampling: sampling(o), samples: 1, batch_size: Some(1), per_prompt: Vec::new() }, &mut hooks)?;
         let g = gen.motions.into_iter().next().ok_or_else(|| Failure(ATTT2M_ERR_INTERNAL, "no motion generated".into()))?;
-        *out = Box::into_raw(Box::new(motion_handle(&g.motion, g.codes)?));
+        let mut h = motion_handle(&g.motion, g.codes)?;
+        h.segment_frames = vec![0, h.frames];
+        *out = Box::into_raw(Box::new(h));
         Ok(())
     })
 }
@@ -270,6 +377,7 @@ fn motion_handle(m: &crate::io::motion::Motion, codes: Vec<u32>) -> Result<attt2
         parents: rig.parents.to_vec(),
         names: rig.joint_names.iter().map(|n| CString::new(*n).unwrap_or_default()).collect(),
         codes,
+        segment_frames: Vec::new(),
     })
 }
 
@@ -296,6 +404,8 @@ getter!(attt2m_motion_rest_offsets, *const f32, std::ptr::null(), |m| m.rest_off
 getter!(attt2m_motion_parents, *const i32, std::ptr::null(), |m| m.parents.as_ptr());
 getter!(attt2m_motion_code_count, u32, 0, |m| m.codes.len() as u32);
 getter!(attt2m_motion_codes, *const u32, std::ptr::null(), |m| m.codes.as_ptr());
+getter!(attt2m_motion_segment_count, u32, 0, |m| m.segment_frames.len().saturating_sub(1) as u32);
+getter!(attt2m_motion_segment_frames, *const u32, std::ptr::null(), |m| m.segment_frames.as_ptr());
 
 #[no_mangle]
 pub unsafe extern "C" fn attt2m_motion_joint_name(motion: *const attt2m_motion, j: u32) -> *const c_char {

@@ -122,7 +122,52 @@ fn the_c_abi_opens_generates_cancels_and_reports() {
             }
         }
         assert!(worst < 1e-3, "worst bone direction error {worst} rad");
+        assert_eq!(attt2m_motion_segment_count(motion), 1);
+        assert_eq!(std::slice::from_raw_parts(attt2m_motion_segment_frames(motion), 2), [0, frames as u32]);
         attt2m_motion_free(motion);
+
+        // A long motion: 2 s + END decides + 1 s after three given codes, one window slide.
+        let texts = [CString::new("a person walks").unwrap(), CString::new("a person waves").unwrap(), CString::new("a person sits").unwrap()];
+        let segs = [
+            attt2m_segment { text: texts[0].as_ptr(), seconds: 12.0 },
+            attt2m_segment { text: texts[1].as_ptr(), seconds: 0.0 },
+            attt2m_segment { text: texts[2].as_ptr(), seconds: 1.0 },
+        ];
+        let mut co = std::mem::zeroed::<attt2m_compose_options>();
+        attt2m_compose_options_default(&mut co);
+        assert_eq!(co.keep, 24);
+        let prefix = [5u32, 6, 7];
+        (co.prefix_codes, co.prefix_code_count) = (prefix.as_ptr(), 3);
+        opts.max_codes = 10;
+        assert_eq!(attt2m_compose(engine, segs.as_ptr(), 3, &opts, &co, &mut motion), ATTT2M_OK, "{}", last_error());
+        let codes = std::slice::from_raw_parts(attt2m_motion_codes(motion), attt2m_motion_code_count(motion) as usize);
+        assert_eq!(codes[..3], prefix);
+        assert_eq!(attt2m_motion_segment_count(motion), 3);
+        let f = std::slice::from_raw_parts(attt2m_motion_segment_frames(motion), 4);
+        assert_eq!((f[0], f[1] - f[0], f[3] - f[2]), (12, 240, 20), "{f:?}");
+        assert!((4..=40).contains(&(f[2] - f[1])), "{f:?}");
+        assert_eq!(f[3], attt2m_motion_frames(motion));
+        attt2m_motion_free(motion);
+        // Bad segments and options are refused by name.
+        let nan = [attt2m_segment { text: texts[0].as_ptr(), seconds: f32::NAN }];
+        assert_eq!(attt2m_compose(engine, nan.as_ptr(), 1, null(), null(), &mut motion), ATTT2M_ERR_BAD_OPTION);
+        assert!(motion.is_null() && last_error().contains("segment 0"), "{}", last_error());
+        assert_eq!(attt2m_compose(engine, null(), 2, null(), null(), &mut motion), ATTT2M_ERR_INVALID_ARGUMENT);
+        let no_text = [attt2m_segment { text: null(), seconds: 1.0 }];
+        assert_eq!(attt2m_compose(engine, no_text.as_ptr(), 1, null(), null(), &mut motion), ATTT2M_ERR_INVALID_ARGUMENT);
+        assert!(last_error().contains("segments[0].text"), "{}", last_error());
+        co.keep = 50;
+        assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_BAD_OPTION);
+        assert!(last_error().contains("keep"), "{}", last_error());
+        co.keep = 24;
+        let clip = vec![0.5f32; 40 * 100];
+        (co.clip_features, co.clip_frames, co.clip_channels) = (clip.as_ptr(), 40, 100);
+        assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_ARGUMENT, "both a prefix and a clip");
+        co.prefix_code_count = 0;
+        assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_INPUT);
+        assert!(last_error().contains("263"), "{}", last_error());
+        co.struct_size = 8;
+        assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_ARGUMENT);
         // NULL handles are answered, not dereferenced.
         assert_eq!(attt2m_motion_frames(null()), 0);
         assert_eq!(attt2m_generate(null_mut(), text.as_ptr(), null(), &mut motion), ATTT2M_ERR_INVALID_ARGUMENT);

@@ -96,6 +96,26 @@ int main(int argc, char **argv) {
                pos[j * 3], pos[j * 3 + 1], pos[j * 3 + 2]);
     }
     attt2m_motion_free(motion);
+
+    /* A long motion: two prompts with durations, then one END decides, as one clip. */
+    attt2m_segment script[3] = {{"a person walks forward", 6.0f}, {"a person jumps twice", 5.0f}, {"a person sits down", 0.0f}};
+    opts.progress = NULL;
+    rc = attt2m_compose(engine, script, 3, &opts, NULL, &motion);
+    if (rc != ATTT2M_OK) {
+        fprintf(stderr, "compose: %d: %s\n", rc, attt2m_last_error());
+        return 1;
+    }
+    const uint32_t *starts = attt2m_motion_segment_frames(motion);
+    printf("composed: %u frames (%.1f s) in %u segments\n", attt2m_motion_frames(motion),
+           attt2m_motion_frames(motion) / attt2m_motion_fps(motion), attt2m_motion_segment_count(motion));
+    for (uint32_t k = 0; k < attt2m_motion_segment_count(motion); k++) {
+        printf("  \"%s\": frames %u..%u\n", script[k].text, starts[k], starts[k + 1]);
+    }
+    if (starts[1] != 120 || starts[2] != 220) {
+        fprintf(stderr, "segments start at %u, %u; expected 120, 220\n", starts[1], starts[2]);
+        return 1;
+    }
+    attt2m_motion_free(motion);
     attt2m_engine_free(engine);
     return 0;
 }
