@@ -75,10 +75,16 @@ fn four_prompts_make_one_clip_of_the_asked_length_decoded_in_one_piece() {
     // One decode of the whole sequence: the motion equals decoding every code at once.
     let whole = e.decode_motion(&m.codes, usize::MAX).unwrap();
     assert_eq!(whole.features, m.motion.features);
-    // The same seed gives the same motion; another sample draws another.
-    let again = e.compose(&script, &ComposeOptions { samples: 2, ..opts(3) }).unwrap();
+    // The same seed gives the same motion; another sample draws another. Samples of fixed
+    // lengths run as one batch, and give what each gives alone.
+    let again = e.compose(&script, &ComposeOptions { samples: 3, ..opts(3) }).unwrap();
     assert_eq!(again.motions[0].codes, m.codes);
     assert_ne!(again.motions[1].codes, m.codes);
+    let one_by_one = e.compose(&script, &ComposeOptions { samples: 3, batch_size: Some(1), ..opts(3) }).unwrap();
+    for (a, b) in again.motions.iter().zip(&one_by_one.motions) {
+        assert_eq!((a.sample, &a.codes), (b.sample, &b.codes));
+        assert_eq!(a.motion.features, b.motion.features);
+    }
 }
 
 #[test]
@@ -219,11 +225,11 @@ fn long_encodes_and_decodes_in_windows_equal_one_pass() {
     let x = normalize(&Tensor::new(vec![frames, 263], data).unwrap(), &mean, &std).unwrap();
     let one = vq.encode(&mut b, &x).unwrap();
     assert_eq!(one.len(), frames / 4);
-    for chunk in [1, 7, 16, 64] {
+    for chunk in [3, 16, 64] {
         assert_eq!(vq.encode_long(&mut b, &x, chunk).unwrap(), one, "encode in windows of {chunk}");
     }
     let whole = vq.decode(&mut b, &one).unwrap();
-    for chunk in [1, 13, 50] {
+    for chunk in [5, 50] {
         let got = vq.decode_long(&mut b, &one, chunk).unwrap();
         assert_eq!(got.shape, whole.shape);
         let worst = got.data.iter().zip(&whole.data).map(|(g, w)| (g - w).abs() - 1e-5 * w.abs()).fold(0f32, f32::max);

@@ -92,7 +92,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         (Some(c), Some(p)) => Prefix::Codes(engine.encode_clip(c).with_context(|| format!("{}: --continue-from", p.display()))?),
         _ => Prefix::None,
     };
-    let opts = ComposeOptions { sampling: sampling(args), samples: args.samples, keep: args.keep, prefix, decode_chunk: DEFAULT_DECODE_CHUNK };
+    let opts = ComposeOptions { sampling: sampling(args), samples: args.samples, keep: args.keep, prefix, decode_chunk: DEFAULT_DECODE_CHUNK, batch_size: args.batch_size };
     let many = scripts.len() * args.samples > 1;
     let pb = bar(args.quiet);
     let mut summary = Vec::new();

@@ -1,7 +1,7 @@
 //! `attt2m generate`: text to motion files (BVH, npy, JSON, GIF), batched over prompts and samples.
 
 use crate::engine::{Engine, EngineOptions, GenerateOptions};
-use crate::io::motion::{export, SUPPORTED_EXTENSIONS};
+use crate::io::motion::export;
 use crate::model::sampler::SampleOptions;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -151,11 +151,7 @@ pub(crate) fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
     ]);
     super::paths::check_outputs(&inputs, &outputs)?;
     for o in &args.out {
-        let ext = o.extension().and_then(|e| e.to_str()).map(str::to_lowercase).unwrap_or_default();
-        if !SUPPORTED_EXTENSIONS.contains(&ext.as_str()) {
-            let what = if ext.is_empty() { "no extension".to_string() } else { format!("unknown output format `.{ext}`") };
-            bail!("{}: --out has {what} (supported: {})", o.display(), SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", "));
-        }
+        crate::io::motion::check_format(o, "--out")?;
     }
     // Side outputs have one format each.
     for (flag, p, ext) in [("--features-out", &args.features_out, "npy"), ("--codes-out", &args.codes_out, "json"), ("--attention-png", &args.attention_png, "png"), ("--segments-out", &args.segments_out, "json")] {

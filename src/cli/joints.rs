@@ -6,7 +6,7 @@
 //! ```
 
 use crate::io::motion::{
-    denormalize, export, recover_from_ric, Dataset, Motion, Skeleton, SUPPORTED_EXTENSIONS,
+    check_format, denormalize, export, recover_from_ric, Dataset, Motion, Skeleton,
 };
 use crate::io::npy::read_npy_f32;
 use anyhow::{bail, Context};
@@ -51,20 +51,7 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
     let outputs: Vec<_> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
     super::paths::check_outputs(&inputs, &outputs)?;
     for out in &args.out {
-        let ext = out
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase());
-        if !ext
-            .as_deref()
-            .is_some_and(|e| SUPPORTED_EXTENSIONS.contains(&e))
-        {
-            bail!(
-                "{}: unsupported output format; supported extensions: {}",
-                out.display(),
-                SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", ")
-            );
-        }
+        check_format(out, "--out")?;
     }
     let mut features = read_npy_f32(&args.features)?;
     if features.shape.len() == 3 && features.shape[0] == 1 {

@@ -74,7 +74,7 @@ pub fn run(args: &SeamsArgs) -> anyhow::Result<()> {
     super::paths::check_outputs(&inputs, &super::paths::given(&[("--json", args.json.as_deref())]))?;
     let mut engine = Engine::open(&weights, &EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: None, runtime: None })?;
     let sampling = SampleOptions { seed: args.seed, temperature: args.temperature, top_k: args.top_k, ..SampleOptions::default() };
-    let opts = ComposeOptions { sampling, samples: args.samples, keep: args.keep, prefix: Prefix::None, decode_chunk: DEFAULT_DECODE_CHUNK };
+    let opts = ComposeOptions { sampling, samples: args.samples, keep: args.keep, prefix: Prefix::None, decode_chunk: DEFAULT_DECODE_CHUNK, batch_size: None };
     let comp = engine.compose(&script, &opts)?;
     let fpc = engine.model().frames_per_code();
     let marks: Vec<(Vec<usize>, Vec<usize>)> = comp.motions.iter().map(|c| (c.boundaries(), c.slides(fpc))).collect();

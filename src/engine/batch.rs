@@ -22,9 +22,8 @@ impl<B: Backend> Engine<B> {
     /// activations and its VQ decode, in f32, doubled for the plan's overlaps.
     pub fn bytes_per_row(&self) -> u64 {
         let (t, c, v) = (&self.model.transformer.config, &self.model.clip.config, self.model.vqvae.config());
-        let words = t.word_positions.unwrap_or(c.context);
+        let (words, frames) = self.words_and_frames();
         let layers = t.num_layers_base + t.num_layers_head;
-        let frames = (t.block_size - 1) * v.stride_t.pow(v.down_t as u32);
         let floats = 2 * layers * t.block_size * t.embed_dim
             + 2 * t.num_layers_cross * words * t.embed_dim
             + t.embed_dim * (2 * t.fc_rate + 8)
@@ -38,10 +37,15 @@ impl<B: Backend> Engine<B> {
     /// activation, a decoder activation): rows × this must fit one binding.
     fn largest_binding_per_row(&self) -> u64 {
         let (t, c, v) = (&self.model.transformer.config, &self.model.clip.config, self.model.vqvae.config());
-        let words = t.word_positions.unwrap_or(c.context);
-        let frames = (t.block_size - 1) * v.stride_t.pow(v.down_t as u32);
+        let (words, frames) = self.words_and_frames();
         let floats = [2 * t.block_size * t.embed_dim, 2 * words * t.embed_dim, c.context * c.mlp_width, frames * v.width, t.classes()];
         4 * floats.into_iter().max().unwrap_or(1) as u64
+    }
+
+    /// Word positions a row conditions on, and the frames of its longest motion.
+    fn words_and_frames(&self) -> (usize, usize) {
+        let (t, c, v) = (&self.model.transformer.config, &self.model.clip.config, self.model.vqvae.config());
+        (t.word_positions.unwrap_or(c.context), (t.block_size - 1) * v.frames_per_code())
     }
 
     /// Rows per batch for a request of `rows` rows: `opts.batch_size` where given, else what the

@@ -84,11 +84,15 @@ pub struct ComposeOptions {
     pub prefix: Prefix,
     /// Codes per decoder window ([`DEFAULT_DECODE_CHUNK`]); the result does not depend on it.
     pub decode_chunk: usize,
+    /// Samples per device batch where every segment has a fixed length (their windows line up;
+    /// free-length scripts run one sample at a time); None: as the device's memory allows
+    /// ([`Engine::rows_per_batch`]). The result does not depend on it.
+    pub batch_size: Option<usize>,
 }
 
 impl Default for ComposeOptions {
     fn default() -> Self {
-        ComposeOptions { sampling: SampleOptions::default(), samples: 1, keep: DEFAULT_KEEP, prefix: Prefix::None, decode_chunk: DEFAULT_DECODE_CHUNK }
+        ComposeOptions { sampling: SampleOptions::default(), samples: 1, keep: DEFAULT_KEEP, prefix: Prefix::None, decode_chunk: DEFAULT_DECODE_CHUNK, batch_size: None }
     }
 }
 
@@ -252,49 +256,55 @@ impl<B: Backend> Engine<B> {
         let max_steps = lengths.iter().map(|l| l.unwrap_or(free_max)).sum::<usize>();
 
         let mut motions = Vec::with_capacity(opts.samples);
-        for sample in 0..opts.samples {
+        // Samples of a script of fixed lengths run as one batch (their windows line up).
+        let batching = super::GenerateOptions { batch_size: opts.batch_size, ..Default::default() };
+        let per = self.rows_per_batch(opts.samples, &batching)?;
+        let per = if lengths.iter().all(Option::is_some) { per } else { 1 };
+        let fpc = m.vqvae.config().frames_per_code();
+        for first in (0..opts.samples).step_by(per) {
+            let batch = first..(first + per).min(opts.samples);
             let t = Instant::now();
-            let draw = SequenceDraw { options: opts.sampling.clone(), stream: sample as u32 };
+            let draws: Vec<SequenceDraw> = batch.clone().map(|s| SequenceDraw { options: opts.sampling.clone(), stream: s as u32 }).collect();
             let count = segments.len();
-            let mut on_code = |index: usize, codes: &[u32]| {
-                let rows = [codes.to_vec()];
-                let step = codes.len().saturating_sub(prefix.len() + 1);
-                hooks.step(&Progress { step, max_steps, rows: sample..sample + 1, total_rows: opts.samples, codes: &rows, segment: Some(SegmentProgress { index, count }) })
+            let mut on_code = |index: usize, codes: &[Vec<u32>]| {
+                let step = codes[0].len().saturating_sub(prefix.len() + 1);
+                hooks.step(&Progress { step, max_steps, rows: batch.clone(), total_rows: opts.samples, codes, segment: Some(SegmentProgress { index, count }) })
             };
-            let composed = compose(&mut self.backend, &m.transformer, &prefix, &plans, &draw, opts.keep, &mut on_code)?;
+            let composed = compose(&mut self.backend, &m.transformer, &prefix, &plans, &draws, opts.keep, &mut on_code)?;
             times.sample += t.elapsed();
-            times.steps += composed.codes.len() - composed.prefix;
-
-            let t = Instant::now();
-            let f = m.vqvae.decode_long(&mut self.backend, &composed.codes, opts.decode_chunk)?;
-            times.decode += t.elapsed();
-            let t = Instant::now();
-            let motion = Motion::from_features(denormalize(&f, &m.mean, &m.std)?)?;
-            times.joints += t.elapsed();
-            let fpc = m.vqvae.config().frames_per_code();
-            let segs = composed
-                .segments
-                .iter()
-                .enumerate()
-                .map(|(k, r)| {
-                    let i = index[k];
-                    ComposedSegment {
-                        text: segments[k].text.clone(),
-                        truncated: truncated[i],
-                        tokens: tokens[i].clone(),
-                        word_features: conds[i].0.clone(),
-                        codes: r.clone(),
-                        frames: r.start * fpc..r.end * fpc,
-                        windows: composed.windows.iter().filter(|w| w.segment == k).cloned().collect(),
-                    }
-                })
-                .collect();
-            motions.push(Composed { sample, prefix: 0..composed.prefix, codes: composed.codes, segments: segs, motion });
+            for (sample, composed) in batch.clone().zip(composed) {
+                times.steps += composed.codes.len() - composed.prefix;
+                let t = Instant::now();
+                let f = m.vqvae.decode_long(&mut self.backend, &composed.codes, opts.decode_chunk)?;
+                times.decode += t.elapsed();
+                let t = Instant::now();
+                let motion = Motion::from_features(denormalize(&f, &m.mean, &m.std)?)?;
+                times.joints += t.elapsed();
+                let segs = composed
+                    .segments
+                    .iter()
+                    .enumerate()
+                    .map(|(k, r)| {
+                        let i = index[k];
+                        ComposedSegment {
+                            text: segments[k].text.clone(),
+                            truncated: truncated[i],
+                            tokens: tokens[i].clone(),
+                            word_features: conds[i].0.clone(),
+                            codes: r.clone(),
+                            frames: r.start * fpc..r.end * fpc,
+                            windows: composed.windows.iter().filter(|w| w.segment == k).cloned().collect(),
+                        }
+                    })
+                    .collect();
+                motions.push(Composed { sample, prefix: 0..composed.prefix, codes: composed.codes, segments: segs, motion });
+            }
         }
         Ok(Composition { motions, times })
     }
 
-    /// Whole codes of a segment lasting `len` (at least one; longer than the window is fine).
+    /// Whole codes of a motion or segment lasting `len` (at least one; longer than the window is
+    /// fine for a segment, [`Engine::codes_for`] holds a single motion to the window).
     pub fn segment_codes(&self, len: Length) -> Result<usize> {
         let v = self.model.vqvae.config();
         let fpc = v.frames_per_code() as f64;
@@ -306,7 +316,7 @@ impl<B: Backend> Engine<B> {
             Length::Seconds(s) => return Err(Error::option("length", format!("a length of {s} seconds is not a positive duration"))),
         };
         if !(1.0..=1e7).contains(&codes) {
-            return Err(Error::option("length", format!("{len:?} is {codes} codes; a segment has 1 to 10^7")));
+            return Err(Error::option("length", format!("{len:?} is {codes} codes; a motion has at least one (and at most 10^7)")));
         }
         Ok(codes as usize)
     }

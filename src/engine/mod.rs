@@ -333,20 +333,13 @@ impl<B: Backend> Engine<B> {
 
     /// The whole codes of `len` (at least one, at most the model's cap), or the option at fault.
     pub fn codes_for(&self, len: Length) -> Result<usize> {
-        let (t, v) = (&self.model.transformer.config, self.model.vqvae.config());
-        let frames_per_code = v.stride_t.pow(v.down_t as u32).max(1);
-        let fps = crate::io::motion::Skeleton::for_dataset(v.dataset).fps;
-        let codes = match len {
-            Length::Codes(n) => n as f64,
-            Length::Frames(f) => (f as f64 / frames_per_code as f64).round(),
-            Length::Seconds(s) if s.is_finite() && s > 0.0 => (s as f64 * fps as f64 / frames_per_code as f64).round(),
-            Length::Seconds(s) => return Err(Error::option("length", format!("a length of {s} seconds is not a positive duration"))),
-        };
-        let cap = t.block_size - 1;
-        if !(1.0..=cap as f64).contains(&codes) {
-            return Err(Error::option("length", format!("{len:?} is {codes} codes; the model makes 1 to {cap} ({} frames at most)", cap * frames_per_code)));
+        let codes = self.segment_codes(len)?;
+        let cap = self.model.transformer.config.block_size - 1;
+        if codes > cap {
+            let fpc = self.model.frames_per_code();
+            return Err(Error::option("length", format!("{len:?} is {codes} codes; the model makes 1 to {cap} ({} frames at most)", cap * fpc)));
         }
-        Ok(codes as usize)
+        Ok(codes)
     }
 
     /// Compiles every kernel a generation of `rows` rows runs (one generation of two codes per

@@ -57,24 +57,29 @@ pub fn check_keep(keep: usize, cap: usize) -> Result<()> {
     Ok(())
 }
 
-/// Samples `segments` after `prefix` into one sequence, drawing from stream `draw.stream` of
-/// `draw.options.seed` (its `min_tokens`/`max_tokens` bound free-length segments only).
-/// `on_code(segment, codes so far)` runs after every sampled code; `false` cancels.
+/// Samples `segments` after `prefix` into one sequence per draw: sequence r draws from stream
+/// `draws[r].stream` of its seed (its `min_tokens`/`max_tokens` bound free-length segments
+/// only). Where every segment has a fixed length the sequences' windows line up and run as one
+/// batch; otherwise one after another. A sequence is the same either way.
+/// `on_code(segment, codes so far of each sequence in flight)` runs after every sampled code;
+/// `false` cancels.
 pub fn compose<B: Backend>(
     b: &mut B,
     t: &Transformer<B>,
     prefix: &[u32],
     segments: &[SegmentPlan],
-    draw: &SequenceDraw,
+    draws: &[SequenceDraw],
     keep: usize,
-    on_code: &mut dyn FnMut(usize, &[u32]) -> bool,
-) -> Result<ComposedCodes> {
+    on_code: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
+) -> Result<Vec<ComposedCodes>> {
     let cap = t.config.block_size - 1;
     check_keep(keep, cap)?;
     if segments.is_empty() {
         return Err(Error::invalid("a composition needs at least one segment"));
     }
-    let free_max = crate::model::sampler::max_codes(&draw.options, cap)?;
+    for d in draws {
+        crate::model::sampler::max_codes(&d.options, cap)?;
+    }
     for (i, s) in segments.iter().enumerate() {
         if s.codes == Some(0) {
             return Err(Error::option("length", format!("segment {i} asks for no codes (a segment needs at least one)")));
@@ -84,45 +89,80 @@ pub fn compose<B: Backend>(
     if let Some((i, &c)) = prefix.iter().enumerate().find(|(_, &c)| c as usize >= num_vq) {
         return Err(Error::invalid(format!("prefix code {c} at position {i} is out of range: the codebook has {num_vq} codes")));
     }
-    let mut codes = prefix.to_vec();
+    if draws.len() > 1 && segments.iter().any(|s| s.codes.is_none()) {
+        // END makes free segments end apart: each sequence alone.
+        let mut out = Vec::with_capacity(draws.len());
+        for d in draws {
+            out.extend(compose_rows(b, t, prefix, segments, std::slice::from_ref(d), keep, on_code)?);
+        }
+        return Ok(out);
+    }
+    compose_rows(b, t, prefix, segments, draws, keep, on_code)
+}
+
+/// [`compose`] of rows whose windows line up (one row, or fixed-length segments only).
+fn compose_rows<B: Backend>(
+    b: &mut B,
+    t: &Transformer<B>,
+    prefix: &[u32],
+    segments: &[SegmentPlan],
+    draws: &[SequenceDraw],
+    keep: usize,
+    on_code: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
+) -> Result<Vec<ComposedCodes>> {
+    let cap = t.config.block_size - 1;
+    let rows = draws.len();
+    let mut codes = vec![prefix.to_vec(); rows];
     let mut spans = Vec::with_capacity(segments.len());
     let mut windows = Vec::new();
     // Draws consumed so far: each window continues the stream where the last one stopped.
     let mut drawn: u32 = 0;
+    let mut len = prefix.len();
     for (si, seg) in segments.iter().enumerate() {
-        let start = codes.len();
-        // Fixed: exactly n codes. Free: END decides after `min_tokens`, at most `free_max`.
-        let (target, min_free) = match seg.codes {
-            Some(n) => (n, n),
-            None => (free_max, draw.options.min_tokens.max(1)),
-        };
+        let start = len;
         loop {
-            let produced = codes.len() - start;
-            let context = codes.len() - keep.min(codes.len())..codes.len();
+            let produced = len - start;
+            let context = len - keep.min(len)..len;
             let room = cap - context.len();
-            let this = room.min(target - produced);
-            let min_tokens = min_free.saturating_sub(produced).min(this);
-            let options = SampleOptions { min_tokens, max_tokens: Some(this), ..draw.options.clone() };
-            let seq = SequenceDraw { options, stream: draw.stream };
-            let win = Window { prefix: &codes[context.clone()], first_step: drawn };
-            let base = codes.clone();
+            let seqs: Vec<SequenceDraw> = draws
+                .iter()
+                .map(|d| {
+                    // Fixed: exactly n codes. Free: END decides after `min_tokens`, at most the cap.
+                    let (target, min_free) = match seg.codes {
+                        Some(n) => (n, n),
+                        None => (d.options.max_tokens.unwrap_or(cap), d.options.min_tokens.max(1)),
+                    };
+                    let this = room.min(target - produced);
+                    let min_tokens = min_free.saturating_sub(produced).min(this);
+                    SequenceDraw { options: SampleOptions { min_tokens, max_tokens: Some(this), ..d.options.clone() }, stream: d.stream }
+                })
+                .collect();
+            let this = seqs[0].options.max_tokens.unwrap_or(room);
+            let ctx: Vec<u32> = codes.iter().flat_map(|c| c[context.clone()].iter().copied()).collect();
+            let win = Window { prefix: &ctx, first_step: drawn };
+            let conds = vec![seg.cond.clone(); rows];
+            let base = &codes;
             let mut step_done = Vec::new();
-            let mut on_step = |_: usize, rows: &[Vec<u32>]| {
-                let mut all = base.clone();
-                all.extend_from_slice(&rows[0]);
-                on_code(si, &all)
+            let mut on_step = |_: usize, new: &[Vec<u32>]| {
+                let so_far: Vec<Vec<u32>> = base.iter().zip(new).map(|(c, n)| c.iter().chain(n).copied().collect()).collect();
+                on_code(si, &so_far)
             };
-            let got = generate_window(b, t, std::slice::from_ref(seg.cond), std::slice::from_ref(&seq), &win, &mut step_done, &mut on_step)?.remove(0);
-            let ended = got.len() < this;
-            drawn = drawn.saturating_add(got.len() as u32 + ended as u32);
-            let new = codes.len()..codes.len() + got.len();
-            codes.extend_from_slice(&got);
-            windows.push(WindowSpan { segment: si, context, new });
-            if ended || codes.len() - start >= target {
+            let got = generate_window(b, t, &conds, &seqs, &win, &mut step_done, &mut on_step)?;
+            // Rows in step: all fixed (none ends early), or a single row.
+            let n = got[0].len();
+            let ended = n < this;
+            drawn = drawn.saturating_add(n as u32 + ended as u32);
+            for (c, g) in codes.iter_mut().zip(&got) {
+                c.extend_from_slice(g);
+            }
+            windows.push(WindowSpan { segment: si, context, new: len..len + n });
+            len += n;
+            let target = seg.codes.unwrap_or_else(|| draws[0].options.max_tokens.unwrap_or(cap));
+            if ended || len - start >= target {
                 break;
             }
         }
-        spans.push(start..codes.len());
+        spans.push(start..len);
     }
-    Ok(ComposedCodes { codes, prefix: prefix.len(), segments: spans, windows })
+    Ok(codes.into_iter().map(|codes| ComposedCodes { codes, prefix: prefix.len(), segments: spans.clone(), windows: windows.clone() }).collect())
 }

@@ -45,14 +45,17 @@ pub fn export(motion: &Motion, path: &Path, caption: &str) -> Result<()> {
         Some("gif") => gif::write_gif(motion, path, caption, &gif::GifOptions::default()),
         #[cfg(not(feature = "gif"))]
         Some("gif") => Err(Error::invalid(format!("{}: GIF export is not built in (the `gif` feature)", path.display()))),
-        other => Err(Error::invalid(format!(
-            "{}: unsupported output format {}; supported extensions: {}",
-            path.display(),
-            match other {
-                Some(e) => format!("`.{e}`"),
-                None => "(no extension)".to_string(),
-            },
-            SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", ")
-        ))),
+        _ => Err(check_format(path, "the output").err().unwrap_or_else(|| Error::invalid(format!("{}: no writer for this format", path.display())))),
     }
+}
+
+/// Checks that `path`'s extension names a motion format [`export`] writes; the error names the
+/// file and `flag` (e.g. `--out`) and lists the formats.
+pub fn check_format(path: &Path, flag: &str) -> Result<()> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    if SUPPORTED_EXTENSIONS.contains(&ext.as_str()) {
+        return Ok(());
+    }
+    let what = if ext.is_empty() { "no extension".to_string() } else { format!("unknown output format `.{ext}`") };
+    Err(Error::invalid(format!("{}: {flag} has {what} (supported: {})", path.display(), SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", "))))
 }
