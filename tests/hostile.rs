@@ -196,6 +196,7 @@ const CASES: &[Case] = &[
     c(&["generate", "--weights", "@bundle.st", "--compose", "walk#-3", "--out", "^m.bvh"], 1, &["--compose", "-3"]),
     c(&["generate", "--weights", "@bundle.st", "--compose", "walk#0", "--out", "^m.bvh"], 1, &["--compose", "positive"]),
     c(&["generate", "--weights", "@bundle.st", "--compose", "#4", "--out", "^m.bvh"], 1, &["--compose", "no text"]),
+    c(&["generate", "--weights", "@bundle.st", "--compose", "walk#2000000", "--out", "^m.bvh"], 1, &["10000000 codes", "host memory"]),
     c(&["generate", "--weights", "@bundle.st", "--compose", "walk#4", "--text", "x", "--out", "^m.bvh"], 2, &["--compose", "--text"]),
     c(&["generate", "--weights", "@bundle.st", "--compose-file", "@bad-script.txt", "--out", "^m.bvh"], 1, &["bad-script.txt:2", "soon"]),
     c(&["generate", "--weights", "@bundle.st", "--compose-file", "@blank-script.txt", "--out", "^m.bvh"], 1, &["blank-script.txt", "no segments"]),

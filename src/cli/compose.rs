@@ -110,7 +110,10 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
                 }
                 true
             });
-            let comp = engine.compose_with(script, &opts, &mut hooks)?;
+            let comp = engine.compose_with(script, &opts, &mut hooks).map_err(|e| match &e {
+                crate::Error::BadOption { option, .. } if *option == "length" => anyhow::Error::new(e).context(if args.continue_from.is_some() && args.compose.is_empty() && args.compose_file.is_none() { "--continue-from" } else { "--compose / --compose-file" }),
+                _ => e.into(),
+            })?;
             drop(hooks);
             times.add(&comp.times);
             for c in &comp.motions {

@@ -213,6 +213,7 @@ impl<B: Backend> Engine<B> {
             .map(|(i, s)| s.length.map(|l| self.segment_codes(l).map_err(|e| Error::option("length", format!("segment {i} (`{}`): {e}", s.text)))).transpose())
             .collect::<Result<_>>()?;
         let mut times = PhaseTimes::default();
+        self.check_host_memory(&lengths, opts)?;
         let prefix = match &opts.prefix {
             Prefix::None => Vec::new(),
             Prefix::Codes(c) => c.clone(),
@@ -301,6 +302,35 @@ impl<B: Backend> Engine<B> {
             }
         }
         Ok(Composition { motions, times })
+    }
+
+    /// Refuses up front (as a `length` option) a composition whose motions the host could not
+    /// hold (features, joints and their copies, ~8 floats per channel and joint coordinate a
+    /// frame, for every sample), instead of meeting the allocator or the OOM killer half-way.
+    fn check_host_memory(&self, lengths: &[Option<usize>], opts: &ComposeOptions) -> Result<()> {
+        let cap = self.model.transformer.config.block_size - 1;
+        let prefix = match &opts.prefix {
+            Prefix::None => 0,
+            Prefix::Codes(c) => c.len(),
+            Prefix::Clip(f) => f.shape.first().copied().unwrap_or(0) / 4 + 1,
+        };
+        let free = opts.sampling.max_tokens.unwrap_or(cap);
+        let codes = lengths.iter().fold(prefix as u64, |n, l| n.saturating_add(l.unwrap_or(free) as u64));
+        let frames = codes.saturating_mul(self.model.frames_per_code() as u64);
+        let per_frame = 8 * 4 * (self.model.vqvae.config().channels + 7 * self.model.vqvae.config().joints) as u64;
+        let needed = frames.saturating_mul(per_frame).saturating_mul(opts.samples as u64);
+        match crate::gpu::host_available() {
+            Some(free) if needed > free => Err(Error::option(
+                "length",
+                format!(
+                    "{} composed motion(s) of {codes} codes ({frames} frames) need about {} MB of host memory, {} MB are free: shorten the script or compose fewer samples",
+                    opts.samples,
+                    needed >> 20,
+                    free >> 20
+                ),
+            )),
+            _ => Ok(()),
+        }
     }
 
     /// Whole codes of a motion or segment lasting `len` (at least one; longer than the window is
