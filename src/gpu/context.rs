@@ -70,8 +70,8 @@ pub struct Gpu {
     pub(super) pool: Mutex<Vec<Arc<wgpu::Buffer>>>,
     /// Readback staging buffers not in use (a pipelined decode has two in flight).
     pub(super) staging: Mutex<Vec<Arc<wgpu::Buffer>>>,
-    /// The last pass's device objects, for the next pass of the same structure.
-    pub(super) prepared: Mutex<Option<Prepared>>,
+    /// Recent passes' device objects (newest last), for the next pass of the same structure.
+    pub(super) prepared: Mutex<Vec<Prepared>>,
     pub(super) pass_stats: Mutex<PassCacheStats>,
     /// The upload buffers of [`Gpu::weight_texture`]; dropped when a pass runs.
     pub(super) texture_upload: Mutex<TextureUploads>,
@@ -191,7 +191,7 @@ impl Gpu {
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),
             staging: Mutex::new(Vec::new()),
-            prepared: Mutex::new(None),
+            prepared: Mutex::new(Vec::new()),
             texture_upload: Mutex::new(TextureUploads::default()),
             input_textures: Mutex::new([None, None]),
             pass_stats: Mutex::new(PassCacheStats::default()),
@@ -348,10 +348,11 @@ impl Gpu {
     /// Waits until the queue is idle, pending buffer writes (weight uploads) included.
     pub fn wait(&self) -> Result<()> {
         self.queue.submit([]);
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map(|_| ())
-            .map_err(|e| Error::Gpu(format!("poll: {e}")))
+        if let Err(e) = self.device.poll(wgpu::PollType::wait_indefinitely()) {
+            self.explain_failure()?;
+            return Err(Error::Gpu(format!("poll: {e}")));
+        }
+        Ok(())
     }
 }
 

@@ -15,7 +15,7 @@ use std::sync::Arc;
 /// intermediate by index and size, a persistent buffer by address) and access. Params, dispatch
 /// sizes and input data may differ.
 #[derive(PartialEq, Eq)]
-struct Structure {
+pub(crate) struct Structure {
     kernels: Vec<Kernel>,
     words: Vec<u64>,
 }
@@ -35,10 +35,21 @@ pub(crate) struct Prepared {
     out_sizes: Vec<u64>,
 }
 
+impl Prepared {
+    /// The structure it serves.
+    pub(crate) fn structure(&self) -> &Structure {
+        &self.structure
+    }
+    /// Bytes of its intermediates.
+    pub(crate) fn slot_bytes(&self) -> u64 {
+        self.slots.iter().map(|b| b.size()).sum()
+    }
+}
+
 /// Counters of [`Gpu`]'s pass cache (`ATTT2M_PROFILE` prints them per pass).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PassCacheStats {
-    /// Passes that reused the previous pass's device objects.
+    /// Passes that reused a cached pass's device objects.
     pub reused: u64,
     /// Passes that prepared their own.
     pub prepared: u64,
@@ -165,9 +176,8 @@ impl Graph {
     /// Submits the pass: one encoder, one compute pass, the outputs copied into one staging
     /// buffer, one submit; the readback is left to [`Submitted::wait`], so the host can record
     /// and submit the next pass meanwhile (the queue runs passes in order). Device objects come
-    /// from the previous pass when it had the same structure, else they are prepared
-    /// (intermediates from the buffer plan); either way they are cached again at once, for the
-    /// next pass. A pass a launcher refused ([`Graph::refuse`]) is an error, and nothing of it runs.
+    /// from a cached pass of the same structure, else they are prepared (intermediates from the
+    /// buffer plan); either way they are cached again at once, for the next pass like it. A pass a launcher refused ([`Graph::refuse`]) is an error, and nothing of it runs.
     pub fn submit(self, gpu: &Gpu, outputs: &[&GTensor]) -> Result<Submitted> {
         // A launcher refused a dispatch (an out-of-range binding, gpu/bounds.rs): run none.
         self.check()?;
@@ -175,15 +185,12 @@ impl Graph {
         gpu.check_health()?;
         let (structure, fixed) = self.structure(outputs);
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let cached = gpu.take_prepared();
-        let reused = cached.as_ref().is_some_and(|p| p.structure == structure);
+        let cached = gpu.take_prepared(&structure);
+        let reused = cached.is_some();
         gpu.count_pass(reused);
         let p = match cached {
-            Some(p) if reused => p,
-            other => {
-                gpu.retire(other);
-                self.prepare(gpu, outputs, structure, fixed)?
-            }
+            Some(p) => p,
+            None => self.prepare(gpu, outputs, structure, fixed)?,
         };
         let t_prepared = t0.elapsed();
         for (i, t) in self.temps.iter().enumerate() {
@@ -267,7 +274,11 @@ impl Submitted {
     /// Waits for this pass (not for any submitted after it) and reads its outputs back.
     pub fn wait(self, gpu: &Gpu) -> Result<Vec<Vec<u8>>> {
         let result = self.read(gpu);
-        // A device lost (or an error no scope caught) meanwhile makes the readback meaningless.
+        // A device lost (or an error no scope caught) meanwhile makes the readback meaningless,
+        // and is what a failed readback reports (a reused pass creates nothing that would).
+        if result.is_err() {
+            gpu.explain_failure()?;
+        }
         gpu.check_health()?;
         result
     }

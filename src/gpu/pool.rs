@@ -1,11 +1,17 @@
 //! Reusable device memory of passes: a pool of intermediate buffers, readback staging buffers,
-//! and the last pass's device objects for the next pass of the same structure.
+//! and the recent passes' device objects for the next pass of the same structure.
 
-use super::pass::{PassCacheStats, Prepared};
+use super::pass::{PassCacheStats, Prepared, Structure};
 use super::textures::TextureUploads;
 use super::Gpu;
 use crate::error::{Error, Result};
 use std::sync::{Arc, Mutex};
+
+/// Passes whose device objects the cache keeps.
+pub const PASS_CACHE_ENTRIES: usize = 4;
+
+/// Intermediate bytes the cached passes may hold beyond the newest one.
+pub const PASS_CACHE_BYTES: u64 = 64 << 20;
 
 impl Gpu {
     /// A pooled buffer of at least `size` bytes for intermediates (returned by [`Gpu::recycle`]).
@@ -66,19 +72,32 @@ impl Gpu {
         self.staging.lock().unwrap().clear();
     }
 
-    /// Takes the last pass's device objects out of the cache (another thread's pass meanwhile
-    /// prepares its own).
-    pub(crate) fn take_prepared(&self) -> Option<Prepared> {
+    /// Takes the cached device objects of a pass of `structure` out of the cache, if any
+    /// (another thread's pass meanwhile prepares its own).
+    pub(crate) fn take_prepared(&self, structure: &Structure) -> Option<Prepared> {
         // Uploads are over once passes run.
         *self.texture_upload.lock().unwrap() = TextureUploads::default();
-        self.prepared.lock().unwrap().take()
+        let mut cache = self.prepared.lock().unwrap();
+        let i = cache.iter().position(|p| p.structure() == structure)?;
+        Some(cache.remove(i))
     }
 
-    /// Caches a pass's device objects for the next pass; a pass cached meanwhile by another
-    /// thread gives its intermediates back to the pool.
+    /// Caches a pass's device objects for the next pass of its structure. The cache keeps the
+    /// most recent passes (a decode step and a prefill, or several contexts' steps, alternate
+    /// without preparing again), at most [`PASS_CACHE_ENTRIES`] and, beyond the newest,
+    /// [`PASS_CACHE_BYTES`] of intermediates; older passes give their intermediates back to the pool.
     pub(crate) fn keep_prepared(&self, p: Prepared) {
-        let old = self.prepared.lock().unwrap().replace(p);
-        self.retire(old);
+        let mut evicted = Vec::new();
+        {
+            let mut cache = self.prepared.lock().unwrap();
+            cache.push(p);
+            while cache.len() > 1 && (cache.len() > PASS_CACHE_ENTRIES || cache.iter().map(Prepared::slot_bytes).sum::<u64>() > PASS_CACHE_BYTES) {
+                evicted.push(cache.remove(0));
+            }
+        }
+        for old in evicted {
+            self.retire(Some(old));
+        }
     }
 
     /// Gives a no longer cached pass's intermediates back to the pool; the rest is dropped.
@@ -88,14 +107,18 @@ impl Gpu {
         }
     }
 
-    /// Drops the cached device objects of the last pass (its intermediates go back to the pool).
+    /// Drops every cached pass's device objects (their intermediates go back to the pool, and
+    /// the persistent buffers they bound are let go).
     pub fn forget_cached_pass(&self) {
-        self.retire(self.take_prepared());
+        let all: Vec<Prepared> = std::mem::take(&mut *self.prepared.lock().unwrap());
+        for p in all {
+            self.retire(Some(p));
+        }
     }
 
-    /// Whether the last pass's device objects are cached (and with them the buffers it bound).
+    /// Whether any pass's device objects are cached (and with them the buffers it bound).
     pub fn has_cached_pass(&self) -> bool {
-        self.prepared.lock().unwrap().is_some()
+        !self.prepared.lock().unwrap().is_empty()
     }
 
     pub(crate) fn count_pass(&self, reused: bool) {

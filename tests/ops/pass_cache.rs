@@ -53,3 +53,33 @@ fn same_structure_reuses_device_objects_with_new_inputs() {
     drop(g);
     assert!(!gpu().has_cached_pass(), "a dropped backend's last pass stays cached");
 }
+
+#[test]
+fn alternating_structures_each_keep_their_device_objects() {
+    // A prefill and a decode step, or two contexts' steps, alternate: each structure prepares
+    // once; past the cache's entries the oldest is prepared again.
+    let mut rng = Rng::new(12);
+    let x = rng.tensor(&[5, 7], 1.0);
+    let _g = lock();
+    let mut g = gpu_backend(WeightDType::F32);
+    let n = attt2m::gpu::PASS_CACHE_ENTRIES;
+    let ws: Vec<_> = (0..n + 1).map(|i| g.matrix(&format!("w{i}"), &rng.tensor(&[13, 7], 1.0)).unwrap()).collect();
+    let bias = g.constant("b", &rng.tensor(&[13], 1.0)).unwrap();
+    let s0 = g.gpu.pass_cache_stats();
+    for round in 0..3 {
+        for (i, w) in ws[..2].iter().enumerate() {
+            pass(&mut g, w, &bias, &x, round + i);
+        }
+    }
+    let s1 = g.gpu.pass_cache_stats();
+    assert_eq!((s1.prepared - s0.prepared, s1.reused - s0.reused), (2, 4), "two structures alternating: each prepares once");
+    for w in &ws[2..] {
+        pass(&mut g, w, &bias, &x, 0);
+    }
+    pass(&mut g, &ws[1], &bias, &x, 0);
+    let s2 = g.gpu.pass_cache_stats();
+    assert_eq!((s2.prepared - s1.prepared, s2.reused - s1.reused), (n as u64 - 1, 1), "the newest {n} stay cached");
+    pass(&mut g, &ws[0], &bias, &x, 0);
+    let s3 = g.gpu.pass_cache_stats();
+    assert_eq!(s3.prepared - s2.prepared, 1, "the oldest was evicted");
+}
