@@ -141,8 +141,7 @@ fn load_evaluator_on<B: Backend>(b: &mut B, path: &Path) -> anyhow::Result<Evalu
 
 /// Runs `attt2m eval`.
 pub fn run_eval(args: &EvalArgs) -> anyhow::Result<()> {
-    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
-    let Some(weights) = weights else { bail!(super::generate::NO_WEIGHTS_HELP) };
+    let weights = super::generate::weights_path(&args.weights)?;
     let inputs = super::paths::given(&[("--weights", Some(&weights)), ("--evaluator", Some(&args.evaluator)), ("--mean", args.mean.as_deref()), ("--std", args.std.as_deref())]);
     let outputs = super::paths::given(&[("--out", args.out.as_deref())]);
     super::paths::check_outputs(&inputs, &outputs)?;

@@ -141,7 +141,7 @@ pub(crate) fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
         ("--attention-png", args.attention_png.as_deref()),
         ("--segments-out", args.segments_out.as_deref()),
     ]));
-    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
+    let weights = weights_or_env(&args.weights);
     let inputs = super::paths::given(&[
         ("--weights", weights.as_deref()),
         ("--prompts", args.prompts.as_deref()),
@@ -162,10 +162,19 @@ pub(crate) fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--weights`, else `$ATTT2M_WEIGHTS`; None when neither is given.
+pub(crate) fn weights_or_env(arg: &Option<PathBuf>) -> Option<PathBuf> {
+    arg.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from))
+}
+
+/// [`weights_or_env`], or an error saying how to get weights.
+pub(crate) fn weights_path(arg: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    weights_or_env(arg).ok_or_else(|| anyhow::anyhow!(NO_WEIGHTS_HELP))
+}
+
 /// Opens the engine on `--weights` (or `$ATTT2M_WEIGHTS`) with a spinner.
 pub(crate) fn open_engine(args: &GenerateArgs) -> anyhow::Result<Engine<crate::backend::GpuBackend>> {
-    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
-    let Some(weights) = weights else { bail!(NO_WEIGHTS_HELP) };
+    let weights = weights_path(&args.weights)?;
     if !weights.exists() {
         bail!("{}: no such file.\n{NO_WEIGHTS_HELP}", weights.display());
     }

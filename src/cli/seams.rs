@@ -68,8 +68,7 @@ pub fn run(args: &SeamsArgs) -> anyhow::Result<()> {
     if script.is_empty() {
         bail!("no segments: give --compose TEXT#SECONDS (repeatable) or --compose-file FILE");
     }
-    let weights = args.weights.clone().or_else(|| std::env::var_os("ATTT2M_WEIGHTS").map(PathBuf::from));
-    let Some(weights) = weights else { bail!(super::generate::NO_WEIGHTS_HELP) };
+    let weights = super::generate::weights_path(&args.weights)?;
     let inputs = super::paths::given(&[("--weights", Some(weights.as_path())), ("--compose-file", args.compose_file.as_deref())]);
     super::paths::check_outputs(&inputs, &super::paths::given(&[("--json", args.json.as_deref())]))?;
     let mut engine = Engine::open(&weights, &EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: None, runtime: None })?;
