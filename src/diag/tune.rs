@@ -267,9 +267,13 @@ pub fn backend(gpu: Arc<Gpu>, dtype: WeightDType) -> Result<crate::backend::GpuB
 /// One line on the subgroup kernels: the width they are built for, or why there are none.
 pub fn describe_lanes(gpu: &Gpu) -> String {
     let (min, max) = (gpu.info.subgroup_min_size, gpu.info.subgroup_max_size);
-    match (gpu.lanes, gpu.subgroup_ops) {
+    let line = match (gpu.lanes, gpu.subgroup_ops) {
         (0, false) => "no subgroup operations: portable and coalesced kernels only".to_string(),
         (0, true) => format!("subgroups of {min}..{max} lanes (not one fixed width): no subgroup-broadcast kernels, subgroup reductions only"),
         (l, _) => format!("subgroup kernels built for LANES={l} (adapter subgroups {min}..{max})"),
+    };
+    match &gpu.lanes_note {
+        Some(note) => format!("{line}; {note}, measured when the device opened"),
+        None => line,
     }
 }

@@ -29,6 +29,9 @@ pub struct Gpu {
     /// by `LP_NATIVE_VECTOR_WIDTH`). Adapters whose size varies at run time get the portable and
     /// coalesced families. `ATTT2M_SUBGROUPS=0` turns them off.
     pub lanes: u32,
+    /// Where the adapter reports one fixed subgroup size but executes another (measured by a
+    /// probe when the device opens), what was seen: the kernels are built for what runs.
+    pub lanes_note: Option<String>,
     /// Whether shaders have subgroup operations at all (any subgroup size, fixed or not): the
     /// coalesced family then reduces within subgroups first (`gemv_coop` with `SG_REDUCE`).
     /// `ATTT2M_SUBGROUPS=0` turns this off.
@@ -83,6 +86,26 @@ pub struct Gpu {
     pub(super) faults: Arc<Mutex<super::memory::Faults>>,
 }
 
+
+/// The width the subgroup kernels are built for ([`Gpu::lanes`]) and, where the adapter's report
+/// and the probe disagree, what each said: the adapter's fixed size is used only when the probe
+/// (`gpu/probe.rs`) sees subgroups of exactly that width; one uniform width the kernels are built
+/// for is used in its place; anything else gets no subgroup kernels.
+fn executed_lanes(device: &wgpu::Device, queue: &wgpu::Queue, info: &wgpu::AdapterInfo, subgroup_ops: bool) -> Result<(u32, Option<String>)> {
+    let reported = super::adapter::fixed_lanes(info, subgroup_ops);
+    if reported == 0 {
+        return Ok((0, None));
+    }
+    let runs = super::probe::executed_width(device, queue)?;
+    Ok(match runs {
+        Some(n) if n == reported => (n, None),
+        Some(n) if super::shaders::LANE_WIDTHS.contains(&n) && super::WG.is_multiple_of(n) => {
+            (n, Some(format!("the adapter reports subgroups of {reported} lanes but executes {n}")))
+        }
+        Some(n) => (0, Some(format!("the adapter reports subgroups of {reported} lanes but executes {n}, a width no kernel is built for"))),
+        None => (0, Some(format!("the adapter reports subgroups of {reported} lanes but its subgroups differ in width or numbering"))),
+    })
+}
 
 /// Which shader modules wgpu compiles with its injected bounds checks (`ATTT2M_CHECKED`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -177,7 +200,7 @@ impl Gpu {
         let cpu = info.device_type == wgpu::DeviceType::Cpu;
         let direct_upload = cpu && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS) && opts.direct_upload;
         let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && opts.subgroups;
-        let lanes = super::adapter::fixed_lanes(&info, subgroup_ops);
+        let (lanes, lanes_note) = executed_lanes(&device, &queue, &info, subgroup_ops)?;
         let int64 = features.contains(wgpu::Features::SHADER_INT64) && opts.int64;
         let wide = lanes != 0 && int64 && opts.wide;
         let interleave = wide && opts.interleave;
@@ -186,7 +209,7 @@ impl Gpu {
         let fuse_textures = textures && opts.fuse_textures;
         let coalesced = opts.coalesced.unwrap_or(!cpu);
         Ok(Gpu {
-            device, queue, info, limits, checks, lanes, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
+            device, queue, info, limits, checks, lanes, lanes_note, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
             options: opts.clone(),
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),

@@ -13,6 +13,7 @@ pub mod options;
 pub mod pass;
 pub mod plan;
 mod pool;
+mod probe;
 pub use pool::{PASS_CACHE_BYTES, PASS_CACHE_ENTRIES};
 pub mod shaders;
 mod textures;

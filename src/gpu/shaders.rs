@@ -67,6 +67,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("codebook", include_str!("../../shaders/codebook.wgsl")),
     ("sample", include_str!("../../shaders/sample.wgsl")),
     ("copy", include_str!("../../shaders/copy.wgsl")),
+    ("subgroup_probe", include_str!("../../shaders/subgroup_probe.wgsl")),
 ];
 
 /// The raw source of a shader file: the embedded copy, or with `ATTT2M_SHADER_DIR` set the

@@ -70,6 +70,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("copy", "main", &["COPY_VEC4"]),
         ("copy", "main", &["COPY_WIDE"]),
         ("copy", "main", &["COPY_TEX"]),
+        // Dispatched by the runtime when a device opens (gpu/probe.rs).
+        ("subgroup_probe", "main", &[]),
     ] {
         v.push(Kernel { shader, entry, defines });
     }
