@@ -305,7 +305,8 @@ fn bad_inputs_are_errors() {
 
 /// Full released size (embed 1024, 9+9 blocks, 2 cross, 513 classes, 16 heads) with random
 /// weights: a batch of 3 through the cached decoder (single-row GEMV steps) matches full
-/// recompute (9 rows, the tiled matmul path) on the GPU for a few steps.
+/// recompute (9 rows, the tiled matmul path) on the GPU for a few steps, and both match the
+/// CPU backend's full forward (the scalar reference).
 #[test]
 fn full_size_cached_matches_full_gpu() {
     let t0 = std::time::Instant::now();
@@ -319,7 +320,6 @@ fn full_size_cached_matches_full_gpu() {
     let _g = lock();
     let b = &mut gpu_backend(WeightDType::F32);
     let t = Transformer::load(b, &store).unwrap();
-    drop(store);
     let t_load = t0.elapsed();
     let c = t.config;
     assert_eq!((c.embed_dim, c.num_layers_base, c.num_layers_head, c.num_layers_cross, c.classes(), c.n_head), (1024, 9, 9, 2, 513, 16));
@@ -349,6 +349,14 @@ fn full_size_cached_matches_full_gpu() {
     );
     assert!(spread > 0.1, "degenerate logits");
     assert_close("full size cached vs full", &got, &full, 1e-3, 1e-4);
+    // And against the scalar reference: the same weights' full forward on the CPU backend.
+    let c = &mut cpu();
+    let tc = Transformer::load(c, &store).unwrap();
+    drop(store);
+    let reference = tc.forward_full(c, &word, &sentence, &ids).unwrap();
+    eprintln!("full size: GPU cached vs CPU max |diff| {:.2e}, GPU full vs CPU {:.2e}", max_abs(&got, &reference), max_abs(&full, &reference));
+    assert_close("full size GPU cached vs CPU", &got, &reference, 1e-3, 1e-4);
+    assert_close("full size GPU full vs CPU", &full, &reference, 1e-3, 1e-4);
 }
 
 /// A head that always prefers END: END is masked until `min_tokens` codes exist, then stops.
@@ -382,4 +390,64 @@ fn min_tokens_masks_end() {
         let opts = SampleOptions { seed: 1, min_tokens: min, ..Default::default() };
         assert_eq!(generate(b, &t, &conds, &opts).unwrap()[0].len(), min);
     }
+}
+
+/// The released model's head shape (`trans_hd64`: 4 heads of 64, f16 file): the official greedy
+/// ids, which run the decode-attention, KV-cache and split-store kernels.
+struct Hd64 {
+    weights: WeightStore,
+    word: Tensor,
+    sentence: Tensor,
+    ids: Vec<u32>,
+}
+
+fn hd64() -> Hd64 {
+    let p = |n: &str| Path::new(DIR).join(format!("trans_hd64.{n}"));
+    let ids: Vec<u32> = serde_json::from_str(&std::fs::read_to_string(p("ids.json")).unwrap()).unwrap();
+    Hd64 {
+        weights: WeightStore::open(&p("weights.safetensors")).unwrap(),
+        word: attt2m::io::npy::read_npy_f32(p("word.npy")).unwrap().reshape(&[77, 512]).unwrap(),
+        sentence: attt2m::io::npy::read_npy_f32(p("sent.npy")).unwrap().reshape(&[512]).unwrap(),
+        ids,
+    }
+}
+
+fn hd64_greedy(b: &mut impl Backend, f: &Hd64) -> Vec<u32> {
+    let t = Transformer::load(b, &f.weights).unwrap();
+    assert_eq!(t.config.embed_dim / t.config.n_head, 64, "the fixture's head dim");
+    let opts = SampleOptions { greedy: true, ..Default::default() };
+    generate(b, &t, &[(f.word.clone(), f.sentence.clone())], &opts).unwrap().remove(0)
+}
+
+#[test]
+fn hd64_greedy_ids_cpu() {
+    let f = hd64();
+    assert_eq!(f.ids.len(), 50);
+    assert_eq!(hd64_greedy(&mut cpu(), &f), f.ids);
+}
+
+/// Every kernel family and load variant the adapter runs (portable, coalesced, subgroup; 64-bit,
+/// wide, interleaved, texture weights and KV caches), f32 and f16 device storage, the default
+/// choices (the adapter profile's), and pipelined decoding: the official ids exactly.
+#[test]
+fn hd64_greedy_ids_every_kernel_family() {
+    let f = hd64();
+    let _g = lock();
+    let mut runs = 0;
+    for dtype in [WeightDType::F32, WeightDType::F16] {
+        // Each family with its plainest loads and, in the subgroup family, its widest (wide,
+        // interleaved, texture where the adapter has them): what lies between is covered by the
+        // ops tests, and each run here is 50 decode steps.
+        let widest = |l: &str| l.contains(&format!("texture={}", gpu().textures));
+        let keep = |l: &str| (!l.contains("wide=true") || widest(l)) && (dtype == WeightDType::F32 || l.contains(&format!("int64={}", gpu().int64)));
+        for (label, mut b) in gpu_variants(dtype, true, true).into_iter().filter(|(l, _)| keep(l)) {
+            assert_eq!(hd64_greedy(&mut b, &f), f.ids, "{label} {dtype:?}");
+            runs += 1;
+        }
+        let mut b = attt2m::diag::tune::backend(gpu(), dtype).unwrap();
+        b.pipelined = true;
+        assert_eq!(hd64_greedy(&mut b, &f), f.ids, "the default choices, pipelined, {dtype:?}");
+    }
+    eprintln!("hd64: official ids on {runs} kernel variants and the defaults ({} lanes)", gpu().lanes);
+    assert!(runs >= 4);
 }

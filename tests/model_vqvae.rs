@@ -126,8 +126,8 @@ fn kit_fixture_gpu_f32() {
 }
 
 /// f16 weights (codebook kept f32): measured max abs 1.9e-3 (BPST features), 1.8e-4 (encoder
-/// output), 4.4e-5 (decoded); all codes equal. Checked within F16_ATOL; codes are reported, the decoder
-/// is judged on the golden codes.
+/// output), 4.4e-5 (decoded); all codes equal. Checked within F16_ATOL, codes asserted equal; the
+/// decoder is judged on the golden codes.
 const F16_ATOL: f32 = 5e-3;
 
 #[test]
@@ -136,6 +136,8 @@ fn fixtures_gpu_f16_weights() {
     for case in ["vqvae_t2m", "vqvae_kit"] {
         let e = check_case(&mut gpu_backend(WeightDType::F16), case, F16_ATOL, false);
         eprintln!("{case} f16: {}/{} codes equal to the f32 goldens", e.codes_equal, e.codes);
+        // The fixtures' nearest-code margins exceed what f16 weights move the encoder output.
+        assert_eq!(e.codes_equal, e.codes, "{case} f16: every code equal to the f32 goldens");
     }
 }
 
