@@ -51,7 +51,7 @@ impl GpuBackend {
     /// A backend on `gpu`.
     pub fn new(gpu: Arc<Gpu>, dtype: WeightDType) -> Self {
         let graph = Graph::for_gpu(&gpu);
-        let pipelined = gpu.options.pipeline.unwrap_or(gpu.coalesced);
+        let pipelined = gpu.options.pipeline.unwrap_or(gpu.profile != crate::gpu::AdapterProfile::Cpu);
         let (interleave, textures, fuse_textures) = (gpu.interleave, gpu.textures, gpu.fuse_textures);
         GpuBackend {
             gpu,
@@ -95,6 +95,7 @@ impl GpuBackend {
     /// have 64-bit integers).
     pub fn use_int64_loads(&mut self, on: bool) {
         self.graph.int64 = on && self.gpu.int64;
+        self.graph.words32 = on && self.gpu.words32;
     }
 
     /// Turns 32-byte weight words on or off for later passes (on by default where [`Gpu::wide`]):
@@ -182,6 +183,7 @@ impl Backend for GpuBackend {
         let mut b = GpuBackend::new(self.gpu.clone(), self.dtype);
         b.graph.classes = self.graph.classes;
         b.graph.int64 = self.graph.int64;
+        b.graph.words32 = self.graph.words32;
         (b.pipelined, b.interleave, b.textures, b.fuse_textures) = (self.pipelined, self.interleave, self.textures, self.fuse_textures);
         b
     }

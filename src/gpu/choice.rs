@@ -131,18 +131,30 @@ impl Choices {
     /// GEMV) and the subgroup kernels for the rest where their subgroups have a fixed width;
     /// anything else (GL, varying widths) the portable kernels, coalesced on GPUs.
     pub fn for_gpu(gpu: &Gpu) -> Choices {
-        let sub = Variant { family: KernelFamily::Subgroup, wide: true, texture: true }.clamp(gpu);
+        use super::AdapterProfile;
         let coalesced = Variant { family: KernelFamily::Coalesced, wide: false, texture: false };
-        let cpu = gpu.info.device_type == wgpu::DeviceType::Cpu;
+        let forced = gpu.options.adapter_profile != AdapterProfile::Auto;
         if gpu.options.coalesced.is_some() {
+            let sub = Variant { family: KernelFamily::Subgroup, wide: gpu.profile == AdapterProfile::Cpu, texture: true }.clamp(gpu);
             let v = if gpu.coalesced { coalesced } else if gpu.lanes != 0 { sub } else { Variant::PORTABLE };
             return Choices::uniform(v, Why::Forced);
         }
-        match (cpu, gpu.lanes != 0) {
-            (true, true) => Choices::uniform(sub, Why::Profile("CPU device with fixed-width subgroups")),
-            (true, false) => Choices::uniform(Variant::PORTABLE, Why::Profile("CPU device without fixed-width subgroups")),
-            (false, true) => Choices { by_class: [coalesced, sub, sub, sub], why: Why::Profile("GPU with fixed-width subgroups") },
-            (false, false) => Choices::uniform(coalesced, Why::Profile("GPU without fixed-width subgroups")),
+        let lanes = gpu.lanes != 0;
+        let why = |auto: &'static str, forced_text: &'static str| Why::Profile(if forced { forced_text } else { auto });
+        match (gpu.profile, lanes) {
+            (AdapterProfile::Cpu, true) => {
+                let sub = Variant { family: KernelFamily::Subgroup, wide: true, texture: true }.clamp(gpu);
+                Choices::uniform(sub, why("CPU device with fixed-width subgroups", "CPU device with fixed-width subgroups, forced by ATTT2M_ADAPTER_PROFILE=cpu"))
+            }
+            (AdapterProfile::Cpu, false) => Choices::uniform(Variant::PORTABLE, why("CPU device without fixed-width subgroups", "CPU device without fixed-width subgroups, forced by ATTT2M_ADAPTER_PROFILE=cpu")),
+            (AdapterProfile::Portable, _) => Choices::uniform(Variant::PORTABLE, Why::Profile("portable kernels, forced by ATTT2M_ADAPTER_PROFILE=portable")),
+            // A GPU's subgroup kernels read vec4s: the 32-byte words and textures are CPU-device
+            // variants (`attt2m tune` may still measure them faster on a GPU).
+            (_, true) => {
+                let sub = Variant { family: KernelFamily::Subgroup, wide: false, texture: false };
+                Choices { by_class: [coalesced, sub, sub, sub], why: why("GPU with fixed-width subgroups", "GPU with fixed-width subgroups, forced by ATTT2M_ADAPTER_PROFILE=gpu") }
+            }
+            (_, false) => Choices::uniform(coalesced, why("GPU without fixed-width subgroups", "GPU without fixed-width subgroups, forced by ATTT2M_ADAPTER_PROFILE=gpu")),
         }
     }
 

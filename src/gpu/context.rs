@@ -4,7 +4,7 @@
 
 use super::pass::{PassCacheStats, Prepared};
 use super::textures::TextureUploads;
-use super::options::RuntimeOptions;
+use super::options::{AdapterProfile, RuntimeOptions};
 use super::shaders::{expand, Kernel};
 use super::weights::{write_rows, GpuWeight, WeightDType, WeightMemory};
 use crate::error::{Error, Result};
@@ -43,6 +43,13 @@ pub struct Gpu {
     /// `W_WIDE`), where the subgroup kernels run and shaders have 64-bit integers (llvmpipe).
     /// `ATTT2M_WIDE=0` turns this off.
     pub wide: bool,
+    /// Whether kernels without weights move 32-byte words where views are 8-aligned (`LN_X8`
+    /// layernorm, the 64-bit-word attention and copies): a CPU-device variant (the
+    /// [`AdapterProfile::Cpu`] profile with 64-bit integers), made for llvmpipe's per-lane loads.
+    pub words32: bool,
+    /// The device class whose choices run: by device type, or forced
+    /// ([`RuntimeOptions::adapter_profile`], never `Auto` here).
+    pub profile: AdapterProfile,
     /// Whether, with [`Gpu::wide`], weight matrices whose rows are whole 32-value chunks are
     /// stored interleaved ([`GpuWeight::interleaved`]), so a GEMV subgroup streams one run of
     /// memory instead of 64 rows. `ATTT2M_INTERLEAVE=0` turns this off.
@@ -197,19 +204,28 @@ impl Gpu {
         let limits = device.limits();
         let faults = super::memory::watch(&device);
         let checks = opts.bounds_checks;
-        let cpu = info.device_type == wgpu::DeviceType::Cpu;
-        let direct_upload = cpu && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS) && opts.direct_upload;
-        let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && opts.subgroups;
+        let cpu_device = info.device_type == wgpu::DeviceType::Cpu;
+        let profile = match opts.adapter_profile {
+            AdapterProfile::Auto if cpu_device => AdapterProfile::Cpu,
+            AdapterProfile::Auto => AdapterProfile::Gpu,
+            forced => forced,
+        };
+        // The CPU-device layouts and word sizes follow the profile, not the capability: a GPU
+        // with 64-bit shader integers still gets vec4 loads, row-major buffers, staged uploads.
+        let cpu = profile == AdapterProfile::Cpu;
+        let direct_upload = cpu && cpu_device && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS) && opts.direct_upload;
+        let subgroup_ops = features.contains(wgpu::Features::SUBGROUP) && opts.subgroups && profile != AdapterProfile::Portable;
         let (lanes, lanes_note) = executed_lanes(&device, &queue, &info, subgroup_ops)?;
-        let int64 = features.contains(wgpu::Features::SHADER_INT64) && opts.int64;
+        let int64 = features.contains(wgpu::Features::SHADER_INT64) && opts.int64 && profile != AdapterProfile::Portable;
         let wide = lanes != 0 && int64 && opts.wide;
-        let interleave = wide && opts.interleave;
+        let words32 = cpu && int64;
+        let interleave = wide && cpu && opts.interleave;
         let textures = interleave && cpu && opts.textures;
         let kv_textures = textures && opts.kv_textures;
         let fuse_textures = textures && opts.fuse_textures;
-        let coalesced = opts.coalesced.unwrap_or(!cpu);
+        let coalesced = opts.coalesced.unwrap_or(profile == AdapterProfile::Gpu);
         Ok(Gpu {
-            device, queue, info, limits, checks, lanes, lanes_note, subgroup_ops, int64, wide, interleave, textures, kv_textures, fuse_textures, coalesced, direct_upload,
+            device, queue, info, limits, checks, lanes, lanes_note, subgroup_ops, int64, wide, words32, interleave, profile, textures, kv_textures, fuse_textures, coalesced, direct_upload,
             options: opts.clone(),
             pipelines: Mutex::new(HashMap::new()),
             pool: Mutex::new(Vec::new()),

@@ -97,6 +97,8 @@ pub struct Graph {
     pub subgroup_ops: bool,
     /// Launchers may read f16 weights as 64-bit words (see [`crate::gpu::Gpu::int64`]).
     pub int64: bool,
+    /// Kernels without weights may move 32-byte words (see [`crate::gpu::Gpu::words32`]).
+    pub words32: bool,
     /// Matmuls and convs on texture weights read their input from a texture too (see
     /// [`crate::gpu::Gpu::textures`]).
     pub texture_inputs: bool,
@@ -128,12 +130,12 @@ impl Graph {
 
     /// An empty graph with this one's kernel-variant choices.
     pub fn empty_like(&self) -> Self {
-        Graph { lanes: self.lanes, classes: self.classes, subgroup_ops: self.subgroup_ops, int64: self.int64, texture_inputs: self.texture_inputs, ..Self::default() }
+        Graph { lanes: self.lanes, classes: self.classes, subgroup_ops: self.subgroup_ops, int64: self.int64, words32: self.words32, texture_inputs: self.texture_inputs, ..Self::default() }
     }
 
     /// An empty graph whose launchers pick the kernel variants `gpu` is fastest with.
     pub fn for_gpu(gpu: &crate::gpu::Gpu) -> Self {
-        Graph { lanes: gpu.lanes, classes: super::Choices::for_gpu(gpu).on(gpu), subgroup_ops: gpu.subgroup_ops, int64: gpu.int64, texture_inputs: gpu.textures, ..Self::default() }
+        Graph { lanes: gpu.lanes, classes: super::Choices::for_gpu(gpu).on(gpu), subgroup_ops: gpu.subgroup_ops, int64: gpu.int64, words32: gpu.words32, texture_inputs: gpu.textures, ..Self::default() }
     }
 
     /// Number of dispatches recorded.

@@ -25,7 +25,7 @@ pub(crate) use bounds::Bind;
 pub use context::{BoundsChecks, Gpu, KernelFamily};
 pub use graph::{BufRef, GTensor, Graph};
 pub use memory::host_available;
-pub use options::{AdapterFilter, BackendKind, DeviceKind, RuntimeOptions};
+pub use options::{AdapterFilter, AdapterProfile, BackendKind, DeviceKind, RuntimeOptions};
 pub use pass::PassCacheStats;
 pub use shaders::Kernel;
 pub use weights::{texture_row, GpuWeight, WeightDType, WeightMemory};

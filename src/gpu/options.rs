@@ -62,6 +62,37 @@ impl DeviceKind {
     }
 }
 
+/// Which kernel and layout choices a device gets by default: by its device type (`Auto`), or
+/// forced to those of one device class on any adapter (`ATTT2M_ADAPTER_PROFILE`), so the choices
+/// a GPU makes run, and are tested, where there is no GPU.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum AdapterProfile {
+    /// By the adapter's device type: CPU devices get [`AdapterProfile::Cpu`], every other
+    /// [`AdapterProfile::Gpu`].
+    #[default]
+    Auto,
+    /// A GPU's: coalesced linear layers, subgroup kernels elsewhere where subgroups have one
+    /// fixed width (vec4 loads), weights in buffers, row-major, staged uploads, pipelined steps.
+    Gpu,
+    /// A CPU device's (lavapipe): subgroup kernels with 32-byte words, interleaved weights in
+    /// textures, KV caches in textures, weights written in place through a mapping.
+    Cpu,
+    /// The portable kernels only (no subgroups, no 32-byte words, buffer weights, row-major).
+    Portable,
+}
+
+impl AdapterProfile {
+    /// Its name (`ATTT2M_ADAPTER_PROFILE`'s values).
+    pub fn label(self) -> &'static str {
+        match self {
+            AdapterProfile::Auto => "auto",
+            AdapterProfile::Gpu => "gpu",
+            AdapterProfile::Cpu => "cpu",
+            AdapterProfile::Portable => "portable",
+        }
+    }
+}
+
 /// Which adapter to open: every criterion given must hold; among those left, a real GPU comes
 /// before a CPU one. `index` counts the adapters meeting the other criteria, in enumeration order.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -114,6 +145,8 @@ pub struct RuntimeOptions {
     pub tune_cache: Option<PathBuf>,
     /// Print pass timings (1), or time every dispatch (2) (`ATTT2M_PROFILE`).
     pub profile: u8,
+    /// The device class whose choices run (`ATTT2M_ADAPTER_PROFILE=gpu|cpu|portable|auto`).
+    pub adapter_profile: AdapterProfile,
 }
 
 impl Default for RuntimeOptions {
@@ -135,6 +168,7 @@ impl Default for RuntimeOptions {
             tune: true,
             tune_cache: None,
             profile: 0,
+            adapter_profile: AdapterProfile::Auto,
         }
     }
 }
@@ -170,6 +204,13 @@ impl RuntimeOptions {
                 *field = v;
             }
         }
+        o.adapter_profile = match std::env::var("ATTT2M_ADAPTER_PROFILE").as_deref() {
+            Err(_) | Ok("") | Ok("auto") => AdapterProfile::Auto,
+            Ok("gpu") => AdapterProfile::Gpu,
+            Ok("cpu") => AdapterProfile::Cpu,
+            Ok("portable") => AdapterProfile::Portable,
+            Ok(v) => return Err(Error::invalid(format!("ATTT2M_ADAPTER_PROFILE={v}: expected gpu, cpu, portable or auto"))),
+        };
         o.coalesced = flag("ATTT2M_COALESCED");
         o.pipeline = flag("ATTT2M_PIPELINE");
         o.tune_cache = std::env::var_os("ATTT2M_TUNE_CACHE").filter(|p| !p.is_empty()).map(PathBuf::from);

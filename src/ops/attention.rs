@@ -49,7 +49,7 @@ fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
 /// (`Backend::kv_cache`): the 32-byte-word kernels can (subgroup kernels, 64-bit integers, head
 /// dim 64), given 8-aligned views.
 pub fn reads_kv_texture(g: &Graph, head_dim: usize) -> bool {
-    g.class(crate::gpu::OpClass::Attention).subgroups && g.int64 && head_dim == 64
+    g.class(crate::gpu::OpClass::Attention).subgroups && g.words32 && head_dim == 64
 }
 
 /// Attention output `[batch, q_len, heads * head_dim]`. `mask` is required for
@@ -59,7 +59,7 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let out = g.temp("attention", &[spec.batch, spec.q_len, spec.heads * spec.head_dim]);
     let mask_buf = mask.map(|m| m.buf.clone()).unwrap_or_else(|| g.placeholder().buf);
     let vec4_views = [qs, ks, vs].iter().all(|s| s.offset % 4 == 0 && s.row_stride % 4 == 0 && s.batch_stride % 4 == 0);
-    let x8_views = g.int64 && [qs, ks, vs].iter().all(|s| s.offset % 8 == 0 && s.row_stride % 8 == 0 && s.batch_stride % 8 == 0);
+    let x8_views = g.words32 && [qs, ks, vs].iter().all(|s| s.offset % 8 == 0 && s.row_stride % 8 == 0 && s.batch_stride % 8 == 0);
     let decode = spec.q_len <= const_u32("attention_dec", "ATT_DEC_MAX_Q") as usize && spec.mask != MaskKind::Additive;
     // A KV cache in a texture (`Backend::kv_cache`) is read by the 32-byte-word kernels only.
     let kv_tex = matches!(k.buf, BufRef::Texture(..));
@@ -79,9 +79,10 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
     let tex: &'static [&'static str] = if kv_tex { &["ATT_KV_TEX"] } else { &[] };
     let lanes = g.lanes as usize;
     let f = g.class(crate::gpu::OpClass::Attention);
-    let (kern, invocations) = if f.subgroups && x8_views && spec.head_dim == 64 && decode {
-        // ATT_DEC_ROW_LANES lanes per query row, over the head dim.
-        let defines = g.lanes_variant(tex);
+    let (kern, invocations) = if f.subgroups && vec4_views && spec.head_dim == 64 && decode {
+        // ATT_DEC_ROW_LANES lanes per query row, over the head dim; 32-byte words on CPU devices.
+        let words: &'static [&'static str] = if x8_views { &["ATT_X8"] } else { &[] };
+        let defines = g.lanes_variant(with_defines(words, tex));
         let rows_per_subgroup = lanes / const_u32_for("attention_dec", "ATT_DEC_ROW_LANES", defines) as usize;
         (Kernel { shader: "attention_dec", entry: "main", defines }, (spec.batch * spec.heads * spec.q_len).div_ceil(rows_per_subgroup) * lanes)
     } else if f.subgroups && vec4_views && matches!(spec.head_dim, 32 | 64) {

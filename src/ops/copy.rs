@@ -31,13 +31,13 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
     // ones in vec4s; into a texture (a KV cache, see `Gpu::state_texture`) always in words.
     let all = [cols, ss.offset, ss.row_stride, ss.batch_stride, ds.offset, ds.row_stride, ds.batch_stride];
     let into_texture = matches!(dst.buf, BufRef::Texture(..));
-    if into_texture && !(g.int64 && all.iter().all(|v| v % 8 == 0)) {
+    if into_texture && !(g.words32 && all.iter().all(|v| v % 8 == 0)) {
         g.refuse("copy", format!("a copy into a texture takes 8-aligned blocks and 64-bit integers, got {all:?}"));
         return;
     }
     let (unit, defines): (usize, &'static [&'static str]) = if into_texture {
         (8, &["COPY_TEX"])
-    } else if g.int64 && all.iter().all(|v| v % 8 == 0) {
+    } else if g.words32 && all.iter().all(|v| v % 8 == 0) {
         (8, &["COPY_WIDE"])
     } else if all.iter().all(|v| v % 4 == 0) {
         (4, &["COPY_VEC4"])
@@ -63,7 +63,7 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
 /// large enough for them.
 pub fn copy_to_input_texture(g: &mut Graph, src: &GTensor, ss: Strides, rows: usize, cols: usize) {
     assert!([cols, ss.offset, ss.row_stride].iter().all(|v| v % 8 == 0), "the input texture takes 8-aligned rows");
-    assert!(g.int64, "the input texture is written from 32-byte words (64-bit integers)");
+    assert!(g.words32, "the input texture is written from 32-byte words (64-bit integers)");
     g.input_texture_bytes = g.input_texture_bytes.max((rows * cols * 4) as u64);
     // 32-byte source words, two texels each (textures go with 64-bit integers; see Gpu::textures).
     let cu = cols / 8;

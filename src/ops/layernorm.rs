@@ -24,7 +24,7 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
         ("layernorm", groups_for(rows))
     };
     // With 64-bit integers and 8-aligned rows, the subgroup variant reads and writes 32-byte words.
-    let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.int64 && c.is_multiple_of(8) { &["LN_X8"] } else { &[] };
+    let defines: &'static [&'static str] = if shader == "layernorm_sg" && g.words32 && c.is_multiple_of(8) { &["LN_X8"] } else { &[] };
     let defines = if shader == "layernorm_sg" { g.lanes_variant(defines) } else { defines };
     let k = Kernel { shader, entry: "main", defines };
     // Rows of c from 0 in, out (params: offset 0, stride c); gamma and beta are c long.
