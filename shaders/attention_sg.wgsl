@@ -61,10 +61,13 @@ fn dot8(a: array<vec4<f32>, 8>, b: array<vec4<f32>, 8>) -> f32 {
         + ((dot(a[4], b[4]) + dot(a[5], b[5])) + (dot(a[6], b[6]) + dot(a[7], b[7])));
 }
 
-fn update8(a: array<vec4<f32>, 8>, corr: f32, e: f32, b: array<vec4<f32>, 8>) -> array<vec4<f32>, 8> {
-    return array<vec4<f32>, 8>(a[0] * corr + e * b[0], a[1] * corr + e * b[1], a[2] * corr + e * b[2],
-        a[3] * corr + e * b[3], a[4] * corr + e * b[4], a[5] * corr + e * b[5], a[6] * corr + e * b[6],
-        a[7] * corr + e * b[7]);
+// a * corr + e * b where the key is seen, else a unchanged: a value row the query may not see
+// (a causal mask over the block's later keys) is never multiplied in, even by 0 (0 * NaN is NaN).
+fn update8(a: array<vec4<f32>, 8>, corr: f32, e: f32, b: array<vec4<f32>, 8>, seen: bool) -> array<vec4<f32>, 8> {
+    return array<vec4<f32>, 8>(select(a[0], a[0] * corr + e * b[0], seen), select(a[1], a[1] * corr + e * b[1], seen),
+        select(a[2], a[2] * corr + e * b[2], seen), select(a[3], a[3] * corr + e * b[3], seen),
+        select(a[4], a[4] * corr + e * b[4], seen), select(a[5], a[5] * corr + e * b[5], seen),
+        select(a[6], a[6] * corr + e * b[6], seen), select(a[7], a[7] * corr + e * b[7], seen));
 }
 
 #ifndef ATT_X8
@@ -162,25 +165,25 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #for S in 0..SL
             vw$(S).lo,
 #endfor
-        )));
+        )), seen);
         ac = update8(ac, corr, e, bc8(Slots(
 #for S in 0..SL
             vw$(S).hi,
 #endfor
-        )));
+        )), seen);
 #else
         let vb = (p.v_off + b * p.v_bs + j * p.v_rs + h * p.hd) / 4u + li;
         aa = update8(aa, corr, e, bc8(Slots(
 #for S in 0..SL
             v[vb + $(S * RL)u],
 #endfor
-        )));
+        )), seen);
 #ifdef ATT_HD64
         ac = update8(ac, corr, e, bc8(Slots(
 #for S in 0..SL
             v[vb + $(8 + S * RL)u],
 #endfor
-        )));
+        )), seen);
 #endif
 #endif
         m = m_new;

@@ -4,7 +4,14 @@
 // restricted to the top-k (0 = all), with uniform u from a counter-based hash of
 // (seed, stream, step): the same draw on any device, at any batch row, and in the CPU
 // reference. `mask_id` (or 0xffffffff for none) is excluded while step < the row's min tokens
-// (END before the minimum length).
+// (END before the minimum length). A row with a NaN or +inf logit gets NON_FINITE_ID
+// (ops::NON_FINITE_ID), tested on the bits: a compiler may assume floats are never NaN.
+
+const NON_FINITE_ID: u32 = 0xffffff00u;
+fn nan_or_inf(v: f32) -> bool {
+    let b = bitcast<u32>(v);
+    return (b & 0x7fffffffu) > 0x7f800000u || b == 0x7f800000u;
+}
 
 struct Params {
     rows: u32, vocab: u32, offset: u32, stride: u32,
@@ -52,10 +59,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let mask = select(0xffffffffu, p.mask_id, p.step < draws[d + 5u]);
     var mx = -3.4e38;
     var arg = 0u;
+    var bad = false;
     for (var i = 0u; i < p.vocab; i++) {
+        bad = bad || nan_or_inf(logits[base + i]);
         let l = logit(base, i, mask, inv_temp);
         if (l > mx) { mx = l; arg = i; }
     }
+    if (bad) { ids[row] = NON_FINITE_ID; return; }
     if (draws[d + 6u] != 0u) { ids[row] = arg; return; }
     // Top-k threshold = the k-th largest logit, found by bisection over order-preserving u32 keys
     // of the floats (32 passes over the row: llvmpipe ends loops after 65535 iterations, so no

@@ -287,6 +287,27 @@ fn bad_inputs_are_errors() {
         let e = generate(b, &t, &one, &o).unwrap_err().to_string();
         assert!(e.contains(&needle), "{o:?}: {e}");
     }
+    // Weights whose logits overflow to +inf: an error naming the step, on both backends, not
+    // a code drawn from garbage.
+    let mut overflow = f.weights.clone();
+    let head = overflow.f32("trans_head.head.weight").unwrap();
+    overflow.tensors.insert("trans_head.head.weight".into(), attt2m::io::weights::StoredTensor::from_f32(&head.shape, &vec![3e38; head.numel()]));
+    let _g = lock();
+    for (label, e) in [
+        ("cpu", {
+            let to = Transformer::load(b, &overflow).unwrap();
+            generate(b, &to, &one, &opts).unwrap_err()
+        }),
+        ("gpu", {
+            let g = &mut gpu_backend(WeightDType::F32);
+            let to = Transformer::load(g, &overflow).unwrap();
+            generate(g, &to, &one, &opts).unwrap_err()
+        }),
+    ] {
+        let e = e.to_string();
+        assert!(e.contains("sampling step 0") && e.contains("NaN or +inf"), "{label}: {e}");
+    }
+    drop(_g);
     let e = t.forward_full(b, &f.word, &f.sentence, &[66]).unwrap_err().to_string();
     assert!(e.contains("66"), "{e}");
     let mut missing = f.weights.clone();

@@ -9,7 +9,11 @@ use std::rc::Rc;
 
 /// Eager CPU execution of the reference operators.
 #[derive(Default)]
-pub struct CpuBackend;
+pub struct CpuBackend {
+    /// Why an op could not run as asked (the first refusal, as a GPU pass's `Graph::refuse`):
+    /// the next read fails with it.
+    refused: Option<String>,
+}
 
 /// A CPU tensor; shared and mutable so states can be updated in place.
 pub type CpuTensor = Rc<RefCell<Tensor>>;
@@ -27,13 +31,13 @@ fn with_last(shape: &[usize], last: usize) -> Vec<usize> {
 impl CpuBackend {
     /// A new reference backend.
     pub fn new() -> Self {
-        CpuBackend
+        CpuBackend::default()
     }
 }
 
 impl Backend for CpuBackend {
     fn fork(&self) -> Self {
-        CpuBackend
+        CpuBackend::default()
     }
 
     type T = CpuTensor;
@@ -127,6 +131,12 @@ impl Backend for CpuBackend {
     fn gather(&mut self, sources: &[&CpuTensor], map: &[u32], shape: &[usize]) -> CpuTensor {
         let data: Vec<Vec<f32>> = sources.iter().map(|s| s.borrow().data.clone()).collect();
         let refs: Vec<&[f32]> = data.iter().map(|d| d.as_slice()).collect();
+        let lens: Vec<usize> = refs.iter().map(|d| d.len()).collect();
+        let n: usize = shape.iter().product();
+        if let Err(why) = r::gather::check_map(map, &lens, n) {
+            self.refused.get_or_insert(format!("gather: {why}"));
+            return wrap(shape.to_vec(), vec![0.0; n]);
+        }
         wrap(shape.to_vec(), r::gather::gather(&refs, map))
     }
     fn embedding(&mut self, table: &Tensor, ids: &CpuTensor, offset: usize, rows: usize) -> CpuTensor {
@@ -164,6 +174,9 @@ impl Backend for CpuBackend {
         out
     }
     fn fetch(&mut self, f32s: &[&CpuTensor], ids: &[&CpuTensor]) -> Result<(Vec<Tensor>, Vec<Vec<u32>>)> {
+        if let Some(why) = self.refused.take() {
+            return Err(crate::Error::Invalid(why));
+        }
         Ok((
             f32s.iter().map(|t| t.borrow().clone()).collect(),
             ids.iter().map(|t| t.borrow().data.iter().map(|&v| v as u32).collect()).collect(),

@@ -317,8 +317,7 @@ impl Backend for GpuBackend {
     fn gather(&mut self, sources: &[&GpuTensor], map: &[u32], shape: &[usize]) -> GpuTensor {
         let srcs: Vec<GTensor> = sources.iter().map(|s| self.get(s).clone()).collect();
         let refs: Vec<&GTensor> = srcs.iter().collect();
-        let m = self.graph.input_u32("gather map", &[map.len()], map);
-        let out = ops::gather::gather(&mut self.graph, &refs, &m, shape);
+        let out = ops::gather::gather(&mut self.graph, &refs, map, shape);
         self.wrap(out)
     }
     fn embedding(&mut self, table: &GpuWeight, ids: &GpuTensor, offset: usize, rows: usize) -> GpuTensor {

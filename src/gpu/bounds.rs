@@ -10,14 +10,12 @@
 use super::graph::{Access, BufRef, Graph};
 use super::GpuWeight;
 
-/// What a dispatch may touch of one binding.
+/// What a dispatch may touch of one binding. Every launcher states it for every binding (the
+/// gather's from its map, checked on the host; the GRU's time index is clamped by the kernel).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Reach {
     /// Bytes `0..n` of the bound buffer or texture.
     Bytes(u64),
-    /// Not derived from the spec (indices read from device memory, as the gather map's): its kernel
-    /// keeps wgpu's bounds checks.
-    Unknown,
 }
 
 /// One binding of a dispatch: the buffer, how the kernel uses it, its name in the kernel (for
@@ -50,11 +48,6 @@ impl<'a> Bind<'a> {
     /// The weight matrix `w`, read by a kernel whose params are its rows, columns and stride.
     pub fn weight(name: &'static str, buf: &'a BufRef, w: &GpuWeight) -> Self {
         Bind { buf, access: Access::Read, name, reach: Reach::Bytes(weight_end(w)) }
-    }
-
-    /// A binding read at indices the spec does not give (see [`Reach::Unknown`]).
-    pub fn read_unknown(name: &'static str, buf: &'a BufRef) -> Self {
-        Bind { buf, access: Access::Read, name, reach: Reach::Unknown }
     }
 }
 
@@ -138,7 +131,7 @@ impl Graph {
     /// bound there, as an error message.
     pub(crate) fn out_of_range(&self, op: &str, label: &str, binds: &[Bind]) -> Option<String> {
         binds.iter().find_map(|b| {
-            let Reach::Bytes(need) = b.reach else { return None };
+            let Reach::Bytes(need) = b.reach;
             let have = self.capacity(b.buf);
             (need > have).then(|| format!("{op} ({label}): binding `{}` needs {need} bytes, but the {} bound there holds {have}", b.name, self.what(b.buf)))
         })

@@ -124,8 +124,26 @@ pub enum BoundsChecks {
     All,
     /// None (`ATTT2M_CHECKED=0`; to measure what the checks cost): the kernels without launcher
     /// range checks (the gather, whose indices come from device memory) then trust their
-    /// indices to be in range, as the engine's own maps are.
-    None,
+    /// indices to be in range, as the engine's own maps are. Made only by the `unsafe`
+    /// [`BoundsChecks::none`].
+    None(Unchecked),
+}
+
+/// The token [`BoundsChecks::None`] carries: only [`BoundsChecks::none`] makes one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Unchecked(());
+
+impl BoundsChecks {
+    /// No injected bounds checks in any kernel.
+    ///
+    /// # Safety
+    /// Every kernel then trusts every index it computes or reads: the launchers' stated ranges
+    /// hold for the engine's own kernels and maps, but a kernel reading indices from device memory
+    /// (the gather) can then read or write outside its buffers if those indices are wrong.
+    /// For measuring what the checks cost, not for untrusted input.
+    pub unsafe fn none() -> BoundsChecks {
+        BoundsChecks::None(Unchecked(()))
+    }
 }
 
 
@@ -291,7 +309,7 @@ impl Gpu {
     pub fn is_checked(&self, kernel: &Kernel) -> bool {
         match self.checks {
             BoundsChecks::All => true,
-            BoundsChecks::None => false,
+            BoundsChecks::None(_) => false,
             BoundsChecks::Launchers => !crate::ops::compiled_unchecked(kernel),
         }
     }

@@ -59,6 +59,7 @@ impl Graph {
             let p = &mut self.dispatches[i];
             p.kernel.defines = with_defines(p.kernel.defines, &["OUT_TEX"]);
             p.bindings.truncate(out + 1);
+            p.reaches.truncate(out + 1);
             p.bindings[out].0 = BufRef::InputTexture(which);
             p.fusion = Fusion::None;
             p.label.push_str(if which == 0 { " (into texture)" } else { " (into texture 1)" });

@@ -64,6 +64,8 @@ pub(super) struct Dispatch {
     pub(super) kernel: Kernel,
     pub(super) params: Vec<u32>,
     pub(super) bindings: Vec<(BufRef, Access)>,
+    /// Each binding's reach as its launcher stated it (the guard-band runs bind exactly that).
+    pub(super) reaches: Vec<super::bounds::Reach>,
     pub(super) groups: [u32; 3],
     pub(super) label: String,
     /// What [`Graph::fuse_texture_outputs`] may do with this dispatch.
@@ -195,11 +197,6 @@ impl Graph {
     /// the pass instead. After a refusal nothing more is recorded.
     pub(crate) fn dispatch(&mut self, op: &str, label: impl Into<String>, kernel: Kernel, params: &[u32], binds: &[super::bounds::Bind], groups: [u32; 3]) {
         assert!(params.len() * 4 <= PARAM_SLOT as usize, "too many params");
-        // Only kernels whose launcher states every range may run without wgpu's checks.
-        assert!(
-            !crate::ops::compiled_unchecked(&kernel) || binds.iter().all(|b| b.reach != super::bounds::Reach::Unknown),
-            "{op}: {kernel:?} is compiled unchecked, so its launcher must give every binding's range"
-        );
         if self.refused.is_some() {
             return;
         }
@@ -216,6 +213,7 @@ impl Graph {
             kernel,
             params: params.to_vec(),
             bindings: binds.iter().map(|b| (b.buf.clone(), b.access)).collect(),
+            reaches: binds.iter().map(|b| b.reach).collect(),
             groups,
             label,
             fusion: Fusion::None,

@@ -147,6 +147,10 @@ pub struct RuntimeOptions {
     pub profile: u8,
     /// The device class whose choices run (`ATTT2M_ADAPTER_PROFILE=gpu|cpu|portable|auto`).
     pub adapter_profile: AdapterProfile,
+    /// Tests only: run every dispatch on its own with each buffer bound at exactly the range its
+    /// launcher states, inside poison, and fail a pass whose kernels write past it
+    /// (`ATTT2M_GUARD_BAND=1`; gpu/guard.rs). Slow.
+    pub guard_band: bool,
 }
 
 impl Default for RuntimeOptions {
@@ -169,6 +173,7 @@ impl Default for RuntimeOptions {
             tune_cache: None,
             profile: 0,
             adapter_profile: AdapterProfile::Auto,
+            guard_band: false,
         }
     }
 }
@@ -186,7 +191,9 @@ impl RuntimeOptions {
         o.bounds_checks = match std::env::var("ATTT2M_CHECKED").as_deref() {
             Err(_) | Ok("") => BoundsChecks::Launchers,
             Ok("1") => BoundsChecks::All,
-            Ok("0") => BoundsChecks::None,
+            // SAFETY: the documented measurement switch of the command line (docs/architecture.md);
+            // the engine's own maps are in range.
+            Ok("0") => unsafe { BoundsChecks::none() },
             Ok(v) => return Err(Error::invalid(format!("ATTT2M_CHECKED={v}: expected 1 (bounds checks in every kernel) or 0 (in none)"))),
         };
         for (name, field) in [
@@ -199,6 +206,7 @@ impl RuntimeOptions {
             ("ATTT2M_FUSE_TEXTURES", &mut o.fuse_textures),
             ("ATTT2M_DIRECT_UPLOAD", &mut o.direct_upload),
             ("ATTT2M_TUNE", &mut o.tune),
+            ("ATTT2M_GUARD_BAND", &mut o.guard_band),
         ] {
             if let Some(v) = flag(name) {
                 *field = v;

@@ -28,9 +28,9 @@ pub(crate) struct Prepared {
     _fixed: Vec<BufRef>,
     /// Intermediate allocations (the buffer plan's slots) and each temp's slot.
     pub(super) slots: Vec<Arc<wgpu::Buffer>>,
-    slot_of: Vec<usize>,
-    params: wgpu::Buffer,
-    pipelines: Vec<Arc<wgpu::ComputePipeline>>,
+    pub(super) slot_of: Vec<usize>,
+    pub(super) params: wgpu::Buffer,
+    pub(super) pipelines: Vec<Arc<wgpu::ComputePipeline>>,
     bind_groups: Vec<wgpu::BindGroup>,
     out_sizes: Vec<u64>,
 }
@@ -221,8 +221,15 @@ impl Graph {
                 eprintln!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
             }
         }
+        if gpu.options.guard_band {
+            // Tests only: each dispatch on guarded copies of its bindings (gpu/guard.rs).
+            if let Err(e) = super::guard::run(&self, gpu, &p) {
+                gpu.keep_prepared(p);
+                return Err(e);
+            }
+        }
         let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("forward") });
-        {
+        if !gpu.options.guard_band {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("forward"), timestamp_writes: None });
             for (i, d) in self.dispatches.iter().enumerate() {
                 pass.set_pipeline(&p.pipelines[i]);

@@ -201,7 +201,7 @@ pub fn generate_window<B: Backend>(
             };
             let ids = b.finish_read_ids(pending)?;
             step_done.push(start.elapsed());
-            let finished = codes.take(&ids);
+            let finished = codes.take(&ids, first + step)?;
             let go_on = on_step(step as usize, &codes.out);
             if finished || !go_on {
                 if let Some(n) = next {
@@ -220,7 +220,7 @@ pub fn generate_window<B: Backend>(
         let ids = b.sample(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec_at(step));
         let ids = b.read_ids(&ids)?;
         step_done.push(start.elapsed());
-        let finished = codes.take(&ids);
+        let finished = codes.take(&ids, first + step)?;
         if !on_step(step as usize, &codes.out) && !finished {
             return Err(Error::Cancelled);
         }
@@ -242,11 +242,18 @@ struct Codes {
 }
 
 impl Codes {
-    /// Takes one sampled id per sequence; true when every sequence is done.
-    fn take(&mut self, ids: &[u32]) -> bool {
+    /// Takes one sampled id per sequence (drawn at `step` of the stream); true when every
+    /// sequence is done. A live row whose logits were not finite is an error naming the step.
+    fn take(&mut self, ids: &[u32], step: u32) -> Result<bool> {
         for (r, &id) in ids.iter().enumerate() {
             if self.done[r] {
                 continue;
+            }
+            if id == crate::ops::NON_FINITE_ID {
+                return Err(Error::invalid(format!(
+                    "sampling step {step}, batch row {r}: the logits hold NaN or +inf (code {} of the sequence); the weights or the text features produce values the model cannot compute with",
+                    self.out[r].len()
+                )));
             }
             if id == self.end {
                 self.done[r] = true;
@@ -255,6 +262,6 @@ impl Codes {
                 self.done[r] = self.out[r].len() >= self.max[r];
             }
         }
-        self.done.iter().all(|&d| d)
+        Ok(self.done.iter().all(|&d| d))
     }
 }

@@ -11,21 +11,36 @@ use crate::gpu::{groups_for, Bind, GTensor, Graph, Kernel};
 /// `[batch]` u32 ids; returns `[batch, hidden]`.
 #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn gru_cell(g: &mut Graph, gi: &GTensor, gh: &GTensor, h: &GTensor, lens: &GTensor, step: usize, reverse: bool) -> GTensor {
-    let (batch, t_len, three_h) = (gi.shape[0], gi.shape[1], gi.shape[2]);
-    assert_eq!(gi.shape.len(), 3, "gru: gi must be [batch, t, 3 hidden]");
-    assert!(three_h.is_multiple_of(3), "gru: gi's last dimension {three_h} is not 3 x hidden");
+    let (batch, t_len, three_h) = match gi.shape[..] {
+        [b, t, c] => (b, t, c),
+        _ => (0, 0, 0),
+    };
     let hidden = three_h / 3;
-    assert_eq!(gh.numel(), batch * three_h, "gru: gh must be [batch, 3 hidden]");
-    assert_eq!(h.numel(), batch * hidden, "gru: h must be [batch, hidden]");
-    assert_eq!(lens.numel(), batch, "gru: one length per sequence");
     let out = g.temp("gru", &[batch, hidden]);
+    let refusal = if gi.shape.len() != 3 {
+        Some(format!("gi must be [batch, t, 3 hidden], got {:?}", gi.shape))
+    } else if !three_h.is_multiple_of(3) {
+        Some(format!("gi's last dimension {three_h} is not 3 x hidden"))
+    } else if gh.numel() != batch * three_h {
+        Some(format!("gh must be [batch, 3 hidden] = {batch}x{three_h}, got {:?}", gh.shape))
+    } else if h.numel() != batch * hidden {
+        Some(format!("h must be [batch, hidden] = {batch}x{hidden}, got {:?}", h.shape))
+    } else if lens.numel() != batch {
+        Some(format!("one length per sequence: {batch} sequences, {} lengths", lens.numel()))
+    } else {
+        None
+    };
+    if let Some(why) = refusal {
+        g.refuse("gru", why);
+        return out;
+    }
     let k = Kernel { shader: "gru", entry: "main", defines: &[] };
     let dir = if reverse { "reverse" } else { "forward" };
-    // The time a sequence reads from `gi` comes from `lens` in device memory: that binding's
-    // range is not the launcher's to state, so the kernel keeps wgpu's bounds checks.
+    // The time a sequence reads from `gi` comes from `lens` in device memory, but the kernel
+    // clamps each length to t_len, so every read is inside the `[batch, t_len, 3 hidden]` view.
     let (b, hd) = (batch as u64, hidden as u64);
     let binds = [
-        Bind::read_unknown("gi", &gi.buf),
+        Bind::read("gi", &gi.buf, b * t_len as u64 * 3 * hd),
         Bind::read("gh", &gh.buf, b * 3 * hd),
         Bind::read("h", &h.buf, b * hd),
         Bind::read("lens", &lens.buf, b),

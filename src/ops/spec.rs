@@ -144,6 +144,12 @@ impl Default for RowDraw {
     }
 }
 
+/// The id the sampler writes for a row whose logits hold a NaN or +inf (what no softmax can
+/// draw from; -inf, a class ruled out, is fine): the caller reports it as an error naming the
+/// step ([`crate::model::sampler`]), never as a code. `shaders/sample.wgsl` writes the same;
+/// exact as an f32 too (the CPU backend keeps ids in f32 tensors), and past any vocabulary.
+pub const NON_FINITE_ID: u32 = 0xffff_ff00;
+
 /// How the next token of each row of a batch is chosen.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SampleSpec {

@@ -28,6 +28,10 @@ pub fn sample(logits: &[f32], rows: usize, vocab: usize, spec: &SampleSpec) -> V
             let inv_t = if d.greedy { 1.0 } else { 1.0 / d.temperature };
             let mask = spec.mask_id.filter(|_| spec.step < d.min_tokens);
             let l = |i: usize| if Some(i as u32) == mask { NEG } else { logits[row * vocab + i] * inv_t };
+            // A NaN or +inf anywhere in the row (the kernel tests the bits the same way).
+            if logits[row * vocab..(row + 1) * vocab].iter().any(|v| v.is_nan() || *v == f32::INFINITY) {
+                return crate::ops::NON_FINITE_ID;
+            }
             let (mut mx, mut arg) = (NEG, 0usize);
             for i in 0..vocab {
                 if l(i) > mx {

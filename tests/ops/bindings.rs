@@ -331,7 +331,7 @@ fn only_kernels_whose_launchers_check_ranges_run_unchecked() {
         let want = match gpu.checks {
             BoundsChecks::Launchers => !attt2m::ops::compiled_unchecked(&k),
             BoundsChecks::All => true,
-            BoundsChecks::None => false,
+            BoundsChecks::None(_) => false,
         };
         assert_eq!(gpu.is_checked(&k), want, "{k:?} under {:?}", gpu.checks);
     }

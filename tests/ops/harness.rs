@@ -58,13 +58,18 @@ pub fn cpu() -> CpuBackend {
     CpuBackend::new()
 }
 
-/// Asserts `|got - want| <= atol + rtol * |want|` elementwise, with a helpful message.
+/// Asserts `|got - want| <= atol + rtol * |want|` elementwise, with a helpful message; a
+/// non-finite reference value must be matched by its class (NaN by NaN, +inf by +inf, -inf by -inf).
 pub fn assert_close(label: &str, got: &Tensor, want: &Tensor, atol: f32, rtol: f32) {
     assert_eq!(got.shape, want.shape, "{label}: shape");
     let mut worst = (0f32, 0usize);
     for (i, (g, w)) in got.data.iter().zip(&want.data).enumerate() {
+        let same_class = if w.is_nan() { g.is_nan() } else if w.is_infinite() { g == w } else { g.is_finite() };
+        assert!(same_class, "{label}: element {i}: got {g}, want {w} (a non-finite value must match the reference's class)");
+        if !w.is_finite() {
+            continue;
+        }
         let err = (g - w).abs();
-        assert!(g.is_finite() == w.is_finite(), "{label}: non-finite at {i}: got {g}, want {w}");
         if err - (atol + rtol * w.abs()) > worst.0 {
             worst = (err - (atol + rtol * w.abs()), i);
         }

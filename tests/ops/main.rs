@@ -15,5 +15,6 @@ mod layernorm;
 mod leaky_relu;
 mod linear;
 mod misc;
+mod nonfinite;
 mod pass_cache;
 mod sample;

@@ -109,3 +109,32 @@ fn each_row_draws_by_its_own_options_at_any_row() {
     assert_eq!(run(&mut gpu, &logits, rows, vocab, &specs), want);
     assert_eq!(run(&mut gpu, &rev_logits, rows, vocab, &rev_specs), rev);
 }
+
+/// A row with a NaN or +inf logit gets `NON_FINITE_ID` from the kernel and the reference alike,
+/// greedy or drawn, wherever the value sits (END's masked slot too); -inf is a ruled-out class.
+#[test]
+fn non_finite_logits_are_flagged_not_drawn() {
+    use attt2m::ops::NON_FINITE_ID;
+    assert_eq!(attt2m::gpu::shaders::const_u32("sample", "NON_FINITE_ID"), NON_FINITE_ID, "one value in the kernel and the host");
+    assert_eq!(NON_FINITE_ID as f32 as u32, NON_FINITE_ID, "exact in the CPU backend's f32 ids");
+    let (rows, vocab) = (6, 37);
+    let mut logits = Rng::new(9).tensor(&[rows, vocab], 2.0);
+    logits.data[vocab + 5] = f32::NAN;
+    logits.data[2 * vocab + 36] = f32::INFINITY;
+    logits.data[3 * vocab + 36] = f32::NAN; // the masked END slot
+    for i in 0..vocab - 1 {
+        logits.data[4 * vocab + i] = f32::NEG_INFINITY; // only END is left
+    }
+    logits.data[5 * vocab + 3] = -f32::NAN;
+    let specs: Vec<SampleSpec> = [true, false]
+        .into_iter()
+        .map(|greedy| uniform(rows, RowDraw { greedy, seed: 5, top_k: if greedy { 0 } else { 4 }, min_tokens: 1, ..RowDraw::default() }, 0, Some(36)))
+        .collect();
+    let want = run(&mut cpu(), &logits, rows, vocab, &specs);
+    for ids in &want {
+        assert_eq!([ids[1], ids[2], ids[3], ids[5]], [NON_FINITE_ID; 4], "{ids:?}");
+        assert!(ids[0] < vocab as u32 && ids[4] < vocab as u32, "{ids:?}");
+    }
+    let _g = lock();
+    assert_eq!(run(&mut gpu_backend(WeightDType::F32), &logits, rows, vocab, &specs), want);
+}
