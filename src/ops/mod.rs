@@ -110,7 +110,7 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
 /// Each one's launcher gives `Graph::dispatch` the range of every binding from the op's spec
 /// (gpu/bounds.rs; `Graph::dispatch` asserts it, tests/ops/bindings.rs tries each launcher with
 /// out-of-range specs). Every launcher does, but two shaders stay checked: the gather, whose
-/// indices come from a map in device memory, and the per-query attention kernel
+/// map the launcher checks on the host but the kernel reads from device memory, and the per-query attention kernel
 /// (`attention.wgsl`), which llvmpipe runs 1.4-2.8x faster with the checks than without
 /// (docs/performance.md, "Bounds checks"). A new shader is checked until it is listed here.
 pub const UNCHECKED_SHADERS: [&str; 24] = [

@@ -2,7 +2,8 @@
 //! buffer (too small a buffer, an offset or stride that runs off its end) with an error naming the
 //! op, the binding and the sizes, and nothing of that pass runs; the next pass runs as usual. Only
 //! kernels whose launchers check every range run without wgpu's bounds checks by default (not the
-//! gather, nor the per-query attention, which is faster checked).
+//! gather, whose map is checked on the host but read from device memory, nor the per-query
+//! attention, which is faster checked).
 
 use crate::harness::*;
 use attt2m::backend::{strides, Backend, GpuBackend};
@@ -325,7 +326,7 @@ fn only_kernels_whose_launchers_check_ranges_run_unchecked() {
     let gpu = gpu();
     let gather = attt2m::gpu::Kernel { shader: "gather", entry: "main", defines: &[] };
     let attention = attt2m::gpu::Kernel { shader: "attention", entry: "main", defines: &[] };
-    assert!(!attt2m::ops::compiled_unchecked(&gather), "the gather's indices come from device memory");
+    assert!(!attt2m::ops::compiled_unchecked(&gather), "the gather reads its map from device memory: it keeps the checks");
     assert!(!attt2m::ops::compiled_unchecked(&attention), "the per-query attention runs faster checked");
     for k in attt2m::ops::all_kernels() {
         let want = match gpu.checks {
@@ -348,4 +349,52 @@ fn only_kernels_whose_launchers_check_ranges_run_unchecked() {
         let a = b.input(&Tensor::zeros(&[5]));
         vec![b.gather(&[&a], &[0, 1, 2], &[4])]
     });
+}
+
+/// The gather's map is checked on the host against its sources, on both backends alike: an entry
+/// past its source, or naming a source that is not there, is an error naming the entry (the GPU
+/// used to clamp it, the CPU to panic); the next pass runs.
+#[test]
+fn gather_maps_past_their_sources_are_refused_on_both_backends() {
+    use attt2m::reference::gather::{gather_index, GATHER_ZERO};
+    fn go<B: Backend>(b: &mut B, map: &[u32]) -> attt2m::Result<Vec<Tensor>> {
+        let (a, c) = (b.input(&Tensor::zeros(&[5])), b.input(&Tensor::zeros(&[3])));
+        let o = b.gather(&[&a, &c], map, &[map.len()]);
+        b.read(&[&o])
+    }
+    let _g = lock();
+    for (map, why) in [
+        (vec![gather_index(0, 4), gather_index(1, 3)], "map entry 1 names element 3 of source 1, which has 3"),
+        (vec![GATHER_ZERO, gather_index(2, 0)], "map entry 1 names source 2, but there are 2"),
+        (vec![gather_index(0, 5)], "map entry 0 names element 5 of source 0, which has 5"),
+    ] {
+        let cpu_err = go(&mut cpu(), &map).unwrap_err().to_string();
+        let mut g = gpu_backend(WeightDType::F32);
+        let gpu_err = go(&mut g, &map).unwrap_err().to_string();
+        for e in [&cpu_err, &gpu_err] {
+            assert!(e.contains("gather") && e.contains(why), "{map:?}: {e}");
+        }
+        assert_eq!(go(&mut g, &[gather_index(0, 4), GATHER_ZERO, gather_index(1, 2)]).unwrap()[0].data, [0.0; 3], "the next pass runs");
+    }
+}
+
+/// A GRU step over operands of the wrong shapes is refused naming the operand, not a panic.
+#[test]
+fn gru_refuses_shapes_it_cannot_take() {
+    let gpu = gpu();
+    for (gi, gh, h, lens, why) in [
+        (vec![2, 3, 10], vec![2, 9], vec![2, 3], 2, "not 3 x hidden"),
+        (vec![2, 3, 9], vec![2, 6], vec![2, 3], 2, "gh must be"),
+        (vec![2, 3, 9], vec![2, 9], vec![2, 2], 2, "h must be"),
+        (vec![2, 3, 9], vec![2, 9], vec![2, 3], 3, "one length per sequence"),
+        (vec![6, 9], vec![2, 9], vec![2, 3], 2, "gi must be [batch, t, 3 hidden]"),
+    ] {
+        let mut g = Graph::for_gpu(&gpu);
+        let t = |g: &mut Graph, shape: &[usize]| g.input_f32("x", shape, &vec![0.0; shape.iter().product()]);
+        let (gi, gh, h) = (t(&mut g, &gi), t(&mut g, &gh), t(&mut g, &h));
+        let lens = g.input_u32("lens", &[lens], &vec![1; lens]);
+        let out = attt2m::ops::gru::gru_cell(&mut g, &gi, &gh, &h, &lens, 0, false);
+        let e = g.run(&gpu, &[&out]).unwrap_err().to_string();
+        assert!(e.contains("gru") && e.contains(why), "{e}");
+    }
 }
