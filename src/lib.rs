@@ -6,6 +6,16 @@
 //! [`backend`] both behind one trait, [`model`] the paper's stages, [`io`] files in and out,
 //! [`diag`] selftest, bench and the tuner, [`eval`] the paper's evaluation protocol.
 
+/// A line to stderr that never panics: a closed or full stderr (`2>/dev/full`, a pipe whose
+/// reader has gone) loses the line, not the run (`eprintln!` would panic, even in the signal
+/// handler).
+macro_rules! note {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 pub mod backend;
 pub mod capi;
 #[cfg(feature = "cli")]

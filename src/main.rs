@@ -1,6 +1,7 @@
 //! The `attt2m` command line.
 
 use clap::Parser;
+use std::io::Write as _;
 use std::process::ExitCode;
 
 /// The message of a panic raised by `print!`/`println!` when standard output fails (a closed
@@ -43,14 +44,15 @@ fn main() -> ExitCode {
     match std::panic::catch_unwind(|| attt2m::cli::run(cli)) {
         Ok(Ok(())) => ExitCode::SUCCESS,
         Ok(Err(e)) => {
-            eprintln!("error: {e:#}");
+            // A stderr that cannot be written loses the message, not the exit status.
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
             ExitCode::FAILURE
         }
         // The reader went away (`attt2m tokenize … | head -1`): end quietly, as a shell pipe expects.
         Err(p) if stdout_failure(&*p).is_some_and(|m| m.contains("Broken pipe")) => ExitCode::SUCCESS,
         Err(p) => match stdout_failure(&*p) {
             Some(m) => {
-                eprintln!("error: writing to standard output: {}", m.trim_start_matches("failed printing to stdout: "));
+                let _ = writeln!(std::io::stderr(), "error: writing to standard output: {}", m.trim_start_matches("failed printing to stdout: "));
                 ExitCode::FAILURE
             }
             None => std::panic::resume_unwind(p),

@@ -65,7 +65,7 @@ fn tokenize_all(tok: &ClipTokenizer, texts: &[OsString]) -> anyhow::Result<(Vec<
     for (i, text) in texts.iter().enumerate() {
         let (ids, truncated) = tok.encode(text)?;
         if truncated {
-            eprintln!("warning: text {} is longer than {CONTEXT} tokens; truncated (as clip.tokenize(truncate=True))", i + 1);
+            note!("warning: text {} is longer than {CONTEXT} tokens; truncated (as clip.tokenize(truncate=True))", i + 1);
         }
         rows.push(ids);
     }
@@ -110,7 +110,7 @@ pub fn run_embed_text(args: &EmbedTextArgs) -> anyhow::Result<()> {
     let mut meta = BTreeMap::new();
     meta.insert("texts".to_string(), serde_json::to_string(&texts)?);
     write_safetensors(&args.out, &tensors, &meta).with_context(|| format!("writing {}", args.out.display()))?;
-    eprintln!(
+    note!(
         "wrote {}: {} text(s), word_features {:?}, sentence_features {:?}",
         args.out.display(),
         rows.len(),

@@ -82,7 +82,7 @@ fn segments_json(c: &Composed, fps: f32, keep: usize, asked: &[Segment]) -> serd
 /// Runs a long-motion `generate`.
 pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     let scripts = scripts(args)?;
-    super::generate::check_outputs(args)?;
+    super::generate::check_outputs(args, scripts.len())?;
     let clip = match &args.continue_from {
         Some(p) => Some(crate::io::npy::read_npy_f32(p)?),
         None => None,
@@ -118,7 +118,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             times.add(&comp.times);
             for c in &comp.motions {
                 for s in c.segments.iter().filter(|s| s.truncated) {
-                    pb.suspend(|| eprintln!("warning: segment `{}` was longer than CLIP's 77 tokens and was truncated", s.text));
+                    pb.suspend(|| note!("warning: segment `{}` was longer than CLIP's 77 tokens and was truncated", s.text));
                 }
                 let caption: Vec<&str> = c.segments.iter().map(|s| s.text.as_str()).collect();
                 let caption = caption.join(" | ");
@@ -150,7 +150,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     pb.finish_and_clear();
     if !args.quiet {
         let t = &times;
-        eprintln!(
+        note!(
             "{} long motion(s) on {}: load {:.2}s, CLIP {:.1}ms, sampling {:.2}s ({} codes, {:.1} ms/code), decode {:.1}ms, joints {:.1}ms",
             summary.len(),
             engine.backend.gpu.info.name,
@@ -163,7 +163,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             t.joints.as_secs_f64() * 1e3
         );
         for (p, sample, codes, prefix, frames, segs) in summary.iter().take(20) {
-            eprintln!("  motion {p} sample {sample}: {codes} codes ({prefix} from the clip), {segs} segment(s), {frames} frames");
+            note!("  motion {p} sample {sample}: {codes} codes ({prefix} from the clip), {segs} segment(s), {frames} frames");
         }
     }
     Ok(())

@@ -145,6 +145,7 @@ pub fn run_eval(args: &EvalArgs) -> anyhow::Result<()> {
     let inputs = super::paths::given(&[("--weights", Some(&weights)), ("--evaluator", Some(&args.evaluator)), ("--mean", args.mean.as_deref()), ("--std", args.std.as_deref())]);
     let outputs = super::paths::given(&[("--out", args.out.as_deref())]);
     super::paths::check_outputs(&inputs, &outputs)?;
+    super::paths::check_outside(&[("--dataset", &args.dataset), ("--glove", &args.glove)], &outputs)?;
     // The inputs that do not need a device first: a bad file fails before any upload.
     let glove = Glove::read(&args.glove, GLOVE_PREFIX)?;
     let words = WordVectorizer::new(glove);
@@ -168,7 +169,7 @@ pub fn run_eval(args: &EvalArgs) -> anyhow::Result<()> {
     let batches = (split.items.len() / BATCH).min(args.batches.unwrap_or(usize::MAX));
     let mode = if args.vq { Mode::VqReconstruction } else { Mode::Generated };
     if !args.quiet {
-        eprintln!(
+        note!(
             "{} on {}: {} test motions from {} ids ({} skipped by the official rules), {} texts per repetition ({batches} batches of {BATCH}), {} repetition(s), seed {}",
             if args.vq { "VQ-VAE reconstructions" } else { "generated motions" },
             engine.backend.describe(),
@@ -302,7 +303,7 @@ pub fn run_eval_embed(args: &EvalEmbedArgs) -> anyhow::Result<()> {
     tensors.insert("text_embedding".to_string(), StoredTensor::from_f32(&text.shape, &text.data));
     tensors.insert("motion_embedding".to_string(), StoredTensor::from_f32(&motion.shape, &motion.data));
     write_safetensors(&args.out, &tensors, &BTreeMap::new())?;
-    eprintln!("wrote {}: text_embedding {:?}, motion_embedding {:?}", args.out.display(), text.shape, motion.shape);
+    note!("wrote {}: text_embedding {:?}, motion_embedding {:?}", args.out.display(), text.shape, motion.shape);
     Ok(())
 }
 

@@ -132,15 +132,34 @@ pub fn numbered(base: &Path, many: bool, prompt: usize, sample: usize) -> PathBu
     base.with_file_name(format!("{stem}-p{prompt}-s{sample}{ext}"))
 }
 
-/// Checks every output of `generate` against its inputs and each other, and their formats.
-pub(crate) fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
-    let mut outputs: Vec<super::paths::Named> = args.out.iter().map(|o| ("--out", o.as_path())).collect();
-    outputs.extend(super::paths::given(&[
-        ("--features-out", args.features_out.as_deref()),
-        ("--codes-out", args.codes_out.as_deref()),
-        ("--attention-png", args.attention_png.as_deref()),
-        ("--segments-out", args.segments_out.as_deref()),
-    ]));
+/// The most motions one `generate` run writes (each output's names are checked before any work).
+pub const MAX_MOTIONS: usize = 1_000_000;
+
+/// Checks every output of `generate` against its inputs and each other, and their formats: for
+/// `motions` prompts (or scripts) of `--samples` each, every numbered name it will write.
+pub(crate) fn check_outputs(args: &GenerateArgs, motions: usize) -> anyhow::Result<()> {
+    let total = motions.saturating_mul(args.samples);
+    if total > MAX_MOTIONS {
+        bail!("{motions} prompt(s) x --samples {} = {total} motions; one run writes at most {MAX_MOTIONS} (split the prompts file)", args.samples);
+    }
+    let many = total > 1;
+    let names = |base: &Path| -> Vec<PathBuf> {
+        if !many {
+            return vec![base.to_path_buf()];
+        }
+        (0..motions).flat_map(|p| (0..args.samples).map(move |s| (p, s))).map(|(p, s)| numbered(base, true, p, s)).collect()
+    };
+    let mut outputs: Vec<super::paths::OutputSet> = args.out.iter().map(|o| ("--out", names(o))).collect();
+    for (flag, p) in [("--attention-png", &args.attention_png), ("--features-out", &args.features_out)] {
+        if let Some(p) = p {
+            outputs.push((flag, names(p)));
+        }
+    }
+    for (flag, p) in [("--codes-out", &args.codes_out), ("--segments-out", &args.segments_out)] {
+        if let Some(p) = p {
+            outputs.push((flag, vec![p.clone()]));
+        }
+    }
     let weights = weights_or_env(&args.weights);
     let inputs = super::paths::given(&[
         ("--weights", weights.as_deref()),
@@ -149,7 +168,7 @@ pub(crate) fn check_outputs(args: &GenerateArgs) -> anyhow::Result<()> {
         ("--compose-file", args.compose_file.as_deref()),
         ("--continue-from", args.continue_from.as_deref()),
     ]);
-    super::paths::check_outputs(&inputs, &outputs)?;
+    super::paths::check_output_set(&inputs, &outputs)?;
     for o in &args.out {
         crate::io::motion::check_format(o, "--out")?;
     }
@@ -220,7 +239,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         bail!("--segments-out describes a long motion's segments: give --compose, --compose-file or --continue-from");
     }
     let texts = prompts(args)?;
-    check_outputs(args)?;
+    check_outputs(args, texts.len())?;
     let mut engine = open_engine(args)?;
     let sampling = sampling(args);
     let opts = GenerateOptions { sampling, samples: args.samples, batch_size: args.batch_size, per_prompt: Vec::new() };
@@ -239,7 +258,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             let gen = engine.generate_rows(&texts, &opts, range.clone(), &mut crate::engine::Hooks::default())?;
             times.add(&gen.times);
             for g in gen.motions.iter().filter(|g| g.truncated && g.sample == 0) {
-                pb.suspend(|| eprintln!("warning: prompt {} was longer than CLIP's 77 tokens and was truncated", g.prompt));
+                pb.suspend(|| note!("warning: prompt {} was longer than CLIP's 77 tokens and was truncated", g.prompt));
             }
             for g in &gen.motions {
                 for o in &args.out {
@@ -271,7 +290,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     if !args.quiet {
         let t = &times;
         let per = t.sample.as_secs_f64() * 1e3 / t.steps.max(1) as f64;
-        eprintln!(
+        note!(
             "{} motion(s) in {} batch(es) on {}: load {:.2}s, tokenize {:.1}ms, CLIP {:.1}ms, sampling {:.2}s ({} steps, {:.1} ms/step), decode {:.1}ms, joints {:.1}ms",
             rows,
             batches.len(),
@@ -286,10 +305,10 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             t.joints.as_secs_f64() * 1e3
         );
         for (prompt, sample, codes, frames) in summary.iter().take(20) {
-            eprintln!("  prompt {prompt} sample {sample}: {codes} codes, {frames} frames");
+            note!("  prompt {prompt} sample {sample}: {codes} codes, {frames} frames");
         }
         if summary.len() > 20 {
-            eprintln!("  … and {} more", summary.len() - 20);
+            note!("  … and {} more", summary.len() - 20);
         }
     }
     Ok(())

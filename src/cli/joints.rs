@@ -108,7 +108,7 @@ pub fn run(args: &JointsArgs) -> anyhow::Result<()> {
         anyhow::Ok(())
     })?;
     for out in &args.out {
-        eprintln!("wrote {} ({} frames, {})", out.display(), motion.num_frames(), dataset.name());
+        note!("wrote {} ({} frames, {})", out.display(), motion.num_frames(), dataset.name());
     }
     Ok(())
 }

@@ -110,7 +110,7 @@ fn conditioning<B: Backend>(b: &mut B, args: &SampleArgs) -> anyhow::Result<(Ten
         };
         let (ids, truncated) = tok.encode(text)?;
         if truncated {
-            eprintln!("warning: --text is longer than CLIP's 77 tokens and was truncated");
+            note!("warning: --text is longer than CLIP's 77 tokens and was truncated");
         }
         let store = WeightStore::open(clip)?;
         crate::io::validate::for_load(&store, &[Component::ClipText])?;

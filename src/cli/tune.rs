@@ -32,7 +32,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     if !args.json {
         println!("adapter: {}", gpu.describe());
         println!("before: {}", tune::describe(&tune::choices_for(&gpu, Some(&path))?));
-        eprintln!("timing each class's candidates at the model's sizes (decode-step shapes weighted x50, prompt shapes x1):");
+        note!("timing each class's candidates at the model's sizes (decode-step shapes weighted x50, prompt shapes x1):");
     }
     let entry = tune::tune(&gpu, args.reps as usize, !args.json)?;
     let chosen = tune::choices_of(&entry, &gpu, &path);

@@ -292,7 +292,7 @@ pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
     let motion = load_motion(input, &stats)?;
     let codes = dispatch(&args.device, model, Encode(motion, input))?;
     write_codes(&args.out, &codes)?;
-    eprintln!("{} codes -> {}", codes.len(), args.out.display());
+    note!("{} codes -> {}", codes.len(), args.out.display());
     Ok(())
 }
 
@@ -309,7 +309,7 @@ pub fn run_decode(args: &DecodeArgs) -> anyhow::Result<()> {
         None => out,
     };
     write_npy_f32(&args.out, &out)?;
-    eprintln!("{} frames -> {}", out.shape[0], args.out.display());
+    note!("{} frames -> {}", out.shape[0], args.out.display());
     Ok(())
 }
 

@@ -231,7 +231,7 @@ pub fn tune(gpu: &Arc<Gpu>, reps: usize, progress: bool) -> Result<TuneEntry> {
                 measurements.push(Measurement { class, case: format!("{} {}", case.op, case.shape), variant: v, ms: o.gpu_ms, pass: o.pass == Some(true) });
             }
             if progress {
-                eprintln!("  {:<10} {:<10} {:>10.2} ms (weighted){}", class.label(), v.label(), cost, if ok { "" } else { "  (fails its check: out)" });
+                note!("  {:<10} {:<10} {:>10.2} ms (weighted){}", class.label(), v.label(), cost, if ok { "" } else { "  (fails its check: out)" });
             }
             // The first that passes is the default; later ones must beat the best by the margin.
             if ok && best.is_none_or(|(b, _)| cost < b * MARGIN) {

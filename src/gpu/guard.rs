@@ -6,6 +6,10 @@
 //! reference), and one that writes past it changes the poison, which is checked after each
 //! dispatch and reported naming the dispatch and binding. What the kernel wrote within range is
 //! copied back, so the pass computes what it would have.
+//!
+//! The same copies serve `ATTT2M_PROFILE=2`: after the pass has run, each dispatch is timed alone
+//! on copies of its operands and nothing is copied back, so timing never changes a live buffer
+//! (re-running a dispatch in place would apply a residual add or a cache write twice).
 
 use super::bounds::Reach;
 use super::graph::{Access, BufRef, Graph, PARAM_SLOT};
@@ -27,8 +31,17 @@ struct Guarded {
     write: bool,
 }
 
+/// What a run on copies is for.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(super) enum Mode {
+    /// Copy what the kernel wrote back and check the poison (the pass's results come from it).
+    Guard,
+    /// Time each dispatch alone; copy nothing back (the pass has already run).
+    Time,
+}
+
 /// Runs `g`'s dispatches on `p`'s buffers one by one, each on guarded copies of its bindings.
-pub(super) fn run(g: &Graph, gpu: &Gpu, p: &Prepared) -> Result<()> {
+pub(super) fn run(g: &Graph, gpu: &Gpu, p: &Prepared, mode: Mode) -> Result<()> {
     let used = g.input_textures_used();
     let input_textures: Vec<_> = (0..used).map(|i| gpu.input_texture(i, g.input_texture_bytes)).collect::<Result<_>>()?;
     for (i, d) in g.dispatches.iter().enumerate() {
@@ -80,11 +93,24 @@ pub(super) fn run(g: &Graph, gpu: &Gpu, p: &Prepared) -> Result<()> {
             entries.push(wgpu::BindGroupEntry { binding: *j as u32 + 1, resource: wgpu::BindingResource::TextureView(view) });
         }
         let bind_group = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(&d.label), layout: &p.pipelines[i].get_bind_group_layout(0), entries: &entries });
+        if mode == Mode::Time {
+            // The copies first, then the dispatch alone.
+            gpu.queue.submit([enc.finish()]);
+            gpu.wait()?;
+            enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("timed dispatch") });
+        }
+        let t = std::time::Instant::now();
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("guard band"), timestamp_writes: None });
             pass.set_pipeline(&p.pipelines[i]);
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+        }
+        if mode == Mode::Time {
+            gpu.queue.submit([enc.finish()]);
+            gpu.wait()?;
+            note!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
+            continue;
         }
         // The stated range back where the pass reads it; every byte past it into the check.
         let tails: u64 = guarded.iter().map(|gd| gd.copy.size() - gd.reach).sum();

@@ -205,25 +205,9 @@ impl Graph {
         }
         gpu.queue.write_buffer(&p.params, 0, &params);
 
-        if gpu.options.profile == 2 {
-            // Profiling only: each dispatch in its own submission, timed.
-            for (i, d) in self.dispatches.iter().enumerate() {
-                let t = std::time::Instant::now();
-                let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-                {
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-                    pass.set_pipeline(&p.pipelines[i]);
-                    pass.set_bind_group(0, &p.bind_groups[i], &[]);
-                    pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
-                }
-                gpu.queue.submit([enc.finish()]);
-                gpu.wait()?;
-                eprintln!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
-            }
-        }
         if gpu.options.guard_band {
             // Tests only: each dispatch on guarded copies of its bindings (gpu/guard.rs).
-            if let Err(e) = super::guard::run(&self, gpu, &p) {
+            if let Err(e) = super::guard::run(&self, gpu, &p, super::guard::Mode::Guard) {
                 gpu.keep_prepared(p);
                 return Err(e);
             }
@@ -260,6 +244,16 @@ impl Graph {
             return Err(Error::Gpu(format!("forward pass rejected: {e}")));
         }
         let out_sizes = p.out_sizes.clone();
+        if gpu.options.profile == 2 {
+            // Profiling only: each dispatch timed alone on copies of its operands, after the pass
+            // (whose results are already on their way to the staging buffer): nothing live is
+            // written twice.
+            gpu.device.poll(wgpu::PollType::Wait { submission_index: Some(index.clone()), timeout: None }).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+            if let Err(e) = super::guard::run(&self, gpu, &p, super::guard::Mode::Time) {
+                gpu.keep_prepared(p);
+                return Err(e);
+            }
+        }
         gpu.keep_prepared(p);
         Ok(Submitted { index, staging, out_sizes, dispatches: self.dispatches.len(), reused, t0, t_prepared, t_encoded })
     }
@@ -323,7 +317,7 @@ impl Submitted {
         }
         if gpu.options.profile > 0 {
             let s = gpu.pass_cache_stats();
-            eprintln!(
+            note!(
                 "graph: {} dispatches, device objects {} in {:?}, encoded at {:?}, total {:?} (passes reused {}, prepared {})",
                 self.dispatches,
                 if self.reused { "reused" } else { "prepared" },

@@ -59,10 +59,25 @@ fn temp_path(path: &Path) -> Result<PathBuf> {
     Ok(dir_of(path).join(format!(".{stem}.{}-{n}.tmp", std::process::id())))
 }
 
+/// Where a write to `path` lands: a symlink's target (written through, the link kept), else
+/// `path` itself.
+fn landing(path: &Path) -> PathBuf {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => path.canonicalize().unwrap_or_else(|_| match std::fs::read_link(path) {
+            // A dangling link: its target, relative to the link's directory.
+            Ok(t) => dir_of(path).join(t),
+            Err(_) => path.to_path_buf(),
+        }),
+        _ => path.to_path_buf(),
+    }
+}
+
 /// Fails unless `path` can be written: not a directory, a name the file system takes, in an
 /// existing directory where a file can be created (probed with a temporary). Run before any work,
 /// for every output of a command.
 pub fn check_destination(path: &Path) -> Result<()> {
+    let landing = landing(path);
+    let path = landing.as_path();
     if path.is_dir() {
         return Err(Error::format(path, "is a directory; give a file name inside it (e.g. DIR/motion.bvh)"));
     }
@@ -84,6 +99,12 @@ pub fn check_destination(path: &Path) -> Result<()> {
         Ok(_) => {}
     }
     let probe = temp_path(path)?;
+    // Created and removed under the lock the signal handler takes before it exits, so a signal
+    // meanwhile never leaves it behind.
+    let _live = live();
+    if INTERRUPTED.load(Ordering::SeqCst) {
+        return Err(Error::Interrupted);
+    }
     match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
         Ok(_) => {
             let _ = std::fs::remove_file(&probe);
@@ -100,6 +121,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     if INTERRUPTED.load(Ordering::SeqCst) {
         return Err(Error::Interrupted);
     }
+    let landing = landing(path);
+    let path = landing.as_path();
     let tmp = temp_path(path)?;
     // Created and registered under the lock: a signal handler holding it sees the file or
     // knows it will never be created.
@@ -202,9 +225,9 @@ pub fn exit_removing_temporaries(code: i32) -> ! {
         let _ = std::fs::remove_file(t);
     }
     if n > 0 {
-        eprintln!("interrupted: removed {n} unfinished output file(s)");
+        note!("interrupted: removed {n} unfinished output file(s)");
     } else {
-        eprintln!("interrupted");
+        note!("interrupted");
     }
     std::process::exit(code)
 }

@@ -147,3 +147,47 @@ fn attention_kernels() {
         });
     }
 }
+
+#[test]
+fn gru_step() {
+    let (batch, t_len, hidden) = (3, 4, 17);
+    let mut rng = Rng::new(21);
+    let gi = poisoned(rng.tensor(&[batch, t_len, 3 * hidden], 3.0), 7);
+    let gh = poisoned(rng.tensor(&[batch, 3 * hidden], 3.0), 8);
+    let h = poisoned(rng.tensor(&[batch, hidden], 1.0), 9);
+    let lens = [4u32, 2, 3];
+    for step in [0, 1, 3] {
+        for reverse in [false, true] {
+            let want = {
+                let b = &mut cpu();
+                let (git, ght, ht, lt) = (b.input(&gi), b.input(&gh), b.input(&h), b.input_ids(&lens));
+                let y = b.gru_cell(&git, &ght, &ht, &lt, step, reverse);
+                read(b, &y)
+            };
+            let _g = lock();
+            let b = &mut gpu_backend(WeightDType::F32);
+            let (git, ght, ht, lt) = (b.input(&gi), b.input(&gh), b.input(&h), b.input_ids(&lens));
+            let y = b.gru_cell(&git, &ght, &ht, &lt, step, reverse);
+            assert_close(&format!("gru step {step} reverse {reverse}"), &read(b, &y), &want, 2e-6, 1e-5);
+        }
+    }
+}
+
+/// Rows holding NaN or an infinity get the same code from the kernel (every variant) as from the
+/// reference.
+#[test]
+fn codebook_nearest_neighbour() {
+    let mut rng = Rng::new(31);
+    let cb = rng.tensor(&[40, 16], 1.0);
+    let x = poisoned(rng.tensor(&[9, 16], 1.0), 10);
+    fn ids<B: Backend>(b: &mut B, x: &Tensor, cb: &Tensor) -> Vec<u32> {
+        let (cbt, xt) = (b.codebook("cb", cb).unwrap(), b.input(x));
+        let o = b.nearest_code(&xt, &cbt);
+        b.read_ids(&o).unwrap()
+    }
+    let want = ids(&mut cpu(), &x, &cb);
+    let _g = lock();
+    for (variant, mut b) in gpu_variants(WeightDType::F32, true, false) {
+        assert_eq!(ids(&mut b, &x, &cb), want, "{variant}");
+    }
+}

@@ -1,0 +1,195 @@
+//! Hostile and careless input, round 2 (issue 32). Outputs as a set: every name a run will
+//! write, numbered `NAME-pP-sS.EXT` ones included, is checked before any work against the inputs
+//! (files inside `--dataset`/`--glove` too), each other and symlinks; an output symlink is
+//! written through, not replaced. Each refusal: exit 1, a message naming both flags, inputs
+//! byte-for-byte unchanged, no file or temporary left. And diagnostics never change results.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const FIX: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures");
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_attt2m"));
+    c.env_remove("ATTT2M_WEIGHTS").env_remove("ATTT2M_PROFILE").env("ATTT2M_TUNE", "0");
+    c
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("hostile-outputs-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn listing(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+/// The small synthetic bundle, once per test.
+fn bundle(d: &Path) -> PathBuf {
+    let p = d.join("small.st");
+    let o = bin().args(["synth", "--small", "--seed", "3", "--out"]).arg(&p).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    p
+}
+
+/// Runs `args` in `dir`: refused with every needle in the message, `keep` unchanged, the
+/// directory listing as before.
+fn refused(dir: &Path, args: &[&str], needles: &[&str], keep: &[&Path]) {
+    let before: Vec<Vec<u8>> = keep.iter().map(|k| std::fs::read(k).unwrap()).collect();
+    let files = listing(dir);
+    let o = bin().args(args).current_dir(dir).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
+    }
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    for (k, b) in keep.iter().zip(&before) {
+        assert_eq!(&std::fs::read(k).unwrap(), b, "{args:?} changed {}", k.display());
+    }
+    assert_eq!(listing(dir), files, "{args:?} left files behind");
+}
+
+#[test]
+fn numbered_outputs_never_replace_inputs_or_each_other() {
+    let d = scratch("numbered");
+    let st = bundle(&d);
+    let prompts = d.join("w-p0-s0.bvh");
+    std::fs::write(&prompts, "a person walks\n").unwrap();
+    refused(&d, &["generate", "--weights", "small.st", "--prompts", "w-p0-s0.bvh", "--samples", "2", "--out", "w.bvh"], &["w-p0-s0.bvh", "--out", "--prompts", "destroy"], &[&prompts, &st]);
+    // The second prompt's name.
+    std::fs::write(d.join("two.txt"), "a person walks\na person runs\n").unwrap();
+    let second = d.join("m-p1-s0.json");
+    std::fs::write(&second, "[1, 2]").unwrap();
+    refused(&d, &["generate", "--weights", "small.st", "--prompts", "two.txt", "--out", "m.json", "--codes-out", "m-p1-s0.json"], &["--out", "--codes-out", "same file"], &[&second]);
+    // A side output that is one of the numbered motions.
+    refused(&d, &["generate", "--weights", "small.st", "--text", "a person walks", "--samples", "2", "--out", "a.json", "--codes-out", "a-p0-s0.json"], &["--out", "--codes-out", "same file"], &[&st]);
+    // A continued clip named like a numbered output.
+    let clip = d.join("clip-p0-s0.npy");
+    std::fs::copy(Path::new(FIX).join("humanml3d/012314_features.npy"), &clip).unwrap();
+    refused(&d, &["generate", "--weights", "small.st", "--continue-from", "clip-p0-s0.npy", "--text", "then jumps", "--samples", "2", "--out", "clip.npy"], &["--out", "--continue-from", "destroy"], &[&clip]);
+    // A numbered name that is a directory, and one over 255 bytes: refused before any work.
+    std::fs::create_dir(d.join("x-p0-s1.bvh")).unwrap();
+    refused(&d, &["generate", "--weights", "small.st", "--text", "a person walks", "--samples", "2", "--out", "x.bvh"], &["x-p0-s1.bvh", "is a directory"], &[&st]);
+    let long = format!("{}.bvh", "n".repeat(246));
+    refused(&d, &["generate", "--weights", "small.st", "--text", "a person walks", "--samples", "2", "--out", &long], &["-p0-s0.bvh", "at most 255"], &[&st]);
+}
+
+#[cfg(unix)]
+#[test]
+fn symlinks_are_seen_through_and_written_through() {
+    let d = scratch("symlinks");
+    let st = bundle(&d);
+    // Two outputs that are one file through a symlink.
+    std::fs::write(d.join("real.json"), "old").unwrap();
+    std::os::unix::fs::symlink("real.json", d.join("alias.json")).unwrap();
+    refused(&d, &["generate", "--weights", "small.st", "--text", "a person walks", "--out", "real.json", "--codes-out", "alias.json"], &["--out", "--codes-out", "same file"], &[&st, &d.join("real.json")]);
+    // An input behind a symlink.
+    std::os::unix::fs::symlink("small.st", d.join("bundle-link.json")).unwrap();
+    refused(&d, &["generate", "--weights", "small.st", "--text", "a person walks", "--out", "bundle-link.json"], &["--out", "--weights", "destroy"], &[&st]);
+    // An output symlink is written through: the link stays, its target gets the motion.
+    let o = bin().args(["generate", "--weights", "small.st", "--seed", "1", "--text", "a person walks", "--quiet", "--out", "alias.json"]).current_dir(&d).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::symlink_metadata(d.join("alias.json")).unwrap().file_type().is_symlink(), "the link was replaced");
+    let written = std::fs::read_to_string(d.join("real.json")).unwrap();
+    assert!(written.starts_with('{'), "the target holds the motion: {}", &written[..written.len().min(40)]);
+    assert!(listing(&d).iter().all(|f| !f.ends_with(".tmp")), "{:?}", listing(&d));
+}
+
+#[test]
+fn an_eval_report_inside_the_dataset_or_glove_is_refused() {
+    let d = scratch("eval");
+    let st = bundle(&d);
+    let copy_dir = |from: &Path, to: &Path| {
+        let o = Command::new("cp").arg("-r").arg(from).arg(to).output().unwrap();
+        assert!(o.status.success());
+    };
+    copy_dir(&Path::new(FIX).join("humanml3d_mini"), &d.join("mini"));
+    copy_dir(&Path::new(FIX).join("humanml3d_mini/glove"), &d.join("glove"));
+    let test_txt = d.join("mini/test.txt");
+    let glove = d.join("glove/our_vab_data.npy");
+    let evaluator = Path::new(FIX).join("evaluator/evaluator_dev.finest.tar");
+    let ev = evaluator.to_str().unwrap();
+    for (out, flag) in [("mini/test.txt", "--dataset"), ("glove/our_vab_data.npy", "--glove"), ("mini/new.json", "--dataset")] {
+        refused(&d, &["eval", "--weights", "small.st", "--dataset", "mini", "--evaluator", ev, "--glove", "glove", "--out", out], &["--out", flag, "inside"], &[&test_txt, &glove, &st]);
+    }
+}
+
+/// `ATTT2M_PROFILE=2` times every dispatch on copies after its pass: the files a run writes are
+/// byte-identical with and without it (it used to re-run dispatches in place, so residual adds
+/// and cache writes happened twice), and selftest passes under it.
+#[test]
+fn per_dispatch_profiling_changes_no_result() {
+    let d = scratch("profile");
+    bundle(&d);
+    let run = |profile: Option<&str>, tag: &str| -> Vec<Vec<u8>> {
+        let mut c = bin();
+        if let Some(p) = profile {
+            c.env("ATTT2M_PROFILE", p);
+        }
+        let names = [format!("{tag}.npy"), format!("{tag}.json"), format!("{tag}-codes.json")];
+        let o = c.args(["generate", "--weights", "small.st", "--seed", "4", "--text", "a person walks", "--samples", "2", "--quiet", "--out", &names[0], "--out", &names[1], "--codes-out", &names[2]]).current_dir(&d).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        if profile == Some("2") {
+            assert!(String::from_utf8_lossy(&o.stderr).contains(" ms  "), "per-dispatch times printed");
+        }
+        let files = ["-p0-s0.npy", "-p0-s1.npy", "-p0-s0.json", "-p0-s1.json", "-codes.json"];
+        files.iter().map(|f| std::fs::read(d.join(format!("{tag}{f}"))).unwrap()).collect()
+    };
+    let plain = run(None, "plain");
+    assert_eq!(run(Some("2"), "timed"), plain, "ATTT2M_PROFILE=2 changed an output");
+    assert_eq!(run(Some("1"), "summary"), plain, "ATTT2M_PROFILE=1 changed an output");
+    let o = bin().args(["selftest", "--quick"]).env("ATTT2M_PROFILE", "2").output().unwrap();
+    assert!(o.status.success(), "selftest under ATTT2M_PROFILE=2: {}", String::from_utf8_lossy(&o.stdout));
+}
+
+/// An unwritable stderr (`2>/dev/full`) or one whose reader is gone loses messages, never the
+/// run: the outputs are written and the exit status is the run's (it was 101, a panic in
+/// `eprintln!`); SIGINT still stops a run whose stderr is a broken pipe, with exit 130 and
+/// nothing left behind.
+#[cfg(unix)]
+#[test]
+fn a_stderr_that_cannot_be_written_never_panics() {
+    use std::process::Stdio;
+    let d = scratch("stderr");
+    bundle(&d);
+    let full = || Stdio::from(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap());
+    let o = bin().args(["generate", "--weights", "small.st", "--text", "a person walks", "--out", "w.bvh"]).current_dir(&d).stderr(full()).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "a good run with stderr on /dev/full");
+    assert!(d.join("w.bvh").exists());
+    let o = bin().args(["generate", "--weights", "missing.st", "--text", "a person walks", "--out", "x.bvh"]).current_dir(&d).stderr(full()).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "a refused run with stderr on /dev/full");
+    let o = bin().args(["generate", "--weights", "small.st", "--text", "a person walks", "--temperature", "-1", "--out", "x.bvh"]).current_dir(&d).stderr(full()).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "a usage error with stderr on /dev/full");
+    assert!(!d.join("x.bvh").exists());
+    // stderr a pipe nobody reads any more, then SIGINT while the run works.
+    let out = d.join("sig");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut child = bin()
+        .args(["generate", "--text", "a person walks", "--samples", "40", "--out", "m.gif", "--weights"])
+        .arg(d.join("small.st"))
+        .current_dir(&out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take());
+    std::thread::sleep(std::time::Duration::from_millis(600));
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t0.elapsed().as_secs() < 60, "SIGINT was ignored");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    match status.code() {
+        Some(130) => assert!(listing(&out).is_empty(), "{:?}", listing(&out)),
+        Some(0) => assert_eq!(listing(&out).len(), 40, "finished before the signal"),
+        c => panic!("exit {c:?} after SIGINT with a broken stderr"),
+    }
+}
