@@ -297,7 +297,8 @@ const CASES: &[Case] = &[
     c(&["bench", "--reps", "0"], 2, &["--reps"]),
     c(&["bench", "--e2e-only", "--batches", "0"], 2, &["--batches"]),
     c(&["tune", "--reps", "0"], 2, &["--reps"]),
-    c(&["tune", "--cache", "@garbage.bin"], 1, &["garbage.bin"]),
+    // A corrupt cache is replaced by `tune` (tests/tune.rs); one that is not a file is refused.
+    c(&["tune", "--cache", "@fifo"], 1, &["fifo", "not a regular file"]),
     c(&["selftest", "--adapter", "no-such-adapter-xyz"], 1, &["no-such-adapter-xyz"]),
     c(&["synth", "--small", "--out", "^nodir/s.safetensors"], 1, &["does not exist"]),
     c(&["synth", "--small", "--dataset", "mars", "--out", "^s.safetensors"], 2, &["mars"]),

@@ -193,3 +193,36 @@ fn a_stderr_that_cannot_be_written_never_panics() {
         c => panic!("exit {c:?} after SIGINT with a broken stderr"),
     }
 }
+
+/// A small `.pth` whose deflated storage claims far more than the memory free is refused before
+/// anything is inflated, naming the storage and both sizes (it used to inflate, then copy, the
+/// whole claim). Under a 1 GB address-space limit: a 512 MiB claim, a ~0.5 MB file.
+#[cfg(unix)]
+#[test]
+fn a_pth_storage_claiming_more_than_the_memory_is_refused_before_inflating() {
+    use std::io::Write;
+    let d = scratch("pth-bomb");
+    // {'w': tensor (3, 2) over a float storage of 2^27 elements (512 MiB)}.
+    let pkl = b"\x80\x02}X\x01\x00\x00\x00wctorch._utils\n_rebuild_tensor_v2\n((X\x07\x00\x00\x00storagectorch\nFloatStorage\nX\x01\x00\x00\x000X\x03\x00\x00\x00cpuJ\x00\x00\x00\x08tQK\x00K\x03K\x02\x86K\x02K\x01\x86\x89ccollections\nOrderedDict\n)RtRs.";
+    let path = d.join("bomb.pth");
+    {
+        let mut w = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+        let stored = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+        let deflated = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated).large_file(false);
+        w.start_file("archive/data.pkl", stored).unwrap();
+        w.write_all(pkl).unwrap();
+        w.start_file("archive/data/0", deflated).unwrap();
+        let zeros = vec![0u8; 1 << 20];
+        for _ in 0..512 {
+            w.write_all(&zeros).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let size = std::fs::metadata(&path).unwrap().len();
+    assert!(size < 4 << 20, "the bomb is small: {size} bytes");
+    let exe = env!("CARGO_BIN_EXE_attt2m");
+    let o = Command::new("sh").arg("-c").arg(format!("ulimit -v 1000000; exec '{exe}' inspect bomb.pth")).current_dir(&d).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("bomb.pth") && err.contains("storages claim 512 MB") && err.contains("free"), "{err}");
+}

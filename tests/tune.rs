@@ -92,12 +92,34 @@ fn tune_cache_decides_the_kernels_and_is_keyed_by_adapter_and_build() {
     let ch = tune::choices_for(&gpu, Some(&path)).unwrap();
     assert!(matches!(ch.why, Why::Profile(_)), "a stale entry must not apply: {:?}", ch.why);
 
-    // A corrupt cache is an error naming the file, for the engine and for `tune`.
+    // A corrupt cache blocks nothing: the engine and selftest warn and run the profile's
+    // kernels; `tune` replaces it with a good one (a repair), warning.
     std::fs::write(&path, b"{ not json").unwrap();
-    let err = tune::choices_for(&gpu, Some(&path)).unwrap_err().to_string();
-    assert!(err.contains("tune.json") && err.contains("not a tune cache"), "{err}");
+    let ch = tune::choices_for(&gpu, Some(&path)).unwrap();
+    assert!(matches!(ch.why, Why::Profile(_)), "a corrupt cache is ignored: {:?}", ch.why);
+    let o = bin().args(["selftest", "--quick"]).env("ATTT2M_TUNE_CACHE", &path).output().unwrap();
+    assert!(o.status.success(), "selftest with a corrupt cache: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("ignoring the tune cache"), "{}", String::from_utf8_lossy(&o.stderr));
     let o = bin().args(["tune", "--reps", "1", "--cache"]).arg(&path).output().unwrap();
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("tune.json"), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("tune.json") && err.contains("replaced"), "{err}");
+    assert!(TuneCache::load(&path).unwrap().find(&key).is_some(), "the repaired cache holds this adapter's entry");
+    // Not a regular file (a FIFO would block a reader): refused by the reader, before any read.
+    let fifo = dir.join("fifo.json");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let err = TuneCache::load(&fifo).unwrap_err().to_string();
+    assert!(err.contains("fifo.json") && err.contains("not a regular file"), "{err}");
+    // Two updates at once keep both entries (read-modify-write under a lock).
+    let shared = dir.join("shared.json");
+    let threads: Vec<_> = (0..8)
+        .map(|i| {
+            let (shared, mut e) = (shared.clone(), entry.clone());
+            e.key.name = format!("adapter {i}");
+            std::thread::spawn(move || TuneCache::update(&shared, |c| c.put(e)).unwrap())
+        })
+        .collect();
+    threads.into_iter().for_each(|t| t.join().unwrap());
+    assert_eq!(TuneCache::load(&shared).unwrap().entries.len(), 8, "no entry lost");
     std::env::remove_var("ATTT2M_TUNE_CACHE");
 }

@@ -32,14 +32,10 @@ pub fn script(compose: &[String], file: Option<&Path>) -> anyhow::Result<Vec<Seg
         script.push(Segment::parse(spec).with_context(|| "--compose".to_string())?);
     }
     if let Some(f) = file {
-        let text = crate::io::read_text(f).with_context(|| format!("{}: cannot read the --compose-file", f.display()))?;
+        let lines = crate::io::text_lines(f).with_context(|| format!("{}: cannot read the --compose-file", f.display()))?;
         let before = script.len();
-        for (i, line) in text.lines().enumerate() {
-            let line = line.trim();
-            if line.is_empty() || line.starts_with("//") {
-                continue;
-            }
-            script.push(Segment::parse(line).with_context(|| format!("{}:{}: --compose-file", f.display(), i + 1))?);
+        for (n, line) in lines.iter().filter(|(_, l)| !l.starts_with("//")) {
+            script.push(Segment::parse(line).with_context(|| format!("{}:{n}: --compose-file", f.display()))?);
         }
         if script.len() == before {
             bail!("{}: the --compose-file has no segments (one TEXT#SECONDS a line)", f.display());
@@ -118,7 +114,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             times.add(&comp.times);
             for c in &comp.motions {
                 for s in c.segments.iter().filter(|s| s.truncated) {
-                    pb.suspend(|| note!("warning: segment `{}` was longer than CLIP's 77 tokens and was truncated", s.text));
+                    pb.suspend(|| note!("warning: segment `{}` was longer than CLIP's 77 tokens and was truncated", crate::io::tokenizer::preview(&s.text)));
                 }
                 let caption: Vec<&str> = c.segments.iter().map(|s| s.text.as_str()).collect();
                 let caption = caption.join(" | ");

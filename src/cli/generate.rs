@@ -108,13 +108,22 @@ pub struct GenerateArgs {
 /// Reads the prompts of `--text` and `--prompts`.
 pub fn prompts(args: &GenerateArgs) -> anyhow::Result<Vec<String>> {
     let mut v = args.text.clone();
+    for t in &v {
+        if let Err(why) = crate::io::tokenizer::check_text(t) {
+            bail!("--text {:?} {why}", crate::io::tokenizer::preview(t));
+        }
+    }
     if let Some(p) = &args.prompts {
-        let s = crate::io::read_text(p).with_context(|| format!("{}: cannot read the prompts file", p.display()))?;
-        let lines: Vec<String> = s.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect();
+        let lines = crate::io::text_lines(p).with_context(|| format!("{}: cannot read the prompts file", p.display()))?;
         if lines.is_empty() {
             bail!("{}: the prompts file has no prompts (one per line)", p.display());
         }
-        v.extend(lines);
+        for (n, line) in &lines {
+            if let Err(why) = crate::io::tokenizer::check_text(line) {
+                bail!("{}:{n}: the prompt {why}", p.display());
+            }
+        }
+        v.extend(lines.into_iter().map(|(_, l)| l));
     }
     if v.is_empty() {
         bail!("no prompt: give --text \"...\" or --prompts FILE");

@@ -45,8 +45,8 @@ pub struct SampleArgs {
     /// Keep only the K most likely classes (multinomial only; 0 = all).
     #[arg(long, conflicts_with = "greedy", default_value_t = 0)]
     pub top_k: usize,
-    /// Draw N samples in one batch; the output becomes an array of arrays.
-    #[arg(long)]
+    /// Draw N samples in one batch (1 to 1024); the output becomes an array of arrays.
+    #[arg(long, value_parser = super::batch_size)]
     pub samples: Option<usize>,
     /// END is masked until this many codes exist.
     #[arg(long, default_value_t = 1)]

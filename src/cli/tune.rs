@@ -27,8 +27,14 @@ pub struct TuneArgs {
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
     let path = args.cache.clone().or_else(tune::default_cache_path).ok_or_else(|| anyhow::anyhow!("no cache path: set --cache or $ATTT2M_TUNE_CACHE (no $HOME)"))?;
-    // Read it first: an unreadable cache is an error before minutes of timing, not after.
-    let mut cache = tune::TuneCache::load(&path)?;
+    // A cache that is not a regular file is refused before minutes of timing; a corrupt one is
+    // replaced (warned about), which is how it is repaired.
+    if std::fs::metadata(&path).is_ok_and(|m| !m.is_file()) {
+        anyhow::bail!("{}: is not a regular file; the tune cache must be a file (--cache)", path.display());
+    }
+    if let Err(e) = tune::TuneCache::load(&path) {
+        note!("warning: {e}; it will be replaced");
+    }
     if !args.json {
         println!("adapter: {}", gpu.describe());
         println!("before: {}", tune::describe(&tune::choices_for(&gpu, Some(&path))?));
@@ -36,8 +42,8 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     }
     let entry = tune::tune(&gpu, args.reps as usize, !args.json)?;
     let chosen = tune::choices_of(&entry, &gpu, &path);
-    cache.put(entry.clone());
-    cache.save(&path)?;
+    // Read, add, write under a lock: two tune runs at once both keep their entries.
+    tune::TuneCache::update(&path, |cache| cache.put(entry.clone()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&entry)?);
     } else {

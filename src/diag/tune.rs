@@ -113,14 +113,35 @@ pub fn default_cache_path() -> Option<PathBuf> {
     Some(base.join("attt2m").join("tune.json"))
 }
 
+/// The largest tune cache read (an entry is a few KB; thousands of adapters and builds fit).
+pub const MAX_CACHE_BYTES: u64 = 16 << 20;
+
 impl TuneCache {
-    /// Reads `path`; a missing file is an empty cache, an unreadable one an error naming it.
+    /// Reads `path`: a missing file is an empty cache; anything but a regular file of at most
+    /// [`MAX_CACHE_BYTES`] holding a cache (a FIFO, `/dev/zero`, a corrupt file) is an error naming
+    /// it, before anything proportional to it is read.
     pub fn load(path: &Path) -> Result<TuneCache> {
-        match std::fs::read(path) {
-            Ok(bytes) => serde_json::from_slice(&bytes).map_err(|e| Error::format(path, format!("not a tune cache ({e}); delete it or run `attt2m tune` again"))),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(TuneCache::default()),
-            Err(e) => Err(Error::io(path, e)),
+        match std::fs::metadata(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(TuneCache::default()),
+            Err(e) => return Err(Error::io(path, e)),
+            Ok(m) if !m.is_file() => return Err(Error::format(path, "is not a regular file; a tune cache is a JSON file (delete it or run `attt2m tune` again)")),
+            Ok(m) if m.len() > MAX_CACHE_BYTES => {
+                return Err(Error::format(path, format!("is {} bytes; a tune cache is at most {} MiB (delete it or run `attt2m tune` again)", m.len(), MAX_CACHE_BYTES >> 20)))
+            }
+            Ok(_) => {}
         }
+        let bytes = crate::io::read_file(path)?;
+        serde_json::from_slice(&bytes).map_err(|e| Error::format(path, format!("not a tune cache ({e}); delete it or run `attt2m tune` again")))
+    }
+
+    /// [`TuneCache::load`] for the commands that only use the cache: an unusable cache is a
+    /// warning (the adapter profile's kernels run, as with no cache), never a failure; `attt2m
+    /// tune` replaces it.
+    pub fn load_or_warn(path: &Path) -> TuneCache {
+        TuneCache::load(path).unwrap_or_else(|e| {
+            note!("warning: ignoring the tune cache: {e}");
+            TuneCache::default()
+        })
     }
 
     /// Writes `path` atomically (temporary file, then rename), creating its directory.
@@ -130,6 +151,23 @@ impl TuneCache {
         }
         let text = serde_json::to_vec_pretty(self).map_err(|e| Error::invalid(format!("tune cache: {e}")))?;
         crate::io::write_atomic(path, &text)
+    }
+
+    /// Reads the cache at `path`, changes it with `f`, and writes it back, holding an exclusive
+    /// lock on `PATH.lock` throughout, so concurrent updates do not lose each other's entries. A
+    /// corrupt cache is started afresh.
+    pub fn update(path: &Path, f: impl FnOnce(&mut TuneCache)) -> Result<()> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        }
+        let lock_path = path.with_extension("json.lock");
+        let lock = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(|e| Error::io(&lock_path, e))?;
+        lock.lock().map_err(|e| Error::io(&lock_path, e))?;
+        let mut cache = TuneCache::load(path).unwrap_or_default();
+        f(&mut cache);
+        let saved = cache.save(path);
+        let _ = lock.unlock();
+        saved
     }
 
     /// The entry for `key`.
@@ -164,7 +202,7 @@ pub fn choices_for(gpu: &Gpu, path: Option<&Path>) -> Result<Choices> {
         Some(p) if gpu.options.tune => p,
         _ => return Ok(Choices::for_gpu(gpu)),
     };
-    let cache = TuneCache::load(&path)?;
+    let cache = TuneCache::load_or_warn(&path);
     Ok(match cache.find(&TuneKey::of(gpu)) {
         Some(e) => choices_of(e, gpu, &path),
         None => Choices::for_gpu(gpu),

@@ -41,15 +41,19 @@ impl Segment {
             Some((t, s)) => (t.trim(), s.trim()),
             None => (spec.trim(), ""),
         };
+        let shown = crate::io::tokenizer::preview(spec);
         if text.is_empty() {
-            return Err(Error::option("compose", format!("`{spec}`: no text before `#` (expected TEXT#SECONDS)")));
+            return Err(Error::option("compose", format!("`{shown}`: no text before `#` (expected TEXT#SECONDS)")));
+        }
+        if let Err(why) = crate::io::tokenizer::check_text(text) {
+            return Err(Error::option("compose", format!("`{shown}`: the text {why}")));
         }
         let length = if secs.is_empty() {
             None
         } else {
             match secs.parse::<f32>() {
                 Ok(s) if s.is_finite() && s > 0.0 => Some(Length::Seconds(s)),
-                _ => return Err(Error::option("compose", format!("`{spec}`: `{secs}` after `#` is not a positive number of seconds (expected TEXT#SECONDS, or TEXT# to let END decide)"))),
+                _ => return Err(Error::option("compose", format!("`{shown}`: `{}` after `#` is not a positive number of seconds (expected TEXT#SECONDS, or TEXT# to let END decide)", crate::io::tokenizer::preview(secs)))),
             }
         };
         Ok(Segment { text: text.to_string(), length })
@@ -234,6 +238,7 @@ impl<B: Backend> Engine<B> {
         let mut tokens = Vec::with_capacity(texts.len());
         let mut truncated = Vec::with_capacity(texts.len());
         for text in &texts {
+            crate::io::tokenizer::check_text(text).map_err(|why| Error::option("text", format!("segment text {:?} {why}", crate::io::tokenizer::preview(text))))?;
             let (ids, cut) = m.tokenizer.encode(text)?;
             tokens.push(ids);
             truncated.push(cut);

@@ -328,6 +328,9 @@ impl<B: Backend> Engine<B> {
                 (o.min_tokens, o.max_tokens) = (n, Some(n));
             }
         }
+        if o.min_tokens == 0 {
+            return Err(Error::option("min_tokens", "min tokens must be at least 1: a motion is at least one code (END first would leave nothing to decode)"));
+        }
         Ok(SequenceDraw { options: o, stream: sample as u32 })
     }
 
@@ -402,8 +405,12 @@ impl<B: Backend> Engine<B> {
         let t = Instant::now();
         let mut tokens = Vec::with_capacity(prompts.len());
         let mut truncated = Vec::with_capacity(prompts.len());
-        for text in &texts[prompts.clone()] {
+        for (i, text) in texts[prompts.clone()].iter().enumerate() {
+            crate::io::tokenizer::check_text(text.as_ref()).map_err(|why| Error::option("text", format!("prompt {}: the text {why}", prompts.start + i)))?;
             let (ids, cut) = m.tokenizer.encode(text.as_ref())?;
+            if ids[1] == m.tokenizer.eot() {
+                return Err(Error::option("text", format!("prompt {}: the tokenizer maps {:?} to no tokens", prompts.start + i, crate::io::tokenizer::preview(text.as_ref()))));
+            }
             tokens.push(ids);
             truncated.push(cut);
         }

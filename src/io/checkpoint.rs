@@ -98,6 +98,27 @@ fn load_inner(
     let u = unpickle(path, &pkl)?;
     let entries = select_state_dict(&u, key, fallback).map_err(fmt)?;
 
+    // Bounded before allocation: the storages the state_dict names, as the pickle sizes them, must
+    // fit the memory free (they are read, then copied out), before any is inflated (a few MB of
+    // deflated zeros can claim gigabytes).
+    let mut claimed: HashMap<&str, u64> = HashMap::new();
+    for (_, ti) in &entries {
+        let st = &u.tensors[*ti].storage;
+        let bytes = (st.numel as u64).checked_mul(st.dtype.size() as u64).ok_or_else(|| fmt(format!("storage `{}`: size overflows", st.key)))?;
+        claimed.insert(st.key.as_str(), bytes);
+    }
+    let total: u64 = claimed.values().fold(0u64, |a, &b| a.saturating_add(b));
+    if let Some(free) = crate::gpu::host_available() {
+        if total.saturating_mul(2) > free {
+            let (key, largest) = claimed.iter().max_by_key(|(_, b)| **b).map(|(k, b)| (*k, *b)).unwrap_or(("?", 0));
+            return Err(fmt(format!(
+                "its storages claim {} MB (the largest, `{key}`, {} MB); reading and converting them needs twice that and {} MB of memory are free",
+                total >> 20,
+                largest >> 20,
+                free >> 20
+            )));
+        }
+    }
     let mut storages: HashMap<String, Rc<Vec<u8>>> = HashMap::new();
     let mut storage_bytes = 0usize;
     let mut out_bytes = 0usize;

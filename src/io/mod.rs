@@ -34,6 +34,31 @@ pub fn read_text(path: &Path) -> Result<String> {
     String::from_utf8(read_file(path)?).map_err(|e| Error::format(path, format!("not UTF-8 text: {e}")))
 }
 
+/// The largest prompts or script file read (10^5 prompts of CLIP's length are ~30 MB).
+pub const MAX_TEXT_FILE: u64 = 64 << 20;
+
+/// The lines of a prompts or script file: at most [`MAX_TEXT_FILE`] bytes (checked before
+/// reading), UTF-8, a leading byte-order mark dropped, `\n`, `\r\n` and lone `\r` all ending a
+/// line, each trimmed; a NUL byte is an error naming its line. Returns (line number, text) for the
+/// lines that are not blank.
+pub fn text_lines(path: &Path) -> Result<Vec<(usize, String)>> {
+    regular_file(path)?;
+    let len = std::fs::metadata(path).map_err(|e| Error::io(path, e))?.len();
+    if len > MAX_TEXT_FILE {
+        return Err(Error::format(path, format!("is {len} bytes; a prompts or script file may be at most {} MiB (split it)", MAX_TEXT_FILE >> 20)));
+    }
+    let text = read_text(path)?;
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    let mut out = Vec::new();
+    for (i, line) in text.split('\n').flat_map(|l| l.split('\r')).enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        if line.contains('\0') {
+            return Err(Error::format(path, format!("line {} holds a NUL byte; a text file was expected", i + 1)));
+        }
+        out.push((i + 1, line.trim().to_string()));
+    }
+    Ok(out)
+}
+
 pub use output::{check_destination, staged, write_atomic};
 
 #[cfg(feature = "gif")]

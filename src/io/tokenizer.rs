@@ -52,19 +52,25 @@ impl ClipTokenizer {
         Ok(ClipTokenizer { inner, sot, eot, unbyte: byte_alphabet_inverse() })
     }
 
+    /// The end-of-text id (what follows a text's last token).
+    pub fn eot(&self) -> u32 {
+        self.eot
+    }
+
     /// `clip.tokenize(text, truncate=True)`: `[SOT] + ids + [EOT]` zero-padded to 77, or cut to
     /// 77 with EOT last. The flag says whether the text was cut.
     pub fn encode(&self, text: &str) -> Result<(Vec<u32>, bool)> {
+        let (head, cut) = text_head(text);
         let enc = self
             .inner
-            .encode(text, false)
+            .encode(head.as_ref(), false)
             .map_err(|e| Error::invalid(format!("cannot tokenize {:?}: {e}", preview(text))))?;
         let mut ids = Vec::with_capacity(CONTEXT);
         ids.push(self.sot);
         ids.extend_from_slice(enc.get_ids());
         ids.push(self.eot);
-        let truncated = ids.len() > CONTEXT;
-        if truncated {
+        let truncated = ids.len() > CONTEXT || cut;
+        if ids.len() > CONTEXT {
             ids.truncate(CONTEXT);
             ids[CONTEXT - 1] = self.eot;
         }
@@ -108,8 +114,57 @@ impl ClipTokenizer {
 }
 
 /// The first characters of a text, for error messages.
-fn preview(text: &str) -> String {
-    text.chars().take(40).collect()
+/// Whether `text` can be a prompt (the engine's and the command line's entry points ask; the
+/// tokenizer itself takes any text, as CLIP does): not empty or only whitespace, no control
+/// characters but whitespace. Else what is wrong with it.
+pub fn check_text(text: &str) -> std::result::Result<(), String> {
+    if text.trim().is_empty() {
+        return Err("is empty (or only whitespace): describe the motion".into());
+    }
+    if let Some(c) = text.chars().find(|c| c.is_control() && !c.is_whitespace()) {
+        return Err(format!("holds the control character U+{:04X}: give plain text", c as u32));
+    }
+    Ok(())
+}
+
+/// The first 40 characters of `text`, with `…` where there were more (for messages).
+pub fn preview(text: &str) -> String {
+    let mut p: String = text.chars().take(40).collect();
+    if p.len() < text.len() {
+        p.push('…');
+    }
+    p
+}
+
+/// Bytes of a text that are tokenized at most ([`ClipTokenizer::encode`]): the first 77 tokens
+/// come from well within them (no CLIP token is more than a few dozen bytes), so a longer text is
+/// cut before BPE, whose cost and memory grow with the text (a 100 MB line took 8 GB).
+pub const MAX_TEXT_BYTES: usize = 16 << 10;
+
+/// `text` with whitespace runs collapsed to one space and leading whitespace dropped (what CLIP's
+/// `whitespace_clean` does before tokenizing, so the tokens are the same), cut after
+/// [`MAX_TEXT_BYTES`]; and whether it was cut.
+fn text_head(text: &str) -> (std::borrow::Cow<'_, str>, bool) {
+    if text.len() <= MAX_TEXT_BYTES {
+        return (std::borrow::Cow::Borrowed(text), false);
+    }
+    let mut out = String::with_capacity(MAX_TEXT_BYTES + 4);
+    let mut space = true;
+    for c in text.chars() {
+        if c.is_whitespace() {
+            if !space {
+                out.push(' ');
+            }
+            space = true;
+            continue;
+        }
+        if out.len() + c.len_utf8() > MAX_TEXT_BYTES {
+            return (std::borrow::Cow::Owned(out), true);
+        }
+        out.push(c);
+        space = false;
+    }
+    (std::borrow::Cow::Owned(out), false)
 }
 
 /// Inverse of GPT-2/CLIP's `bytes_to_unicode`: printable bytes stand for themselves, the other
@@ -141,5 +196,26 @@ mod tests {
         assert_eq!(m[&'a'], b'a');
         assert_eq!(m[&'\u{100}'], 0);
         assert_eq!(m[&'\u{120}'], b' ');
+    }
+
+    /// A text far past 77 tokens is cut before BPE with the same first 77 ids, whatever
+    /// whitespace pads it; and it says so.
+    #[test]
+    fn long_texts_are_cut_before_bpe_with_the_same_ids() {
+        let t = ClipTokenizer::embedded().unwrap();
+        let words = "a person walks forward and then turns around quickly ".repeat(60);
+        let padded = format!("{}{}", " \n\t".repeat(20_000), words.replace(' ', "   "));
+        let huge = format!("{padded}{}", "x".repeat(50 << 20));
+        let (want, cut) = t.encode(&words).unwrap();
+        assert!(cut, "the plain text is past 77 tokens");
+        for text in [&padded, &huge] {
+            let t0 = std::time::Instant::now();
+            let (got, cut) = t.encode(text).unwrap();
+            assert_eq!(got, want);
+            assert!(cut);
+            assert!(t0.elapsed().as_secs() < 5, "{:?}", t0.elapsed());
+        }
+        assert_eq!(text_head("short  text").0, "short  text", "short texts go to the tokenizer as they are");
+        assert_eq!(preview(&"y".repeat(100)).chars().count(), 41);
     }
 }

@@ -82,9 +82,10 @@ pub struct SequenceDraw {
 /// The most codes `opts` allows under the model's `cap`, or the option at fault. Errors, not
 /// silent clamps: the caller asked for something the model cannot give.
 pub fn max_codes(opts: &SampleOptions, cap: usize) -> Result<usize> {
-    let temperature_ok = opts.temperature > 0.0 && opts.temperature.is_finite();
+    // The kernels scale logits by 1/T: a T whose reciprocal overflows (1e-39) is refused too.
+    let temperature_ok = opts.temperature > 0.0 && opts.temperature.is_finite() && (1.0 / opts.temperature).is_finite();
     if !opts.greedy && !temperature_ok {
-        return Err(Error::option("temperature", format!("temperature (--temperature) must be positive and finite, got {}", opts.temperature)));
+        return Err(Error::option("temperature", format!("temperature (--temperature) must be positive, finite and at least {:e} (1/T must be finite), got {}", 1.0 / f32::MAX, opts.temperature)));
     }
     let max = match opts.max_tokens {
         Some(0) => return Err(Error::option("max_tokens", "max tokens (--max-tokens) must be at least 1")),
