@@ -226,3 +226,43 @@ fn a_pth_storage_claiming_more_than_the_memory_is_refused_before_inflating() {
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("bomb.pth") && err.contains("storages claim 512 MB") && err.contains("free"), "{err}");
 }
+
+/// An f32 `.npy` of `shape`.
+fn write_npy(path: &Path, shape: &[usize], data: &[f32]) {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({}), }}", dims.join(", "));
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((header.len() as u16).to_le_bytes());
+    b.extend(header.as_bytes());
+    b.extend(data.iter().flat_map(|x| x.to_le_bytes()));
+    std::fs::write(path, b).unwrap();
+}
+
+/// encode, decode and reconstruct take motions of any length, in windows where one pass would not
+/// fit (they failed past ~3100 frames with a message about `generate --batch-size`); the windowed
+/// results equal the one-pass ones (tests/compose.rs) and are consistent with each other here.
+#[test]
+fn stage_commands_take_long_motions() {
+    let d = scratch("long-vq");
+    bundle(&d);
+    let frames = 4000;
+    let mut rng = attt2m::Rng::new(5);
+    let data: Vec<f32> = (0..frames * 263).map(|_| rng.range(-1.0, 1.0)).collect();
+    write_npy(&d.join("m.npy"), &[frames, 263], &data);
+    let ok = |args: &[&str]| {
+        let o = bin().args(args).current_dir(&d).output().unwrap();
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    };
+    ok(&["encode", "--vqvae", "small.st", "--motion", "m.npy", "--out", "codes.json"]);
+    let codes: Vec<u32> = serde_json::from_str(&std::fs::read_to_string(d.join("codes.json")).unwrap()).unwrap();
+    assert_eq!(codes.len(), frames / 4);
+    ok(&["decode", "--vqvae", "small.st", "--codes", "codes.json", "--out", "dec.npy"]);
+    ok(&["reconstruct", "--vqvae", "small.st", "--motion", "m.npy", "--out", "rec.npy", "--codes-out", "rec.json"]);
+    let rec: Vec<u32> = serde_json::from_str(&std::fs::read_to_string(d.join("rec.json")).unwrap()).unwrap();
+    assert_eq!(rec, codes, "reconstruct's codes are encode's");
+    assert_eq!(std::fs::read(d.join("rec.npy")).unwrap(), std::fs::read(d.join("dec.npy")).unwrap(), "reconstruct's motion is decode's");
+}

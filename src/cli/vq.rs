@@ -241,7 +241,8 @@ impl Job for Encode<'_> {
     type Out = Vec<u32>;
     fn run<B: Backend>(self, b: &mut B, store: &WeightStore) -> anyhow::Result<Vec<u32>> {
         let vq = VqVae::load(b, store)?;
-        vq.encode(b, &self.0).with_context(|| self.1.display().to_string())
+        // In windows where one pass would not fit (the result is the one-pass codes).
+        vq.encode_long(b, &self.0, crate::engine::DEFAULT_DECODE_CHUNK).with_context(|| self.1.display().to_string())
     }
 }
 
@@ -250,7 +251,7 @@ impl Job for Decode<'_> {
     type Out = Tensor;
     fn run<B: Backend>(self, b: &mut B, store: &WeightStore) -> anyhow::Result<Tensor> {
         let vq = VqVae::load(b, store)?;
-        vq.decode(b, &self.0).with_context(|| self.1.display().to_string())
+        vq.decode_long(b, &self.0, crate::engine::DEFAULT_DECODE_CHUNK).with_context(|| self.1.display().to_string())
     }
 }
 
@@ -259,7 +260,7 @@ impl Job for Reconstruct<'_> {
     type Out = crate::model::vqvae::Reconstruction;
     fn run<B: Backend>(self, b: &mut B, store: &WeightStore) -> anyhow::Result<Self::Out> {
         let vq = VqVae::load(b, store)?;
-        vq.reconstruct(b, &self.0).with_context(|| self.1.display().to_string())
+        vq.reconstruct_long(b, &self.0, crate::engine::DEFAULT_DECODE_CHUNK).with_context(|| self.1.display().to_string())
     }
 }
 

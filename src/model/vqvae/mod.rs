@@ -235,6 +235,21 @@ impl<B: Backend> VqVae<B> {
         Tensor::new(vec![codes.len() * fpc, c], out)
     }
 
+    /// [`VqVae::reconstruct`] of any length: in windows of `chunk` codes
+    /// ([`VqVae::encode_long`], [`VqVae::decode_long`]) where one pass would not fit, giving the
+    /// one-pass result.
+    pub fn reconstruct_long(&self, b: &mut B, motion: &Tensor, chunk: usize) -> Result<Reconstruction> {
+        let frames = motion.shape.first().copied().unwrap_or(0);
+        let margin = self.cfg.encoder_radius().max(self.cfg.decoder_radius());
+        if self.cfg.latents(frames) <= chunk.max(1) + 2 * margin {
+            return self.reconstruct(b, motion);
+        }
+        let codes = self.encode_long(b, motion, chunk)?;
+        let out = self.decode_long(b, &codes, chunk)?;
+        let (frames, c) = (out.shape[out.shape.len() - 2], out.shape[out.shape.len() - 1]);
+        Ok(Reconstruction { codes, motion: out.reshape(&[frames, c])? })
+    }
+
     /// Encode then decode in one pass (the VQ-VAE forward at inference).
     pub fn reconstruct(&self, b: &mut B, motion: &Tensor) -> Result<Reconstruction> {
         let m = self.check_motion(motion)?;
