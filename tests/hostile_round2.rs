@@ -266,3 +266,39 @@ fn stage_commands_take_long_motions() {
     assert_eq!(rec, codes, "reconstruct's codes are encode's");
     assert_eq!(std::fs::read(d.join("rec.npy")).unwrap(), std::fs::read(d.join("dec.npy")).unwrap(), "reconstruct's motion is decode's");
 }
+
+/// Outputs of one format refuse other extensions before any work; a path ending in `/` is
+/// refused; a junk value of a switch variable is an error naming it; stale temporaries of a
+/// killed run (older than a day) are removed when a run starts writing in their directory.
+#[test]
+fn formats_slashes_switches_and_stale_temporaries() {
+    let d = scratch("formats");
+    let st = bundle(&d);
+    std::fs::write(d.join("codes.json"), "[1, 2, 3]").unwrap();
+    for (args, needles) in [
+        (vec!["decode", "--vqvae", "small.st", "--codes", "codes.json", "--out", "x.bvh"], vec!["x.bvh", "--out", "`.npy`"]),
+        (vec!["encode", "--vqvae", "small.st", "--motion", "codes.json", "--out", "x.npy"], vec!["x.npy", "`.json`"]),
+        (vec!["synth", "--small", "--out", "x.json"], vec!["x.json", "`.safetensors`"]),
+        (vec!["generate", "--weights", "small.st", "--text", "a person walks", "--out", "x.bvh/"], vec!["x.bvh", "ends with `/`"]),
+    ] {
+        refused(&d, &args, &needles, &[&st]);
+    }
+    let o = bin().args(["selftest", "--quick"]).env("ATTT2M_SUBGROUPS", "no").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("ATTT2M_SUBGROUPS=no") && err.contains("expected 1"), "{err}");
+    let o = bin().args(["selftest", "--quick"]).env("ATTT2M_PROFILE", "yes").output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("ATTT2M_PROFILE=yes"), "{}", String::from_utf8_lossy(&o.stderr));
+    // Stale temporaries: ours and old go, recent ones and others' stay.
+    let w = d.join("stale");
+    std::fs::create_dir_all(&w).unwrap();
+    for f in [".old.bvh.4242-0.tmp", ".new.bvh.4242-1.tmp", ".notes.tmp", "keep.txt"] {
+        std::fs::write(w.join(f), "x").unwrap();
+    }
+    for f in [".old.bvh.4242-0.tmp", ".notes.tmp"] {
+        assert!(Command::new("touch").args(["-d", "3 days ago"]).arg(w.join(f)).status().unwrap().success());
+    }
+    let o = bin().args(["generate", "--quiet", "--text", "a person walks", "--out", "m.json", "--weights"]).arg(&st).current_dir(&w).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(listing(&w), [".new.bvh.4242-1.tmp", ".notes.tmp", "keep.txt", "m.json"]);
+}

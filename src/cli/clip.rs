@@ -91,6 +91,7 @@ pub fn run_embed_text(args: &EmbedTextArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--clip", args.clip.as_path())];
     inputs.extend(args.tokenizer.as_deref().map(|t| ("--tokenizer", t)));
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_ext("--out", &args.out, "safetensors")?;
     let tok = load_tokenizer(args.tokenizer.as_deref())?;
     let (texts, rows) = tokenize_all(&tok, &args.texts)?;
     let store = WeightStore::open(&args.clip)?;

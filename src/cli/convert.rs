@@ -53,6 +53,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
         ("--std", args.std.as_deref()),
     ]);
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_ext("--out", &args.out, "safetensors")?;
     let opts = ConvertOptions {
         vqvae: args.vqvae.clone(),
         transformer: args.transformer.clone(),

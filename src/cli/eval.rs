@@ -146,6 +146,9 @@ pub fn run_eval(args: &EvalArgs) -> anyhow::Result<()> {
     let outputs = super::paths::given(&[("--out", args.out.as_deref())]);
     super::paths::check_outputs(&inputs, &outputs)?;
     super::paths::check_outside(&[("--dataset", &args.dataset), ("--glove", &args.glove)], &outputs)?;
+    if let Some(o) = &args.out {
+        super::paths::check_ext("--out", o, "json")?;
+    }
     // The inputs that do not need a device first: a bad file fails before any upload.
     let glove = Glove::read(&args.glove, GLOVE_PREFIX)?;
     let words = WordVectorizer::new(glove);
@@ -272,6 +275,7 @@ fn ints(store: &WeightStore, name: &str, batch: Option<usize>) -> anyhow::Result
 /// Runs `attt2m eval-embed`.
 pub fn run_eval_embed(args: &EvalEmbedArgs) -> anyhow::Result<()> {
     super::paths::check_outputs(&[("--evaluator", &args.evaluator), ("--inputs", &args.inputs)], &[("--out", &args.out)])?;
+    super::paths::check_ext("--out", &args.out, "safetensors")?;
     let io = WeightStore::open(&args.inputs)?;
     let word_embs = io.f32("word_embs")?;
     let pos_ohot = io.f32("pos_ohot")?;

@@ -123,3 +123,14 @@ pub fn check_outside(dirs: &[Named], outputs: &[Named]) -> Result<()> {
     }
     Ok(())
 }
+
+/// Refuses an output whose extension is not its command's one format (`decode --out x.bvh`
+/// would write npy bytes under a BVH name).
+pub fn check_ext(flag: &str, path: &Path, ext: &str) -> Result<()> {
+    // `.st` is safetensors' short form.
+    let also = if ext == "safetensors" { "st" } else { ext };
+    if !path.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext) || e.eq_ignore_ascii_case(also)) {
+        bail!("{}: {flag} writes a `.{ext}` file; give it a `.{ext}` name", path.display());
+    }
+    Ok(())
+}

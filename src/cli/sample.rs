@@ -82,6 +82,7 @@ pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
         ("--vqvae", args.vqvae.as_deref()),
     ]);
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_ext("--out", &args.out, "json")?;
     let store = WeightStore::open(&args.transformer)?;
     crate::io::validate::for_load(&store, &[Component::Transformer])?;
     let ids = if args.cpu {

@@ -71,6 +71,9 @@ pub fn run(args: &SeamsArgs) -> anyhow::Result<()> {
     let weights = super::generate::weights_path(&args.weights)?;
     let inputs = super::paths::given(&[("--weights", Some(weights.as_path())), ("--compose-file", args.compose_file.as_deref())]);
     super::paths::check_outputs(&inputs, &super::paths::given(&[("--json", args.json.as_deref())]))?;
+    if let Some(j) = &args.json {
+        super::paths::check_ext("--json", j, "json")?;
+    }
     let mut engine = Engine::open(&weights, &EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: None, runtime: None })?;
     let sampling = SampleOptions { seed: args.seed, temperature: args.temperature, top_k: args.top_k, ..SampleOptions::default() };
     let opts = ComposeOptions { sampling, samples: args.samples, keep: args.keep, prefix: Prefix::None, decode_chunk: DEFAULT_DECODE_CHUNK, batch_size: None };

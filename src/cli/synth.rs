@@ -35,6 +35,7 @@ pub struct SynthArgs {
 /// Generates, validates and writes the bundle.
 pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
     super::paths::check_outputs(&[], &[("--out", &args.out)])?;
+    super::paths::check_ext("--out", &args.out, "safetensors")?;
     if args.evaluator {
         use crate::io::evaluator::{synthetic_evaluator, EvaluatorSizes};
         let c = args.dataset.channels();

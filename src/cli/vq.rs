@@ -274,6 +274,7 @@ pub fn run_encode(args: &EncodeArgs) -> anyhow::Result<()> {
     ]);
     inputs.extend(args.stats.named());
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_ext("--out", &args.out, "json")?;
     let (model, flag) = match (&args.vqvae, &args.weights) {
         (Some(v), _) => (v, "--vqvae"),
         (None, Some(w)) => (w, "--weights"),
@@ -302,6 +303,7 @@ pub fn run_decode(args: &DecodeArgs) -> anyhow::Result<()> {
     let mut inputs = vec![("--vqvae", args.vqvae.as_path()), ("--codes", args.codes.as_path())];
     inputs.extend(args.stats.named());
     super::paths::check_outputs(&inputs, &[("--out", &args.out)])?;
+    super::paths::check_ext("--out", &args.out, "npy")?;
     let stats = load_stats(&args.stats)?;
     let codes = read_codes(&args.codes)?;
     let out = dispatch(&args.device, &args.vqvae, Decode(codes, &args.codes))?;
@@ -345,6 +347,11 @@ pub fn run_reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
     inputs.extend(args.stats.named());
     let outputs = super::paths::given(&[("--out", args.out.as_deref()), ("--codes-out", args.codes_out.as_deref())]);
     super::paths::check_outputs(&inputs, &outputs)?;
+    for (flag, p, ext) in [("--out", &args.out, "npy"), ("--codes-out", &args.codes_out, "json")] {
+        if let Some(p) = p {
+            super::paths::check_ext(flag, p, ext)?;
+        }
+    }
     let r = reconstruct(args)?;
     crate::io::staged(|| {
         if let Some(p) = &args.codes_out {

@@ -351,7 +351,7 @@ impl<B: Backend> Engine<B> {
             Length::Seconds(s) => return Err(Error::option("length", format!("a length of {s} seconds is not a positive duration"))),
         };
         if !(1.0..=1e7).contains(&codes) {
-            return Err(Error::option("length", format!("{len:?} is {codes} codes; a motion has at least one (and at most 10^7)")));
+            return Err(Error::option("length", format!("a length of {len} is {codes} codes; a motion has at least one (and at most 10^7)")));
         }
         Ok(codes as usize)
     }

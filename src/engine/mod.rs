@@ -93,6 +93,16 @@ pub enum Length {
     Seconds(f32),
 }
 
+impl std::fmt::Display for Length {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Length::Codes(n) => write!(f, "{n} codes"),
+            Length::Frames(n) => write!(f, "{n} frames"),
+            Length::Seconds(s) => write!(f, "{s} s"),
+        }
+    }
+}
+
 /// One generated motion.
 #[derive(Clone, Debug)]
 pub struct Generated {
@@ -340,7 +350,7 @@ impl<B: Backend> Engine<B> {
         let cap = self.model.transformer.config.block_size - 1;
         if codes > cap {
             let fpc = self.model.frames_per_code();
-            return Err(Error::option("length", format!("{len:?} is {codes} codes; the model makes 1 to {cap} ({} frames at most)", cap * fpc)));
+            return Err(Error::option("length", format!("a length of {len} is {codes} codes; the model makes 1 to {cap} ({} frames at most)", cap * fpc)));
         }
         Ok(codes)
     }

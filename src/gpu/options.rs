@@ -178,8 +178,16 @@ impl Default for RuntimeOptions {
     }
 }
 
-fn flag(name: &str) -> Option<bool> {
-    std::env::var_os(name).map(|v| v != "0")
+/// A switch variable: `1` on, `0` off, unset or empty the default; anything else is an error
+/// naming it (a misspelt value must not silently pick a side).
+fn flag(name: &str) -> Result<Option<bool>> {
+    match std::env::var(name).as_deref() {
+        Err(std::env::VarError::NotPresent) | Ok("") => Ok(None),
+        Ok("1") => Ok(Some(true)),
+        Ok("0") => Ok(Some(false)),
+        Ok(v) => Err(Error::invalid(format!("{name}={v}: expected 1 (on) or 0 (off)"))),
+        Err(std::env::VarError::NotUnicode(v)) => Err(Error::invalid(format!("{name}={}: expected 1 (on) or 0 (off)", v.to_string_lossy()))),
+    }
 }
 
 impl RuntimeOptions {
@@ -208,7 +216,7 @@ impl RuntimeOptions {
             ("ATTT2M_TUNE", &mut o.tune),
             ("ATTT2M_GUARD_BAND", &mut o.guard_band),
         ] {
-            if let Some(v) = flag(name) {
+            if let Some(v) = flag(name)? {
                 *field = v;
             }
         }
@@ -219,13 +227,15 @@ impl RuntimeOptions {
             Ok("portable") => AdapterProfile::Portable,
             Ok(v) => return Err(Error::invalid(format!("ATTT2M_ADAPTER_PROFILE={v}: expected gpu, cpu, portable or auto"))),
         };
-        o.coalesced = flag("ATTT2M_COALESCED");
-        o.pipeline = flag("ATTT2M_PIPELINE");
+        o.coalesced = flag("ATTT2M_COALESCED")?;
+        o.pipeline = flag("ATTT2M_PIPELINE")?;
         o.tune_cache = std::env::var_os("ATTT2M_TUNE_CACHE").filter(|p| !p.is_empty()).map(PathBuf::from);
         o.profile = match std::env::var("ATTT2M_PROFILE").as_deref() {
-            Err(_) | Ok("") | Ok("0") => 0,
+            Err(std::env::VarError::NotPresent) | Ok("") | Ok("0") => 0,
+            Ok("1") => 1,
             Ok("2") => 2,
-            Ok(_) => 1,
+            Ok(v) => return Err(Error::invalid(format!("ATTT2M_PROFILE={v}: expected 1 (pass timings), 2 (every dispatch timed) or 0 (off)"))),
+            Err(_) => return Err(Error::invalid("ATTT2M_PROFILE: expected 1, 2 or 0")),
         };
         Ok(o)
     }

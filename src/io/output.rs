@@ -16,6 +16,13 @@ static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Makes temporaries of one process distinct (two outputs in one directory, or one path twice).
 static SERIAL: AtomicU64 = AtomicU64::new(0);
+/// Set once a run's staged set of outputs is all in place: a signal after it ends the run as
+/// done (exit 0), since its outputs are complete; before it, with none of them.
+static COMMITTED: AtomicBool = AtomicBool::new(false);
+/// Directories whose stale temporaries this process has already removed.
+static CLEANED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+/// Temporaries of this program older than this are left by a killed run: removed.
+const STALE_SECS: u64 = 24 * 3600;
 
 thread_local! {
     /// Open [`staged`] scopes on this thread, innermost last: (temporary, destination) pairs.
@@ -59,6 +66,39 @@ fn temp_path(path: &Path) -> Result<PathBuf> {
     Ok(dir_of(path).join(format!(".{stem}.{}-{n}.tmp", std::process::id())))
 }
 
+/// Whether `name` is one of this program's temporaries (`.NAME.PID-N.tmp`, [`temp_path`]).
+fn is_our_temporary(name: &str) -> bool {
+    let Some(rest) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else { return false };
+    let Some((_, tail)) = rest.rsplit_once('.') else { return false };
+    let Some((pid, n)) = tail.split_once('-') else { return false };
+    !pid.is_empty() && !n.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()) && n.bytes().all(|b| b.is_ascii_digit())
+}
+
+/// Removes this program's temporaries in `dir` older than a day (a run killed by a signal it
+/// could not catch leaves them), once per directory per process.
+fn remove_stale_temporaries(dir: &Path) {
+    let key = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    {
+        let mut cleaned = CLEANED.lock().unwrap_or_else(|e| e.into_inner());
+        if cleaned.contains(&key) {
+            return;
+        }
+        cleaned.push(key);
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let now = std::time::SystemTime::now();
+    for e in entries.flatten().take(100_000) {
+        let name = e.file_name();
+        if !name.to_str().is_some_and(is_our_temporary) {
+            continue;
+        }
+        let old = e.metadata().ok().filter(|m| m.is_file()).and_then(|m| m.modified().ok()).and_then(|t| now.duration_since(t).ok()).is_some_and(|age| age.as_secs() > STALE_SECS);
+        if old {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Where a write to `path` lands: a symlink's target (written through, the link kept), else
 /// `path` itself.
 fn landing(path: &Path) -> PathBuf {
@@ -76,6 +116,9 @@ fn landing(path: &Path) -> PathBuf {
 /// existing directory where a file can be created (probed with a temporary). Run before any work,
 /// for every output of a command.
 pub fn check_destination(path: &Path) -> Result<()> {
+    if path.as_os_str().as_encoded_bytes().last() == Some(&b'/') {
+        return Err(Error::format(path, "ends with `/`: give a file name, not a directory"));
+    }
     let landing = landing(path);
     let path = landing.as_path();
     if path.is_dir() {
@@ -98,6 +141,7 @@ pub fn check_destination(path: &Path) -> Result<()> {
         }
         Ok(_) => {}
     }
+    remove_stale_temporaries(dir);
     let probe = temp_path(path)?;
     // Created and removed under the lock the signal handler takes before it exits, so a signal
     // meanwhile never leaves it behind.
@@ -204,6 +248,7 @@ pub fn staged<T, E: From<Error>>(f: impl FnOnce() -> std::result::Result<T, E>) 
             });
             if !outer {
                 commit(pending)?;
+                COMMITTED.store(true, Ordering::SeqCst);
             }
             Ok(v)
         }
@@ -220,6 +265,11 @@ pub fn staged<T, E: From<Error>>(f: impl FnOnce() -> std::result::Result<T, E>) 
 pub fn exit_removing_temporaries(code: i32) -> ! {
     INTERRUPTED.store(true, Ordering::SeqCst);
     let mut live = live();
+    if COMMITTED.load(Ordering::SeqCst) && live.is_empty() {
+        // The outputs were all in place when the signal came: the run is done.
+        note!("interrupted after every output was written");
+        std::process::exit(0)
+    }
     let n = live.len();
     for t in live.drain(..) {
         let _ = std::fs::remove_file(t);
