@@ -41,6 +41,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let z = sigmoid(gi[x + hd] + gh[y + hd]);
     // tanh saturates in f32 long before |v| = 15; clamping keeps exp inside the driver's
     // tanh from overflowing.
-    let n = tanh(clamp(gi[x + 2u * hd] + r * gh[y + 2u * hd], -15.0, 15.0));
+    // clamp would turn a NaN into a bound: it is kept, as torch's tanh keeps it (tested on the
+    // bits: a compiler may assume floats are never NaN).
+    let v = gi[x + 2u * hd] + r * gh[y + 2u * hd];
+    let nan = (bitcast<u32>(v) & 0x7fffffffu) > 0x7f800000u;
+    let n = select(tanh(clamp(v, -15.0, 15.0)), v, nan);
     out[i] = (1.0 - z) * n + z * prev;
 }
