@@ -302,3 +302,30 @@ fn formats_slashes_switches_and_stale_temporaries() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(listing(&w), [".new.bvh.4242-1.tmp", ".notes.tmp", "keep.txt", "m.json"]);
 }
+
+/// Options that would be ignored or absurd are refused naming the flag: `--keep` without a long
+/// motion, a top-k past the model's classes, `--min-tokens 0`, a temperature whose reciprocal
+/// overflows, empty and control-character prompts, a script line holding NUL.
+#[test]
+fn options_the_run_would_ignore_or_misuse_are_refused() {
+    let d = scratch("options");
+    let st = bundle(&d);
+    std::fs::write(d.join("nul.txt"), "walk#2\nru\0n#1\n").unwrap();
+    std::fs::write(d.join("blank.txt"), "a person walks\n \t \nx\u{7}y\n").unwrap();
+    for (args, needles) in [
+        (vec!["--text", "a person walks", "--keep", "8"], vec!["--keep 8", "--compose"]),
+        (vec!["--text", "a person walks", "--top-k", "1000"], vec!["top-k 1000", "classes"]),
+        (vec!["--compose", "walk#2", "--top-k", "1000"], vec!["top-k 1000", "classes"]),
+        (vec!["--text", "a person walks", "--min-tokens", "0"], vec!["min tokens must be at least 1"]),
+        (vec!["--text", "a person walks", "--temperature", "1e-39"], vec!["temperature", "1/T"]),
+        (vec!["--text", "   "], vec!["--text", "empty"]),
+        (vec!["--text", "walk\u{1b}[31m"], vec!["control character U+001B"]),
+        (vec!["--compose-file", "nul.txt"], vec!["nul.txt", "line 2", "NUL"]),
+        (vec!["--prompts", "blank.txt"], vec!["blank.txt:3", "control character U+0007"]),
+        (vec!["--compose", "  #3"], vec!["--compose", "no text"]),
+    ] {
+        let mut a = vec!["generate", "--weights", "small.st", "--out", "o.bvh"];
+        a.extend(args);
+        refused(&d, &a, &needles, &[&st]);
+    }
+}

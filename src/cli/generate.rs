@@ -247,6 +247,9 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     if args.segments_out.is_some() {
         bail!("--segments-out describes a long motion's segments: give --compose, --compose-file or --continue-from");
     }
+    if args.keep != crate::model::compose::DEFAULT_KEEP {
+        bail!("--keep {} sets the context of a long motion's window slides: give --compose, --compose-file or --continue-from (a single prompt never slides)", args.keep);
+    }
     let texts = prompts(args)?;
     check_outputs(args, texts.len())?;
     let mut engine = open_engine(args)?;

@@ -211,10 +211,14 @@ impl<B: Backend> Engine<B> {
         let cap = m.transformer.config.block_size - 1;
         crate::model::compose::check_keep(opts.keep, cap)?;
         crate::model::sampler::max_codes(&opts.sampling, cap)?;
+        let classes = self.model.transformer.config.classes();
+        if opts.sampling.top_k > classes {
+            return Err(Error::option("top_k", format!("top-k {} exceeds the model's {classes} classes", opts.sampling.top_k)));
+        }
         let lengths: Vec<Option<usize>> = segments
             .iter()
             .enumerate()
-            .map(|(i, s)| s.length.map(|l| self.segment_codes(l).map_err(|e| Error::option("length", format!("segment {i} (`{}`): {e}", s.text)))).transpose())
+            .map(|(i, s)| s.length.map(|l| self.segment_codes(l).map_err(|e| Error::option("length", format!("segment {i} (`{}`): {e}", crate::io::tokenizer::preview(&s.text))))).transpose())
             .collect::<Result<_>>()?;
         let mut times = PhaseTimes::default();
         self.check_host_memory(&lengths, opts)?;

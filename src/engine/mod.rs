@@ -341,6 +341,10 @@ impl<B: Backend> Engine<B> {
         if o.min_tokens == 0 {
             return Err(Error::option("min_tokens", "min tokens must be at least 1: a motion is at least one code (END first would leave nothing to decode)"));
         }
+        let classes = self.model.transformer.config.classes();
+        if o.top_k > classes {
+            return Err(Error::option("top_k", format!("top-k {} exceeds the model's {classes} classes", o.top_k)));
+        }
         Ok(SequenceDraw { options: o, stream: sample as u32 })
     }
 
