@@ -6,6 +6,10 @@
 //! it); a longer run is `ATTT2M_FUZZ_SECS=600 cargo test --release --test fuzz` (docs/formats.md).
 //! A crash found becomes a case in `REGRESSIONS`.
 
+#[path = "common/files.rs"]
+mod files;
+
+use files::{mutate, npy_bytes};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -19,43 +23,6 @@ fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-/// `seed` mutated a few times, or (1 in 10) random bytes, or (1 in 10) two seeds spliced.
-fn mutate(rng: &mut attt2m::Rng, seeds: &[Vec<u8>]) -> Vec<u8> {
-    if rng.below(10) == 0 {
-        let n = rng.below(300);
-        return (0..n).map(|_| rng.below(256) as u8).collect();
-    }
-    let mut v = seeds[rng.below(seeds.len())].clone();
-    if rng.below(10) == 0 {
-        let other = &seeds[rng.below(seeds.len())];
-        let (a, b) = (rng.below(v.len() + 1), rng.below(other.len() + 1));
-        v.truncate(a);
-        v.extend_from_slice(&other[b..]);
-    }
-    for _ in 0..1 + rng.below(6) {
-        if v.is_empty() {
-            break;
-        }
-        let i = rng.below(v.len());
-        match rng.below(7) {
-            0 => v[i] = rng.below(256) as u8,
-            1 => v[i] ^= 1 << rng.below(8),
-            2 => v.insert(i, rng.below(256) as u8),
-            3 => {
-                v.remove(i);
-            }
-            4 => v.truncate(i),
-            // An "interesting" value: a digit run, a huge number, a quote or bracket.
-            5 => {
-                let s: &[u8] = [&b"99999999999999999999"[..], b"-1", b"1e39", b"\"", b"]", b"{", b"NaN", b"#", b"\n"][rng.below(9)];
-                v.splice(i..i, s.iter().copied());
-            }
-            _ => v.extend_from_within(i..v.len().min(i + 64)),
-        }
-    }
-    v
 }
 
 /// Runs `target` on mutated inputs for the budget in a thread; fails on a panic or a hang
@@ -89,19 +56,6 @@ fn fuzz(name: &'static str, seeds: Vec<Vec<u8>>, target: impl Fn(&[u8]) + Send +
     }
 }
 
-fn npy_bytes(descr: &str, shape: &str, data: &[u8]) -> Vec<u8> {
-    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((header.len() as u16).to_le_bytes());
-    b.extend(header.as_bytes());
-    b.extend(data);
-    b
-}
-
 /// Inputs that crashed a reader once (none yet): kept as cases.
 const REGRESSIONS: &[(&str, &[u8])] = &[];
 
@@ -110,7 +64,7 @@ fn npy_readers() {
     let d = scratch("npy");
     let f32s: Vec<u8> = (0..12).flat_map(|i| (i as f32 * 0.5).to_le_bytes()).collect();
     let ids: Vec<u8> = (0..5i64).flat_map(|i| i.to_le_bytes()).collect();
-    let seeds = vec![npy_bytes("<f4", "(3, 4)", &f32s), npy_bytes("<f8", "(6,)", &f32s), npy_bytes("<i8", "(5,)", &ids), npy_bytes("<f2", "(2, 3)", &f32s[..12])];
+    let seeds = vec![npy_bytes("<f4", &[3, 4], &f32s), npy_bytes("<f8", &[6], &f32s), npy_bytes("<i8", &[5], &ids), npy_bytes("<f2", &[2, 3], &f32s[..12])];
     let path = d.join("x.npy");
     fuzz("npy", seeds, move |bytes| {
         std::fs::write(&path, bytes).unwrap();

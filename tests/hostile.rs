@@ -3,6 +3,9 @@
 //! and an output directory as empty as before. Inputs are built once per run in a scratch
 //! directory (fixture copies, a small synthetic bundle, and crafted bad files).
 
+#[path = "common/files.rs"]
+mod files;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -24,22 +27,11 @@ fn scratch(name: &str) -> PathBuf {
 
 /// An f32 or i64 `.npy` of `shape` (npy v1.0, little-endian, C order).
 fn npy(path: &Path, descr: &str, shape: &[usize], data: &[u8]) {
-    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_s = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_s}, }}");
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((header.len() as u16).to_le_bytes());
-    b.extend(header.as_bytes());
-    b.extend(data);
-    std::fs::write(path, b).unwrap();
+    std::fs::write(path, files::npy_bytes(descr, shape, data)).unwrap();
 }
 
 fn f32s(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    files::f32_bytes(v)
 }
 
 /// A zip holding `archive/data.pkl` = `pickle` (the layout of `torch.save`).

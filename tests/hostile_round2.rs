@@ -4,6 +4,9 @@
 //! written through, not replaced. Each refusal: exit 1, a message naming both flags, inputs
 //! byte-for-byte unchanged, no file or temporary left. And diagnostics never change results.
 
+#[path = "common/files.rs"]
+mod files;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -227,21 +230,6 @@ fn a_pth_storage_claiming_more_than_the_memory_is_refused_before_inflating() {
     assert!(err.contains("bomb.pth") && err.contains("storages claim 512 MB") && err.contains("free"), "{err}");
 }
 
-/// An f32 `.npy` of `shape`.
-fn write_npy(path: &Path, shape: &[usize], data: &[f32]) {
-    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({}), }}", dims.join(", "));
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((header.len() as u16).to_le_bytes());
-    b.extend(header.as_bytes());
-    b.extend(data.iter().flat_map(|x| x.to_le_bytes()));
-    std::fs::write(path, b).unwrap();
-}
-
 /// encode, decode and reconstruct take motions of any length, in windows where one pass would not
 /// fit (they failed past ~3100 frames with a message about `generate --batch-size`); the windowed
 /// results equal the one-pass ones (tests/compose.rs) and are consistent with each other here.
@@ -252,7 +240,7 @@ fn stage_commands_take_long_motions() {
     let frames = 4000;
     let mut rng = attt2m::Rng::new(5);
     let data: Vec<f32> = (0..frames * 263).map(|_| rng.range(-1.0, 1.0)).collect();
-    write_npy(&d.join("m.npy"), &[frames, 263], &data);
+    std::fs::write(d.join("m.npy"), files::npy_bytes("<f4", &[frames, 263], &files::f32_bytes(&data))).unwrap();
     let ok = |args: &[&str]| {
         let o = bin().args(args).current_dir(&d).output().unwrap();
         assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));

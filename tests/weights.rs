@@ -1,5 +1,8 @@
 //! Weights I/O: checkpoints, safetensors, schema, convert, synth.
 
+#[path = "common/files.rs"]
+mod files;
+
 use attt2m::io::checkpoint::load_checkpoint;
 use attt2m::io::weights::WeightStore;
 use std::path::{Path, PathBuf};
@@ -484,7 +487,7 @@ fn fuzz_readers_never_panic_or_hang() {
         let seeds: [&[u8]; 3] = [&pkl, &small_zip, &st];
         while cases < 6000 && start.elapsed() < std::time::Duration::from_secs(8) {
             let which = cases % 3;
-            let input = mutate(&mut rng, seeds[which]);
+            let input = files::mutate(&mut rng, &[seeds[which].to_vec()]);
             let r = std::panic::catch_unwind(|| match which {
                 0 => {
                     let _ = attt2m::io::pickle::unpickle(Path::new("f.pkl"), &input);
@@ -515,30 +518,6 @@ fn fuzz_readers_never_panic_or_hang() {
     }
 }
 
-/// Random bytes, or `seed` with flipped bytes, insertions, deletions or truncation.
-fn mutate(rng: &mut attt2m::Rng, seed: &[u8]) -> Vec<u8> {
-    if rng.below(8) == 0 {
-        let n = rng.below(256);
-        return (0..n).map(|_| rng.below(256) as u8).collect();
-    }
-    let mut v = seed.to_vec();
-    for _ in 0..1 + rng.below(4) {
-        if v.is_empty() {
-            break;
-        }
-        let i = rng.below(v.len());
-        match rng.below(5) {
-            0 => v[i] = rng.below(256) as u8,
-            1 => v[i] ^= 1 << rng.below(8),
-            2 => v.insert(i, rng.below(256) as u8),
-            3 => {
-                v.remove(i);
-            }
-            _ => v.truncate(i),
-        }
-    }
-    v
-}
 
 // ---------------------------------------------------------------- convert + inspect
 

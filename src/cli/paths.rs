@@ -30,64 +30,41 @@ fn spelled(p: &Path) -> PathBuf {
     }
 }
 
-/// Whether `a` and `b` are the same existing file.
-fn same_file(a: &Path, b: &Path) -> bool {
-    match (std::fs::metadata(a), std::fs::metadata(b)) {
-        #[cfg(unix)]
-        (Ok(x), Ok(y)) => {
-            use std::os::unix::fs::MetadataExt;
-            x.dev() == y.dev() && x.ino() == y.ino()
-        }
-        #[cfg(not(unix))]
-        (Ok(_), Ok(_)) => a.canonicalize().ok() == b.canonicalize().ok(),
-        _ => false,
-    }
-}
-
-/// Refuses an output that is one of the inputs, or that two outputs share.
-pub fn check_distinct(inputs: &[Named], outputs: &[Named]) -> Result<()> {
-    for (oflag, o) in outputs {
-        for (iflag, i) in inputs {
-            if same_file(o, i) {
-                bail!("{}: {oflag} is the {iflag} input file; writing it would destroy the input (choose another output path)", o.display());
-            }
-        }
-    }
-    for (n, (aflag, a)) in outputs.iter().enumerate() {
-        for (bflag, b) in &outputs[n + 1..] {
-            if spelled(a) == spelled(b) {
-                bail!("{}: {aflag} and {bflag} name the same file; each output needs its own path", a.display());
-            }
-        }
-    }
-    Ok(())
-}
-
-/// [`check_distinct`], then every output's destination ([`crate::io::check_destination`]): run
-/// before any work, so a run that would fail to write fails before computing.
+/// [`check_output_set`] for outputs of one name each.
 pub fn check_outputs(inputs: &[Named], outputs: &[Named]) -> Result<()> {
-    for (flag, o) in outputs {
-        crate::io::check_destination(o).map_err(|e| anyhow::anyhow!("{flag}: {e}"))?;
-    }
-    check_distinct(inputs, outputs)
+    let sets: Vec<OutputSet> = outputs.iter().map(|(flag, p)| (*flag, vec![p.to_path_buf()])).collect();
+    check_output_set(inputs, &sets)
 }
 
 /// An output flag and every path it writes (one, or its numbered names).
 pub type OutputSet<'a> = (&'a str, Vec<PathBuf>);
 
-/// [`check_outputs`] over every name a run writes, for any number of them: each checked against
-/// the inputs' files (by inode) and every other output (by spelling), then each destination
-/// checked writable, before any work. Hash sets, so 10^5 numbered names cost milliseconds.
+/// Every name a run writes, for any number of them, before any work: each destination checked
+/// writable, then each name against the inputs' files (by inode) and every other output (by
+/// spelling, symlinks resolved). Hash sets, so 10^5 numbered names cost little.
 pub fn check_output_set(inputs: &[Named], outputs: &[OutputSet]) -> Result<()> {
     use std::collections::HashMap;
+    // Each destination first (a directory, a missing one, an unwritable one), as a user reads
+    // them: one probe per directory.
+    for (flag, paths) in outputs {
+        for o in paths {
+            crate::io::check_destination(o).map_err(|e| anyhow::anyhow!("{flag}: {e}"))?;
+        }
+    }
     #[cfg(unix)]
     let inode = |p: &Path| {
         use std::os::unix::fs::MetadataExt;
         std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()))
     };
     #[cfg(not(unix))]
-    let inode = |p: &Path| p.canonicalize().ok().map(|c| (0u64, { use std::hash::{Hash, Hasher}; let mut h = std::collections::hash_map::DefaultHasher::new(); c.hash(&mut h); h.finish() }));
-    let input_files: HashMap<_, &str> = inputs.iter().filter_map(|(flag, p)| inode(p).map(|i| (i, *flag))).collect();
+    let inode = |p: &Path| p.canonicalize().ok();
+    // The first flag that names a file is the one a refusal names.
+    let mut input_files: HashMap<_, &str> = HashMap::new();
+    for (flag, p) in inputs {
+        if let Some(i) = inode(p) {
+            input_files.entry(i).or_insert(*flag);
+        }
+    }
     let mut seen: HashMap<PathBuf, (&str, &Path)> = HashMap::new();
     for (flag, paths) in outputs {
         for o in paths {
@@ -100,11 +77,6 @@ pub fn check_output_set(inputs: &[Named], outputs: &[OutputSet]) -> Result<()> {
                 }
                 bail!("{}: {other} and {flag} name the same file; each output needs its own path", o.display());
             }
-        }
-    }
-    for (flag, paths) in outputs {
-        for o in paths {
-            crate::io::check_destination(o).map_err(|e| anyhow::anyhow!("{flag}: {e}"))?;
         }
     }
     Ok(())

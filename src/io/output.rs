@@ -21,6 +21,9 @@ static SERIAL: AtomicU64 = AtomicU64::new(0);
 static COMMITTED: AtomicBool = AtomicBool::new(false);
 /// Directories whose stale temporaries this process has already removed.
 static CLEANED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+/// Directories a probe file was created in by this process (one probe per directory serves every
+/// output of a run there: 10^5 numbered names need not create 10^5 probes).
+static PROBED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 /// Temporaries of this program older than this are left by a killed run: removed.
 const STALE_SECS: u64 = 24 * 3600;
 
@@ -142,6 +145,10 @@ pub fn check_destination(path: &Path) -> Result<()> {
         Ok(_) => {}
     }
     remove_stale_temporaries(dir);
+    let key = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    if PROBED.lock().unwrap_or_else(|e| e.into_inner()).contains(&key) {
+        return Ok(());
+    }
     let probe = temp_path(path)?;
     // Created and removed under the lock the signal handler takes before it exits, so a signal
     // meanwhile never leaves it behind.
@@ -152,6 +159,7 @@ pub fn check_destination(path: &Path) -> Result<()> {
     match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
         Ok(_) => {
             let _ = std::fs::remove_file(&probe);
+            PROBED.lock().unwrap_or_else(|e| e.into_inner()).push(key);
             Ok(())
         }
         Err(e) => Err(Error::format(path, format!("cannot write in {}: {e}", dir.display()))),

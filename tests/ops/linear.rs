@@ -185,17 +185,23 @@ fn lavapipe_on_vulkan(b: &attt2m::backend::GpuBackend) -> bool {
 #[test]
 fn subgroup_kernels_follow_the_adapters_subgroup_size() {
     // An adapter with subgroups of one fixed width the kernels are built for gets the subgroup
-    // family at that width; one whose width varies (or that has no subgroups, wgpu's GL backend)
-    // gets none. lavapipe's width is its SIMD width: 4, 8 or 16 lanes (LP_NATIVE_VECTOR_WIDTH).
+    // family at the width it executes (the probe's; where that differs from its report, the note
+    // says so); one whose width varies (or that has no subgroups, wgpu's GL backend) gets none.
+    // lavapipe executes its SIMD width up to 16 lanes (LP_NATIVE_VECTOR_WIDTH=128/256/512: 4, 8,
+    // 16) and 16 at 1024/2048 bits, where it reports 32/64.
     let b = gpu_backend(WeightDType::F32);
     let (min, max) = (b.gpu.info.subgroup_min_size, b.gpu.info.subgroup_max_size);
     let fixed = b.gpu.subgroup_ops && min == max && attt2m::gpu::shaders::LANE_WIDTHS.contains(&min) && std::env::var_os("ATTT2M_SUBGROUPS").is_none();
-    assert_eq!(b.gpu.lanes, if fixed { min } else { 0 }, "subgroup width {min}..{max}");
+    match &b.gpu.lanes_note {
+        None => assert_eq!(b.gpu.lanes, if fixed { min } else { 0 }, "subgroup width {min}..{max}"),
+        Some(note) => assert!(fixed && note.contains(&format!("reports subgroups of {min} lanes")) && (b.gpu.lanes == 0 || note.contains(&format!("executes {}", b.gpu.lanes))), "{note}"),
+    }
     if lavapipe_on_vulkan(&b) {
         // The subgroup variants are what CI's device runs; make sure they are not silently skipped.
         assert!(b.gpu.lanes != 0, "lavapipe should report fixed-width subgroups (subgroup feature missing?)");
         let width: u32 = b.gpu.info.name.split('(').nth(1).and_then(|s| s.split(", ").nth(1)).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).expect("llvmpipe names its SIMD width");
-        assert_eq!(b.gpu.lanes, width / 32, "llvmpipe at {width} bits runs {} lanes", width / 32);
+        assert_eq!(b.gpu.lanes, (width / 32).min(16), "llvmpipe at {width} bits executes {} lanes", (width / 32).min(16));
+        assert_eq!(b.gpu.lanes_note.is_some(), width > 512, "the probe sees the report differ exactly above 512 bits: {:?}", b.gpu.lanes_note);
         assert!(b.gpu.int64, "llvmpipe should have 64-bit shader integers");
         // A CPU device: the row-streaming kernels, not the coalesced ones, are its default.
         assert!(!b.gpu.coalesced || std::env::var_os("ATTT2M_COALESCED").is_some(), "llvmpipe should not default to the coalesced family");
