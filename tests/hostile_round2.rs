@@ -317,3 +317,64 @@ fn options_the_run_would_ignore_or_misuse_are_refused() {
         refused(&d, &a, &needles, &[&st]);
     }
 }
+
+/// Destinations a rename could not replace are refused before any work, so no earlier output
+/// of the set is in place: a numbered name that is a directory, a FIFO, an immutable file, an
+/// append-only directory, another user's file in a sticky directory.
+#[test]
+fn destinations_that_cannot_be_replaced_are_refused_up_front() {
+    let d = scratch("replace");
+    let st = bundle(&d);
+    std::fs::create_dir(d.join("w-p0-s1.bvh")).unwrap();
+    assert!(Command::new("mkfifo").arg(d.join("pipe-p0-s1.json")).status().unwrap().success());
+    fn gen<'a>(out: &[&'a str]) -> Vec<&'a str> {
+        let mut a = vec!["generate", "--weights", "small.st", "--text", "a person walks", "--samples", "2"];
+        for o in out {
+            a.extend(["--out", o]);
+        }
+        a
+    }
+    refused(&d, &gen(&["w.json", "w.bvh"]), &["--out", "w-p0-s1.bvh", "is a directory"], &[&st]);
+    refused(&d, &gen(&["a.bvh", "pipe.json"]), &["pipe-p0-s1.json", "not a regular file"], &[&st]);
+    let root = Command::new("id").arg("-u").output().unwrap().stdout == b"0\n";
+    // chattr needs CAP_LINUX_IMMUTABLE and a file system with inode flags (ext4, xfs, btrfs).
+    let locked = d.join("locked");
+    std::fs::create_dir(&locked).unwrap();
+    std::fs::write(locked.join("m.json"), "keep").unwrap();
+    let chattr = |flag: &str, p: &Path| Command::new("chattr").arg(flag).arg(p).status().is_ok_and(|s| s.success());
+    if chattr("+i", &locked.join("m.json")) {
+        refused(&locked, &["generate", "--weights", st.to_str().unwrap(), "--text", "a person walks", "--out", "a.bvh", "--out", "m.json"], &["m.json", "cannot be replaced", "immutable"], &[&locked.join("m.json")]);
+        assert!(chattr("-i", &locked.join("m.json")));
+        assert!(chattr("+a", &locked));
+        refused(&locked, &["generate", "--weights", st.to_str().unwrap(), "--text", "a person walks", "--out", "n.bvh"], &["n.bvh", "append-only"], &[]);
+        assert!(chattr("-a", &locked));
+    } else {
+        assert!(!root, "chattr +i failed as root on {}", d.display());
+        eprintln!("not tested here (needs root and inode flags): immutable files, append-only directories");
+    }
+    if root {
+        // Another user's file in a sticky directory, seen by a third user.
+        let sticky = d.join("sticky");
+        std::fs::create_dir(&sticky).unwrap();
+        assert!(Command::new("chmod").args(["1777"]).arg(&sticky).status().unwrap().success());
+        std::fs::write(sticky.join("m.json"), "theirs").unwrap();
+        assert!(Command::new("chown").arg("12345").arg(sticky.join("m.json")).status().unwrap().success());
+        assert!(Command::new("chmod").args(["-R", "a+rX"]).arg(&d).status().unwrap().success());
+        let before = listing(&sticky);
+        let o = Command::new("setpriv")
+            .args(["--reuid", "12346", "--regid", "12346", "--clear-groups", env!("CARGO_BIN_EXE_attt2m"), "generate", "--text", "a person walks", "--out", "m.json", "--weights"])
+            .arg(&st)
+            .env("ATTT2M_TUNE", "0")
+            .env("HOME", &sticky)
+            .current_dir(&sticky)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains("m.json") && err.contains("another user (uid 12345)") && err.contains("sticky"), "{err}");
+        assert_eq!(std::fs::read(sticky.join("m.json")).unwrap(), b"theirs");
+        assert_eq!(listing(&sticky), before);
+    } else {
+        eprintln!("not tested here (needs root): another user's file in a sticky directory");
+    }
+}

@@ -30,13 +30,13 @@ pub struct ConvertArgs {
     #[arg(long, default_value = "f32")]
     pub dtype: FloatDType,
     /// Transformer attention heads (not visible in shapes; default: input metadata, else 16).
-    #[arg(long)]
+    #[arg(long, requires = "transformer")]
     pub n_head: Option<usize>,
     /// CLIP text-tower heads (default: input metadata, else 8).
-    #[arg(long)]
+    #[arg(long, requires = "clip")]
     pub transformer_heads: Option<usize>,
     /// VQ-VAE dilation growth rate (default: input metadata, else 3).
-    #[arg(long)]
+    #[arg(long, requires = "vqvae")]
     pub dilation_growth_rate: Option<usize>,
     /// Output safetensors file (written atomically, only after validation).
     #[arg(long)]

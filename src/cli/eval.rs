@@ -169,7 +169,11 @@ pub fn run_eval(args: &EvalArgs) -> anyhow::Result<()> {
         Some((m, s)) => (m.data.clone(), s.data.clone()),
         None => (engine.stats().0.data.clone(), engine.stats().1.data.clone()),
     };
-    let batches = (split.items.len() / BATCH).min(args.batches.unwrap_or(usize::MAX));
+    let whole = split.items.len() / BATCH;
+    if let Some(b) = args.batches.filter(|&b| whole > 0 && (b > whole || b == 0)) {
+        anyhow::bail!("--batches {b}: the test split of {} has {} motions, {whole} batch(es) of {BATCH}; give 1 to {whole}, or leave it out for all", args.dataset.display(), split.items.len());
+    }
+    let batches = args.batches.unwrap_or(whole);
     let mode = if args.vq { Mode::VqReconstruction } else { Mode::Generated };
     if !args.quiet {
         note!(

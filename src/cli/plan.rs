@@ -30,7 +30,7 @@ pub struct PlanArgs {
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// With synthetic weights: the small test configuration.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "weights")]
     pub small: bool,
     /// The step to plan.
     #[arg(long, value_enum, default_value_t = Stage::Step)]

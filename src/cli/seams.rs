@@ -3,7 +3,7 @@
 //! ([`crate::eval::seams`]). The method is the same on synthetic and real weights.
 
 use crate::engine::{ComposeOptions, Engine, EngineOptions, Prefix, DEFAULT_DECODE_CHUNK};
-use crate::eval::seams::{measure, Kinematics, SeamInput};
+use crate::eval::seams::{measure, Kinematics, SeamInput, CLEARANCE};
 use crate::model::sampler::SampleOptions;
 use anyhow::bail;
 use std::path::PathBuf;
@@ -48,7 +48,7 @@ pub struct SeamsArgs {
 
 fn row(name: &str, k: &Kinematics) -> String {
     format!(
-        "{name:<14} {:>5} {:>7} {:>8.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.2} {:>10.1}% {:>8.1}%",
+        "{name:<14} {:>5} {:>7} {:>8.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.2} {:>11} {:>9}",
         k.seams,
         k.speed.n,
         k.speed.mean,
@@ -57,9 +57,14 @@ fn row(name: &str, k: &Kinematics) -> String {
         k.accel.mean,
         k.accel.p95,
         k.accel.max,
-        100.0 * k.speed_above_inside_p95,
-        100.0 * k.accel_above_inside_p95
+        percent(k.speed_above_inside_p95),
+        percent(k.accel_above_inside_p95)
     )
+}
+
+/// A share as a percentage, or `n/a` where there is nothing to compare.
+fn percent(share: Option<f64>) -> String {
+    share.map_or_else(|| "n/a".into(), |s| format!("{:.1}%", 100.0 * s))
 }
 
 /// Runs `attt2m seams`.
@@ -95,6 +100,9 @@ pub fn run(args: &SeamsArgs) -> anyhow::Result<()> {
     println!("{}", row("inside", &report.inside));
     println!("{}", row("text switches", &report.switches));
     println!("{}", row("window slides", &report.slides));
+    if report.inside.speed.n == 0 {
+        println!("no frame lies {CLEARANCE} or more frames from every seam: segments too short for an inside to compare with (n/a)");
+    }
     if let Some(p) = &args.json {
         crate::io::write_atomic(p, serde_json::to_string_pretty(&report)?.as_bytes())?;
     }

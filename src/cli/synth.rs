@@ -20,8 +20,9 @@ pub struct SynthArgs {
     /// Small config (VQ width 64, transformer embed 64, CLIP width 64) instead of the released one.
     #[arg(long)]
     pub small: bool,
-    /// Float storage: f32 or f16 (codebook and mean/std stay f32).
-    #[arg(long, default_value = "f32")]
+    /// Float storage: f32 or f16 (codebook and mean/std stay f32). A bundle's only: an
+    /// evaluator is written in f32.
+    #[arg(long, default_value = "f32", conflicts_with = "evaluator")]
     pub dtype: FloatDType,
     /// Write a T2M evaluator (text and motion encoders, for `attt2m eval`) of the released
     /// sizes (or, with --small, those of the test fixture) instead of a bundle.

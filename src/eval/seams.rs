@@ -90,10 +90,11 @@ pub struct Kinematics {
     pub speed: Stats,
     /// Joint acceleration, m/s².
     pub accel: Stats,
-    /// Share of the speed samples above the inside's 95th percentile (0.05 when no different).
-    pub speed_above_inside_p95: f64,
-    /// Share of the acceleration samples above the inside's 95th percentile.
-    pub accel_above_inside_p95: f64,
+    /// Share of the speed samples above the inside's 95th percentile (0.05 when no different);
+    /// `None` when either side has no samples (segments too short to have an inside).
+    pub speed_above_inside_p95: Option<f64>,
+    /// Share of the acceleration samples above the inside's 95th percentile, or `None`.
+    pub accel_above_inside_p95: Option<f64>,
 }
 
 /// The seams of a set of motions.
@@ -150,16 +151,16 @@ pub fn measure(motions: &[SeamInput<'_>]) -> Result<SeamReport> {
             }
         }
     }
-    let inside_k = Kinematics { seams: 0, speed: Stats::of(&inside.0), accel: Stats::of(&inside.1), speed_above_inside_p95: 0.05, accel_above_inside_p95: 0.05 };
-    let of = |s: &(Vec<f64>, Vec<f64>), seams: usize| {
-        let above = |x: &[f64], p: f64| if x.is_empty() { 0.0 } else { x.iter().filter(|&&v| v > p).count() as f64 / x.len() as f64 };
-        Kinematics {
-            seams,
-            speed: Stats::of(&s.0),
-            accel: Stats::of(&s.1),
-            speed_above_inside_p95: above(&s.0, inside_k.speed.p95),
-            accel_above_inside_p95: above(&s.1, inside_k.accel.p95),
-        }
+    let (speed, accel) = (Stats::of(&inside.0), Stats::of(&inside.1));
+    // A share of nothing, or above the percentile of nothing, is no figure.
+    let share = |x: &[f64], inside: &Stats| (!x.is_empty() && inside.n > 0).then(|| x.iter().filter(|&&v| v > inside.p95).count() as f64 / x.len() as f64);
+    let inside_k = Kinematics { seams: 0, speed_above_inside_p95: (speed.n > 0).then_some(0.05), accel_above_inside_p95: (accel.n > 0).then_some(0.05), speed, accel };
+    let of = |s: &(Vec<f64>, Vec<f64>), seams: usize| Kinematics {
+        seams,
+        speed: Stats::of(&s.0),
+        accel: Stats::of(&s.1),
+        speed_above_inside_p95: share(&s.0, &inside_k.speed),
+        accel_above_inside_p95: share(&s.1, &inside_k.accel),
     };
     Ok(SeamReport { switches: of(&sw, n_sw), slides: of(&sl, n_sl), inside: inside_k })
 }
@@ -186,12 +187,22 @@ mod tests {
         let r = measure(&[SeamInput { joints: &smooth, fps: 20.0, switches: &[50], slides: &[] }]).unwrap();
         assert_eq!((r.switches.seams, r.switches.speed.n, r.switches.accel.n), (1, 4, 4));
         assert!((r.switches.speed.mean / r.inside.speed.mean - 1.0).abs() < 0.2, "{r:?}");
-        assert!(r.switches.accel_above_inside_p95 <= 0.5, "{r:?}");
+        assert!(r.switches.accel_above_inside_p95.unwrap() <= 0.5, "{r:?}");
         let jumpy = walk(100, 50, 0.3);
         let r = measure(&[SeamInput { joints: &jumpy, fps: 20.0, switches: &[50], slides: &[] }]).unwrap();
         assert!(r.switches.speed.max > 5.0 * r.inside.speed.max, "{r:?}");
-        assert!(r.switches.accel_above_inside_p95 >= 0.5, "{r:?}");
+        assert!(r.switches.accel_above_inside_p95.unwrap() >= 0.5, "{r:?}");
         // Constant velocity: 0.05 m per frame at 20 fps is 1 m/s along x, plus the wobble.
         assert!((r.inside.speed.mean - 1.0).abs() < 0.7, "{r:?}");
+    }
+
+    #[test]
+    fn no_inside_gives_no_share() {
+        // 20 frames with a switch at 10: every frame is within CLEARANCE of an end or the seam.
+        let short = walk(20, 10, 0.3);
+        let r = measure(&[SeamInput { joints: &short, fps: 20.0, switches: &[10], slides: &[] }]).unwrap();
+        assert_eq!((r.inside.speed.n, r.switches.seams), (0, 1), "{r:?}");
+        assert_eq!((r.inside.speed_above_inside_p95, r.switches.speed_above_inside_p95, r.switches.accel_above_inside_p95), (None, None, None));
+        assert_eq!(r.slides.speed_above_inside_p95, None);
     }
 }

@@ -13,6 +13,15 @@ use crate::io::weights::WeightStore;
 pub const CLIP_PREFIX: &str = "clip.";
 /// Names of the normalisation statistics inside a bundle.
 pub const STATS: [&str; 2] = ["mean", "std"];
+/// Format tag of a single-component file written by `convert`.
+pub const SINGLE_FORMAT: &str = "attt2m-weights/1";
+/// Format tag of a T2M evaluator file (`synth --evaluator`, `eval`'s safetensors form).
+pub const EVALUATOR_FORMAT: &str = "t2m-evaluator";
+
+/// Tensors never narrowed to f16: the VQ codebook and the statistics.
+pub fn keeps_f32(name: &str) -> bool {
+    name.ends_with("quantizer.codebook") || STATS.contains(&name)
+}
 
 fn is_vq(k: &str) -> bool {
     k.starts_with("vqvae.")

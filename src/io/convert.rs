@@ -17,8 +17,7 @@ use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-/// Format tag of a single-component file written by `convert`.
-pub const SINGLE_FORMAT: &str = "attt2m-weights/1";
+pub use crate::io::bundle::{keeps_f32, SINGLE_FORMAT};
 
 /// Storage type of float weights in the output.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -69,11 +68,6 @@ pub struct ConvertReport {
     pub configs: BTreeMap<Component, Config>,
     pub tensors: usize,
     pub bytes: usize,
-}
-
-/// Tensors never narrowed to f16: the VQ codebook and the statistics.
-pub fn keeps_f32(name: &str) -> bool {
-    name.ends_with("quantizer.codebook") || bundle::STATS.contains(&name)
 }
 
 /// Runs the conversion; validates the result against the schema before writing it atomically.
@@ -158,8 +152,9 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
         "components".into(),
         configs.keys().map(|c| c.name()).collect::<Vec<_>>().join(","),
     );
-    if opts.dtype == FloatDType::F16 {
-        cast_floats_f16(&mut tensors, keeps_f32);
+    match opts.dtype {
+        FloatDType::F16 => cast_floats_f16(&mut tensors, keeps_f32),
+        FloatDType::F32 => widen_floats_f32(&mut tensors),
     }
     meta.insert(
         "dtype".into(),
@@ -311,6 +306,15 @@ fn transpose2(t: &StoredTensor) -> StoredTensor {
         }
     }
     StoredTensor { dtype: t.dtype, shape: vec![c, r], bytes: bytes.into() }
+}
+
+/// Widens every f16/bf16 tensor to f32 (exactly).
+pub fn widen_floats_f32(tensors: &mut BTreeMap<String, StoredTensor>) {
+    for t in tensors.values_mut() {
+        if t.dtype.is_float() && t.dtype != DType::F32 {
+            *t = StoredTensor::from_f32(&t.shape, &t.to_f32());
+        }
+    }
 }
 
 /// Rounds every float tensor to f16 except those `keep` names.

@@ -11,6 +11,8 @@ use crate::io::weights::WeightStore;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+pub use crate::io::bundle::EVALUATOR_FORMAT;
+
 /// The three encoders' entries in the checkpoint, which are also the store's name prefixes.
 pub const ENCODERS: [&str; 3] = ["movement_encoder", "text_encoder", "motion_encoder"];
 
@@ -38,7 +40,7 @@ pub fn load_evaluator(path: &Path) -> Result<WeightStore> {
         }
     }
     let mut meta = BTreeMap::new();
-    meta.insert("format".to_string(), "t2m-evaluator".to_string());
+    meta.insert("format".to_string(), EVALUATOR_FORMAT.to_string());
     Ok(WeightStore::from_parts(path, tensors, meta))
 }
 
@@ -118,7 +120,7 @@ pub fn synthetic_evaluator(sizes: EvaluatorSizes, seed: u64) -> WeightStore {
         tensors.insert(format!("{p}output_net.1.bias"), crate::io::weights::StoredTensor::from_f32(&[h], &vec![0.0; h]));
     }
     let mut meta = BTreeMap::new();
-    meta.insert("format".to_string(), "t2m-evaluator".to_string());
+    meta.insert("format".to_string(), EVALUATOR_FORMAT.to_string());
     meta.insert("synthetic".to_string(), format!("seed {seed}"));
     WeightStore::from_parts("synthetic evaluator", tensors, meta)
 }

@@ -144,6 +144,7 @@ pub fn check_destination(path: &Path) -> Result<()> {
         }
         Ok(_) => {}
     }
+    check_replaceable(path, dir)?;
     remove_stale_temporaries(dir);
     let key = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
     if PROBED.lock().unwrap_or_else(|e| e.into_inner()).contains(&key) {
@@ -164,6 +165,58 @@ pub fn check_destination(path: &Path) -> Result<()> {
         }
         Err(e) => Err(Error::format(path, format!("cannot write in {}: {e}", dir.display()))),
     }
+}
+
+/// Fails when the rename that puts `path` in place would: an existing destination that is no
+/// regular file, another user's file in a sticky directory, an immutable or append-only file or
+/// directory. Found here, before any work, not after other outputs are already in place.
+fn check_replaceable(path: &Path, dir: &Path) -> Result<()> {
+    let existing = std::fs::metadata(path).ok();
+    if let Some(m) = &existing {
+        if !m.is_file() {
+            return Err(Error::format(path, "exists and is not a regular file (a FIFO, socket or device); an output replaces a file, so name a file"));
+        }
+    }
+    #[cfg(unix)]
+    if let (Some(m), Ok(d)) = (&existing, std::fs::metadata(dir)) {
+        use std::os::unix::fs::MetadataExt;
+        // SAFETY: geteuid has no preconditions.
+        let me = unsafe { libc::geteuid() };
+        if d.mode() & libc::S_ISVTX as u32 != 0 && me != 0 && m.uid() != me && d.uid() != me {
+            return Err(Error::format(path, format!("belongs to another user (uid {}) in the sticky directory {}, so it cannot be replaced; choose another name", m.uid(), dir.display())));
+        }
+    }
+    #[cfg(target_os = "linux")]
+    for (what, p) in [("the file", path), ("its directory", dir)] {
+        if p == path && existing.is_none() {
+            continue;
+        }
+        if let Some(flags) = inode_flags(p) {
+            if flags & (FS_IMMUTABLE_FL | FS_APPEND_FL) != 0 {
+                let how = if flags & FS_IMMUTABLE_FL != 0 { "immutable" } else { "append-only" };
+                let verb = if existing.is_some() { "cannot be replaced" } else { "cannot be written" };
+                return Err(Error::format(path, format!("{verb}: {what} is {how} (chattr +{}); choose another place", if how == "immutable" { 'i' } else { 'a' })));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(target_os = "linux")]
+const FS_IMMUTABLE_FL: libc::c_long = 0x10;
+#[cfg(target_os = "linux")]
+const FS_APPEND_FL: libc::c_long = 0x20;
+
+/// The file's inode flags (`lsattr`), where it can be opened and the file system has them.
+#[cfg(target_os = "linux")]
+fn inode_flags(p: &Path) -> Option<libc::c_long> {
+    use std::os::unix::fs::OpenOptionsExt;
+    use std::os::unix::io::AsRawFd;
+    let f = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY).open(p).ok()?;
+    let mut flags: libc::c_long = 0;
+    // SAFETY: FS_IOC_GETFLAGS writes one long through the pointer, which outlives the call.
+    let rc = unsafe { libc::ioctl(f.as_raw_fd(), libc::FS_IOC_GETFLAGS, &mut flags as *mut libc::c_long) };
+    (rc == 0).then_some(flags)
 }
 
 /// Writes `bytes` to `path` atomically: a temporary beside it, then a rename, so a failure never

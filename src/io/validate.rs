@@ -8,7 +8,8 @@
 //! agrees with the tensors, every float is finite, and the feature statistics can be used.
 
 use crate::error::{Error, Result};
-use crate::io::bundle::{assign, detect, Dataset, STATS};
+use crate::io::bundle::{assign, detect, keeps_f32, Dataset, EVALUATOR_FORMAT, SINGLE_FORMAT, STATS};
+use crate::io::synth::BUNDLE_FORMAT;
 use crate::io::finite;
 use crate::io::schema::{check_table, Component, Config, ShapeTable};
 use crate::io::weights::{DType, StoredTensor, WeightStore};
@@ -150,6 +151,32 @@ fn check_metadata(
                     problems.push(format!("metadata `{key}` says {sym} = {want}, but the file has {sym} = {got}"))
                 }
                 Some(_) => {}
+            }
+        }
+    }
+    if let Some(f) = m.get("format").filter(|f| f.as_str() == EVALUATOR_FORMAT) {
+        problems.push(format!("metadata `format` = {f:?}: a T2M evaluator (for `attt2m eval --evaluator`), not AttT2M weights"));
+    } else if let Some(f) = m.get("format") {
+        let bundle = present.len() > 1 || store.contains("mean");
+        let (ours, want) = if bundle { (BUNDLE_FORMAT, "a bundle") } else { (SINGLE_FORMAT, "one component") };
+        if f != ours {
+            problems.push(format!("metadata `format` = {f:?}, but the file holds {want} (format {ours:?})"));
+        }
+    }
+    if let Some(d) = m.get("dtype") {
+        // What `convert`/`synth --dtype` write: every float in that type but the f32 ones.
+        let want = match d.as_str() {
+            "f32" => Some(DType::F32),
+            "f16" => Some(DType::F16),
+            _ => None,
+        };
+        match want {
+            None => problems.push(format!("metadata `dtype` = {d:?} is neither f32 nor f16")),
+            Some(want) => {
+                let odd = store.tensors.iter().find(|(k, t)| t.dtype.is_float() && t.dtype != want && !(want == DType::F16 && t.dtype == DType::F32 && keeps_f32(k)));
+                if let Some((k, t)) = odd {
+                    problems.push(format!("metadata `dtype` = {d:?}, but tensor `{k}` is {}", t.dtype));
+                }
             }
         }
     }
