@@ -38,8 +38,9 @@ fn main() -> ExitCode {
             default_hook(info);
         }
     }));
-    // SIGINT/SIGTERM: remove unfinished outputs (all or nothing), exit as a shell expects.
-    let _ = ctrlc::set_handler(|| attt2m::io::output::exit_removing_temporaries(130));
+    // SIGINT, SIGTERM and the like: remove unfinished outputs (all or nothing), exit as a shell
+    // expects.
+    attt2m::cli::signals::install();
     let cli = attt2m::cli::Cli::parse();
     match std::panic::catch_unwind(|| attt2m::cli::run(cli)) {
         Ok(Ok(())) => ExitCode::SUCCESS,

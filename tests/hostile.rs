@@ -396,15 +396,16 @@ fn a_failed_write_leaves_no_output_and_no_temporary() {
     assert_eq!(listing(&out), vec!["a.json", "b.gif", "c.bvh"]);
 }
 
-/// SIGINT or SIGTERM while a run writes its outputs: exit 130 with none of them and no temporary
-/// (or, where the signal came after the last rename, exit 0 with all of them).
+/// A signal while a run writes its outputs: exit 130 (SIGINT, SIGTERM, SIGHUP) or 128 + its
+/// number (SIGUSR1, SIGUSR2, SIGALRM) with none of them and no temporary (or, where the signal
+/// came after the last rename, exit 0 with all of them).
 #[test]
 fn a_signal_during_the_writes_leaves_all_or_nothing() {
     let d = scratch("signal");
     let b = d.join("b.safetensors");
     let o = bin().args(["synth", "--small", "--seed", "4", "--out"]).arg(&b).output().unwrap();
     assert!(o.status.success());
-    for signal in ["INT", "TERM"] {
+    for (signal, code) in [("INT", 130), ("TERM", 130), ("HUP", 130), ("USR1", 138), ("USR2", 140), ("ALRM", 142)] {
         let out = d.join(format!("out-{signal}"));
         std::fs::create_dir_all(&out).unwrap();
         let mut child = bin()
@@ -425,10 +426,29 @@ fn a_signal_during_the_writes_leaves_all_or_nothing() {
         let files = listing(&out);
         assert!(temporaries(&out).is_empty(), "SIG{signal} left temporaries: {files:?}");
         match o.status.code() {
-            Some(130) => assert!(files.is_empty(), "SIG{signal}: {} of 60 outputs left: {err}", files.len()),
+            Some(c) if c == code => assert!(files.is_empty(), "SIG{signal}: {} of 60 outputs left: {err}", files.len()),
             Some(0) => assert_eq!(files.len(), 60, "finished before SIG{signal}"),
-            c => panic!("SIG{signal}: exit {c:?}: {err}"),
+            c => panic!("SIG{signal}: exit {c:?}, expected {code}: {err}"),
         }
         assert!(!err.contains("panicked"), "{err}");
     }
+    // A file-size limit (SIGXFSZ) fails the write that passes it: exit 1 naming the output, no
+    // temporary.
+    let out = d.join("out-XFSZ");
+    std::fs::create_dir_all(&out).unwrap();
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(r#"ulimit -f 64 && exec "$@""#)
+        .arg("sh")
+        .arg(env!("CARGO_BIN_EXE_attt2m"))
+        .args(["generate", "--quiet", "--text", "a person walks", "--out", "m.gif", "--out", "m.json", "--weights"])
+        .arg(&b)
+        .env("ATTT2M_TUNE", "0")
+        .current_dir(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("m.") && err.contains("File too large"), "{err}");
+    assert_eq!(listing(&out), Vec::<String>::new());
 }

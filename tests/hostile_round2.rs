@@ -378,3 +378,28 @@ fn destinations_that_cannot_be_replaced_are_refused_up_front() {
         eprintln!("not tested here (needs root): another user's file in a sticky directory");
     }
 }
+
+/// A weights file truncated while it is mapped (another process rewriting it): no SIGBUS, the
+/// bytes past the cut read as zeros, the store's check names the file, and no output is
+/// committed in this process after it. In-process, in this binary of subprocess tests.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_bundle_truncated_while_mapped_fails_its_load_and_commits_nothing() {
+    use attt2m::io::weights::WeightStore;
+    let d = scratch("truncated");
+    let st = bundle(&d);
+    let store = WeightStore::open(&st).unwrap();
+    assert!(store.check_intact().is_ok());
+    let len = std::fs::metadata(&st).unwrap().len();
+    std::fs::OpenOptions::new().write(true).open(&st).unwrap().set_len(len / 3).unwrap();
+    // Reading every tensor, as a load does, touches pages past the cut.
+    let zeros: usize = store.tensors.values().map(|t| t.to_f32().iter().filter(|v| **v == 0.0).count()).sum();
+    assert!(zeros > 0);
+    let e = store.check_intact().unwrap_err().to_string();
+    assert!(e.contains("small.st") && e.contains("truncated while it was being read"), "{e}");
+    drop(store);
+    let out = d.join("after.json");
+    let e = attt2m::io::write_atomic(&out, b"{}").unwrap_err().to_string();
+    assert!(e.contains("small.st") && e.contains("truncated"), "{e}");
+    assert_eq!(listing(&d), ["small.st"]);
+}

@@ -12,6 +12,7 @@ pub mod plan;
 pub mod sample;
 pub mod seams;
 pub mod selftest;
+pub mod signals;
 pub mod synth;
 pub mod tune;
 pub mod vq;
@@ -101,6 +102,15 @@ pub(crate) fn repetitions(s: &str) -> Result<usize, String> {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let done = run_command(cli);
+    // A report printed from a file cut short under us (inspect, plan) is no result either.
+    match crate::io::mapping::faulted_files() {
+        Some(e) if done.is_ok() => Err(e.into()),
+        _ => done,
+    }
+}
+
+fn run_command(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Selftest(a) => selftest::run_selftest(&a),
         Command::Bench(a) => selftest::run_bench(&a),

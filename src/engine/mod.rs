@@ -233,13 +233,17 @@ impl Model<GpuBackend> {
         if let Some(a) = opts.adapter.as_ref().filter(|a| !a.is_empty()) {
             runtime.adapter.name = Some(a.clone());
         }
-        Self::open_on(Arc::new(Gpu::with_options(&runtime)?), &store, opts, t)
+        let model = Self::open_on(Arc::new(Gpu::with_options(&runtime)?), &store, opts, t)?;
+        store.check_intact()?;
+        Ok(model)
     }
 
     /// Opens a bundle already read on a device of the application's ([`Gpu::from_device`]).
     pub fn open_store_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions) -> Result<Arc<Self>> {
         check_bundle(store)?;
-        Self::open_on(gpu, store, opts, Instant::now())
+        let model = Self::open_on(gpu, store, opts, Instant::now())?;
+        store.check_intact()?;
+        Ok(model)
     }
 
     fn open_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions, t: Instant) -> Result<Arc<Self>> {

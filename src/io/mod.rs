@@ -72,6 +72,7 @@ pub mod convert;
 pub mod evaluator;
 pub mod finite;
 pub mod glove;
+pub mod mapping;
 pub mod motion;
 pub mod npy;
 pub mod output;

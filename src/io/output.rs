@@ -264,6 +264,12 @@ fn commit(pending: Vec<(PathBuf, PathBuf)>) -> Result<()> {
         pending.iter().for_each(|(t, _)| discard(t));
         return Err(Error::Interrupted);
     }
+    // Outputs computed from a file cut short under us are not results.
+    if let Some(e) = crate::io::mapping::faulted_files() {
+        drop(live);
+        pending.iter().for_each(|(t, _)| discard(t));
+        return Err(e);
+    }
     for (n, (tmp, dest)) in pending.iter().enumerate() {
         if let Err(e) = std::fs::rename(tmp, dest) {
             for (t, _) in &pending[n..] {

@@ -5,6 +5,7 @@
 //! f32 [`Tensor`]s only when a model asks for one.
 
 use crate::error::{Error, Result};
+use crate::io::mapping::Mapping;
 use crate::io::write_atomic;
 use crate::tensor::Tensor;
 use safetensors::tensor::{Dtype as StDtype, SafeTensors, View};
@@ -77,7 +78,7 @@ pub enum TensorBytes {
     /// Bytes in memory.
     Owned(Vec<u8>),
     /// `len` bytes at `start` of a read-only file mapping shared by the file's tensors.
-    Mapped { map: std::sync::Arc<memmap2::Mmap>, start: usize, len: usize },
+    Mapped { map: std::sync::Arc<Mapping>, start: usize, len: usize },
 }
 
 impl std::ops::Deref for TensorBytes {
@@ -85,7 +86,7 @@ impl std::ops::Deref for TensorBytes {
     fn deref(&self) -> &[u8] {
         match self {
             TensorBytes::Owned(v) => v,
-            TensorBytes::Mapped { map, start, len } => &map[*start..*start + *len],
+            TensorBytes::Mapped { map, start, len } => &map.bytes()[*start..*start + *len],
         }
     }
 }
@@ -262,8 +263,9 @@ fn not_safetensors(path: &Path, bytes: &[u8], e: impl std::fmt::Display) -> Erro
 impl WeightStore {
     /// Reads a safetensors file. A bad header or offsets that do not match the data give
     /// [`Error::Format`] naming the file. The file is memory-mapped: its tensors are views of the
-    /// mapping, so the file must not be modified or truncated while the store (or a tensor
-    /// borrowed from it) is alive; doing so changes what is read or ends the process with SIGBUS.
+    /// mapping, so a file rewritten meanwhile changes what is read, and one truncated meanwhile
+    /// reads zeros past the cut and fails [`WeightStore::check_intact`] (on Linux; elsewhere the
+    /// process ends with SIGBUS).
     pub fn open(path: &Path) -> Result<Self> {
         let file = crate::io::open_file(path)?;
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
@@ -272,16 +274,10 @@ impl WeightStore {
         }
         // Mapped rather than read: the tensors are ranges of the mapping, and a weight is read
         // straight from the page cache when it is packed for the device (a read would first
-        // copy the whole file into fresh memory).
-        // SAFETY: the mapping is read-only. Nothing stops another process from changing or
-        // truncating the file while a store (or a tensor view of it) is alive: reads then see the
-        // new bytes or fault (SIGBUS), as with any reader of a mapped file. The engine keeps a store
-        // only while it loads; callers that keep one longer take on that risk (see `open`).
-        // Populated: every byte is read anyway (validation scans each float for non-finite
-        // values, then the upload packs it), and the kernel maps the pages in one pass far
-        // faster than one page fault at a time.
-        let map = std::sync::Arc::new(unsafe { memmap2::MmapOptions::new().populate().map(&file) }.map_err(|e| Error::io(path, e))?);
-        Self::parse(path, &map, Some(&map))
+        // copy the whole file into fresh memory). A truncation meanwhile is caught (see
+        // `io::mapping`) and fails [`WeightStore::check_intact`].
+        let map = std::sync::Arc::new(Mapping::open(&file, path)?);
+        Self::parse(path, map.bytes(), Some(&map))
     }
 
     /// Parses safetensors bytes; `path_for_errors` is only used in messages.
@@ -291,7 +287,7 @@ impl WeightStore {
 
     /// Parses `bytes`; with `map` (the mapping `bytes` is), tensors refer to it instead of
     /// copying their data.
-    fn parse(path_for_errors: &Path, bytes: &[u8], map: Option<&std::sync::Arc<memmap2::Mmap>>) -> Result<Self> {
+    fn parse(path_for_errors: &Path, bytes: &[u8], map: Option<&std::sync::Arc<Mapping>>) -> Result<Self> {
         let path = path_for_errors.to_path_buf();
         // The crate checks the header length, JSON, contiguous offsets, shape×dtype sizes
         // (with overflow checks) and that the data ends exactly where the header says.
@@ -304,7 +300,7 @@ impl WeightStore {
         for (name, view) in st.iter() {
             let data = view.data();
             let keep = || match map {
-                Some(m) => TensorBytes::Mapped { map: m.clone(), start: data.as_ptr() as usize - m.as_ptr() as usize, len: data.len() },
+                Some(m) => TensorBytes::Mapped { map: m.clone(), start: data.as_ptr() as usize - m.bytes().as_ptr() as usize, len: data.len() },
                 None => data.to_vec().into(),
             };
             let t = stored_from_view(view.dtype(), view.shape(), data, keep)
@@ -394,6 +390,21 @@ impl WeightStore {
             .filter_map(|(k, v)| k.strip_prefix(prefix).map(|s| (s.to_string(), v.clone())))
             .collect();
         WeightStore { path: self.path.clone(), tensors, metadata: self.metadata.clone() }
+    }
+
+    /// Fails if the file these tensors are mapped from was truncated since it was opened (the
+    /// bytes past the cut read as zeros).
+    pub fn check_intact(&self) -> Result<()> {
+        let mut seen: Vec<*const Mapping> = Vec::new();
+        for t in self.tensors.values() {
+            if let TensorBytes::Mapped { map, .. } = &t.bytes {
+                if !seen.contains(&std::sync::Arc::as_ptr(map)) {
+                    map.check()?;
+                    seen.push(std::sync::Arc::as_ptr(map));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Total bytes of tensor data.
