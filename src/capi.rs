@@ -320,7 +320,16 @@ pub unsafe extern "C" fn attt2m_compose(
             (0, 0) => Prefix::None,
             (n, 0) if !c.prefix_codes.is_null() => Prefix::Codes(std::slice::from_raw_parts(c.prefix_codes, n as usize).to_vec()),
             (0, f) if !c.clip_features.is_null() && c.clip_channels > 0 => {
-                let len = (f as usize).checked_mul(c.clip_channels as usize).ok_or_else(|| invalid("clip_frames x clip_channels overflows"))?;
+                // Bounded before the copy: the model's channels, and half the free memory.
+                let channels = lock(e).stats().0.numel();
+                if c.clip_channels as usize != channels {
+                    return Err(Failure(ATTT2M_ERR_INVALID_INPUT, format!("attt2m_compose_options.clip_channels is {}, but the model's features have {channels} channels", c.clip_channels)));
+                }
+                let len = f as usize * channels;
+                let half_free = crate::gpu::host_available().map_or(u64::MAX, |b| b / 2);
+                if len as u64 * 4 > half_free {
+                    return Err(Failure(ATTT2M_ERR_INVALID_INPUT, format!("attt2m_compose_options.clip_frames {f} × {channels} channels is {} bytes, more than half the free memory ({half_free} bytes)", len as u64 * 4)));
+                }
                 let data = std::slice::from_raw_parts(c.clip_features, len).to_vec();
                 Prefix::Clip(crate::Tensor::new(vec![f as usize, c.clip_channels as usize], data)?)
             }

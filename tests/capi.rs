@@ -165,7 +165,17 @@ fn the_c_abi_opens_generates_cancels_and_reports() {
         assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_ARGUMENT, "both a prefix and a clip");
         co.prefix_code_count = 0;
         assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_INPUT);
-        assert!(last_error().contains("263"), "{}", last_error());
+        assert!(last_error().contains("clip_channels is 100") && last_error().contains("263"), "{}", last_error());
+        // Counts past any memory are refused before a byte is read (none of these exist).
+        (co.clip_frames, co.clip_channels) = (u32::MAX, 263);
+        assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_INPUT);
+        assert!(last_error().contains("clip_frames 4294967295") && last_error().contains("free memory"), "{}", last_error());
+        (co.clip_frames, co.clip_channels) = (40, 100);
+        // Greedy with a temperature or top-k would ignore them: refused by name.
+        let mut g = opts;
+        (g.greedy, g.temperature) = (1, 0.5);
+        assert_eq!(attt2m_generate(engine, text.as_ptr(), &g, &mut motion), ATTT2M_ERR_BAD_OPTION);
+        assert!(last_error().contains("greedy") && last_error().contains("temperature 0.5"), "{}", last_error());
         co.struct_size = 8;
         assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_ARGUMENT);
         // NULL handles are answered, not dereferenced.

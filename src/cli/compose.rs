@@ -84,6 +84,11 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut engine = open_engine(args)?;
+    if args.attention_png.is_some() {
+        for script in &scripts {
+            engine.check_attention_picture(script).context("--attention-png")?;
+        }
+    }
     let prefix = match (&clip, &args.continue_from) {
         (Some(c), Some(p)) => Prefix::Codes(engine.encode_clip(c).with_context(|| format!("{}: --continue-from", p.display()))?),
         _ => Prefix::None,

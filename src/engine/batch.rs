@@ -43,7 +43,7 @@ impl<B: Backend> Engine<B> {
     }
 
     /// Word positions a row conditions on, and the frames of its longest motion.
-    fn words_and_frames(&self) -> (usize, usize) {
+    pub(crate) fn words_and_frames(&self) -> (usize, usize) {
         let (t, c, v) = (&self.model.transformer.config, &self.model.clip.config, self.model.vqvae.config());
         (t.word_positions.unwrap_or(c.context), (t.block_size - 1) * v.frames_per_code())
     }

@@ -360,6 +360,24 @@ impl<B: Backend> Engine<B> {
         Ok(codes as usize)
     }
 
+    /// Refuses, before any work, a script whose attention picture
+    /// ([`crate::io::attention_map::render_segments_png`]) would be past the size it allows; a
+    /// free-length segment counts a whole window.
+    #[cfg(feature = "gif")]
+    pub fn check_attention_picture(&self, script: &[Segment]) -> Result<()> {
+        let t = &self.model.transformer.config;
+        let mut rows = Vec::with_capacity(script.len());
+        for (k, s) in script.iter().enumerate() {
+            let codes = match s.length {
+                Some(l) => self.segment_codes(l)?,
+                None => t.block_size - 1,
+            };
+            // The caption: "segment K: TEXT (codes A..B)".
+            rows.push(crate::io::attention_map::panels_size(t.num_layers_cross, codes, self.words_and_frames().0, s.text.len() + 40 + k.to_string().len()));
+        }
+        crate::io::attention_map::check_size(rows)
+    }
+
     /// The motion-word cross-attention maps of segment `k` of a composed motion, as it was
     /// sampled: each of its windows' codes with that window's context before them. One
     /// `[segment codes, 77]` map per cross-attention block, and the token strings.

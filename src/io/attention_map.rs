@@ -60,6 +60,8 @@ impl Canvas {
 /// Renders the maps (`[codes, words]` each) with row labels `tokens` (one per word position;
 /// only rows up to the last one any code can see, or EOT, are drawn).
 pub fn render_png(maps: &[Tensor], tokens: &[String], caption: &str) -> Result<Vec<u8>> {
+    let (w, h, _) = draw_size(maps, tokens, caption);
+    check_size([(w, h)])?;
     encode(&draw(maps, tokens, caption, 0))
 }
 
@@ -78,6 +80,10 @@ pub struct SegmentMaps<'a> {
 
 /// One picture of a composed motion: a row of panels per segment, stacked in order.
 pub fn render_segments_png(segments: &[SegmentMaps<'_>]) -> Result<Vec<u8>> {
+    check_size(segments.iter().map(|s| {
+        let (w, h, _) = draw_size(s.maps, s.tokens, &s.caption);
+        (w, h)
+    }))?;
     let parts: Vec<Canvas> = segments.iter().map(|s| draw(s.maps, s.tokens, &s.caption, s.first_code)).collect();
     let w = parts.iter().map(|c| c.w).max().unwrap_or(1);
     let h = parts.iter().map(|c| c.h).sum::<usize>().max(1);
@@ -98,14 +104,46 @@ pub fn write_segments_png(path: &Path, segments: &[SegmentMaps<'_>]) -> Result<(
     crate::io::write_atomic(path, &render_segments_png(segments)?)
 }
 
-fn draw(maps: &[Tensor], tokens: &[String], caption: &str, first_code: usize) -> Canvas {
+/// The largest picture drawn: each side at most 32,767 px (what common viewers open) and 2^26
+/// pixels in all (192 MiB of RGB before compression).
+pub const MAX_SIDE: usize = 32_767;
+/// See [`MAX_SIDE`].
+pub const MAX_PIXELS: usize = 1 << 26;
+
+/// Width and height of one row of `blocks` panels of `codes` columns and `rows` token rows.
+pub fn panels_size(blocks: usize, codes: usize, rows: usize, caption_chars: usize) -> (usize, usize) {
+    let panel_w = LABEL_W.saturating_add(codes.max(16).saturating_mul(CELL_W));
+    let width = blocks.saturating_mul(panel_w.saturating_add(GAP)).max(6 * caption_chars.min(120) + 8);
+    (width, (TOP + 14 + 24).saturating_add(rows.saturating_mul(CELL_H)))
+}
+
+/// Refuses a picture of these rows of panels (`(width, height)` each, stacked) past
+/// [`MAX_SIDE`] or [`MAX_PIXELS`], before anything is drawn.
+pub fn check_size(rows: impl IntoIterator<Item = (usize, usize)>) -> Result<()> {
+    let (w, h) = rows.into_iter().fold((0usize, 0usize), |(w, h), (rw, rh)| (w.max(rw), h.saturating_add(rh)));
+    if w > MAX_SIDE || h > MAX_SIDE || w.saturating_mul(h) > MAX_PIXELS {
+        return Err(crate::Error::option(
+            "attention_png",
+            format!("the attention picture would be {w}×{h} px (at most {MAX_SIDE} a side and {MAX_PIXELS} pixels): draw fewer codes or segments, or leave it out"),
+        ));
+    }
+    Ok(())
+}
+
+fn draw_size(maps: &[Tensor], tokens: &[String], caption: &str) -> (usize, usize, usize) {
     let k = maps.first().map_or(0, |m| m.shape[0]);
     let words = maps.first().map_or(0, |m| m.shape[1]);
     let eot = tokens.iter().position(|t| t == "<eot>").unwrap_or(words.saturating_sub(1));
     let rows = (eot + 1).max(k.min(words)).min(words);
+    let (w, h) = panels_size(maps.len(), k, rows, caption.len());
+    (w, h, rows)
+}
+
+fn draw(maps: &[Tensor], tokens: &[String], caption: &str, first_code: usize) -> Canvas {
+    let k = maps.first().map_or(0, |m| m.shape[0]);
+    let words = maps.first().map_or(0, |m| m.shape[1]);
+    let (width, height, rows) = draw_size(maps, tokens, caption);
     let panel_w = LABEL_W + k.max(16) * CELL_W;
-    let width = (maps.len() * (panel_w + GAP)).max(6 * caption.len().min(120) + 8);
-    let height = TOP + 14 + rows * CELL_H + 24;
     let mut c = Canvas { w: width, h: height, px: vec![255; width * height * 3] };
     c.text(4, 4, caption, width / 6);
     for (p, m) in maps.iter().enumerate() {

@@ -84,6 +84,9 @@ pub struct SequenceDraw {
 pub fn max_codes(opts: &SampleOptions, cap: usize) -> Result<usize> {
     // The kernels scale logits by 1/T: a T whose reciprocal overflows (1e-39) is refused too.
     let temperature_ok = opts.temperature > 0.0 && opts.temperature.is_finite() && (1.0 / opts.temperature).is_finite();
+    if opts.greedy && (opts.temperature != 1.0 || opts.top_k != 0) {
+        return Err(Error::option("greedy", format!("greedy decoding takes the most likely code, so temperature {} and top-k {} would be ignored: leave them at 1 and 0, or sample instead", opts.temperature, opts.top_k)));
+    }
     if !opts.greedy && !temperature_ok {
         return Err(Error::option("temperature", format!("temperature (--temperature) must be positive, finite and at least {:e} (1/T must be finite), got {}", 1.0 / f32::MAX, opts.temperature)));
     }
