@@ -1,5 +1,6 @@
 // Codebook nearest neighbour: ids[r] = argmin_k |x_r|^2 - 2 x_r.c_k + |c_k|^2, the expression the
-// official quantizer evaluates, keeping the first index on ties (as torch.min does). The x.c_k
+// official quantizer evaluates, keeping the first index on ties (as torch.min does); a row with a
+// NaN or infinite distance gets NON_FINITE_ID. The x.c_k
 // products come from the matmul kernel; this file has the row norms and the argmin.
 // Why split: llvmpipe stops any loop after 65535 iterations (counted over all entries of an
 // inner loop), so a per-row loop over codes x dim (512 x 512) would silently end early.
@@ -34,11 +35,14 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (r >= p.rows) { return; }
     var best = 3.4e38;
     var best_k = 0u;
+    var bad = false;
     for (var k = 0u; k < p.codes; k++) {
         let dist = xx[r] - 2.0 * xc[r * p.codes + k] + cc[k];
+        bad = bad || nan_or_any_inf(dist);
         // Strict < keeps the first index on ties.
         if (dist < best) { best = dist; best_k = k; }
     }
-    ids[r] = best_k;
+    // A latent (or codebook row) that is not finite has no nearest code.
+    ids[r] = select(best_k, NON_FINITE_ID, bad);
 }
 #endif

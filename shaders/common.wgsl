@@ -86,3 +86,15 @@ fn half2(u: u32) -> vec2<f32> {
     let sub = bitcast<vec2<f32>>(sign | bitcast<vec2<u32>>(vec2<f32>(mag) * 5.9604644775390625e-8));
     return select(normal, sub, mag < vec2<u32>(0x0400u));
 }
+
+// The id a kernel writes where its inputs were not finite (ops::NON_FINITE_ID): the sampler's
+// NaN or +inf logits, the codebook's NaN or infinite distances. Tested on the bits: a compiler
+// may assume floats are never NaN.
+const NON_FINITE_ID: u32 = 4294967040u; // 0xffffff00
+fn nan_or_inf(v: f32) -> bool {
+    let b = bitcast<u32>(v);
+    return (b & 0x7fffffffu) > 0x7f800000u || b == 0x7f800000u;
+}
+fn nan_or_any_inf(v: f32) -> bool {
+    return (bitcast<u32>(v) & 0x7fffffffu) >= 0x7f800000u;
+}

@@ -7,11 +7,6 @@
 // (END before the minimum length). A row with a NaN or +inf logit gets NON_FINITE_ID
 // (ops::NON_FINITE_ID), tested on the bits: a compiler may assume floats are never NaN.
 
-const NON_FINITE_ID: u32 = 4294967040u; // 0xffffff00
-fn nan_or_inf(v: f32) -> bool {
-    let b = bitcast<u32>(v);
-    return (b & 0x7fffffffu) > 0x7f800000u || b == 0x7f800000u;
-}
 
 struct Params {
     rows: u32, vocab: u32, offset: u32, stride: u32,

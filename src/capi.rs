@@ -62,7 +62,32 @@ struct Failure(c_int, String);
 
 impl From<Error> for Failure {
     fn from(e: Error) -> Self {
-        Failure(code(e.kind()), e.to_string())
+        match e {
+            Error::BadOption { option, msg } => Failure(ATTT2M_ERR_BAD_OPTION, c_option_message(option, &msg)),
+            e => Failure(code(e.kind()), e.to_string()),
+        }
+    }
+}
+
+/// The library's option names and the command line's flags in a message, as C spells them.
+const C_OPTIONS: [(&str, &str, &str); 7] = [
+    ("temperature", "--temperature", "attt2m_generate_options.temperature"),
+    ("max_tokens", "--max-tokens", "attt2m_generate_options.max_codes"),
+    ("min_tokens", "--min-tokens", "attt2m_generate_options.min_codes"),
+    ("top_k", "--top-k", "attt2m_generate_options.top_k"),
+    ("greedy", "--greedy", "attt2m_generate_options.greedy"),
+    ("keep", "--keep", "attt2m_compose_options.keep"),
+    ("length", "--compose", "attt2m_segment.seconds"),
+];
+
+fn c_option_message(option: &str, msg: &str) -> String {
+    let mut m = msg.to_string();
+    for (_, flag, field) in C_OPTIONS {
+        m = m.replace(&format!(" ({flag})"), "").replace(flag, field);
+    }
+    match C_OPTIONS.iter().find(|(o, _, _)| *o == option) {
+        Some((_, _, field)) if !m.starts_with(field) => format!("{field}: {m}"),
+        _ => m,
     }
 }
 

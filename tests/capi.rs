@@ -172,10 +172,14 @@ fn the_c_abi_opens_generates_cancels_and_reports() {
         assert!(last_error().contains("clip_frames 4294967295") && last_error().contains("free memory"), "{}", last_error());
         (co.clip_frames, co.clip_channels) = (40, 100);
         // Greedy with a temperature or top-k would ignore them: refused by name.
-        let mut g = opts;
-        (g.greedy, g.temperature) = (1, 0.5);
-        assert_eq!(attt2m_generate(engine, text.as_ptr(), &g, &mut motion), ATTT2M_ERR_BAD_OPTION);
+        let kept = (opts.greedy, opts.temperature, opts.top_k);
+        (opts.greedy, opts.temperature, opts.top_k) = (1, 0.5, 0);
+        assert_eq!(attt2m_generate(engine, text.as_ptr(), &opts, &mut motion), ATTT2M_ERR_BAD_OPTION);
         assert!(last_error().contains("greedy") && last_error().contains("temperature 0.5"), "{}", last_error());
+        // Messages name the C fields, not the command line's flags.
+        (opts.greedy, opts.temperature, opts.top_k, opts.max_codes) = (kept.0, kept.1, kept.2, 100_000);
+        assert_eq!(attt2m_generate(engine, text.as_ptr(), &opts, &mut motion), ATTT2M_ERR_BAD_OPTION);
+        assert!(last_error().starts_with("attt2m_generate_options.max_codes: ") && !last_error().contains("--"), "{}", last_error());
         co.struct_size = 8;
         assert_eq!(attt2m_compose(engine, segs.as_ptr(), 1, null(), &co, &mut motion), ATTT2M_ERR_INVALID_ARGUMENT);
         // NULL handles are answered, not dereferenced.

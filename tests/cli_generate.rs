@@ -241,3 +241,19 @@ fn full_size_synthetic_bundle_generates_every_format_reproducibly() {
     assert_eq!(joints.shape, vec![8, 22, 3]);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// An f16 bundle is kept in f16 on the device by default (widening it doubles the memory for
+/// the same values); an f32 bundle stays f32 unless `f16` is asked.
+#[test]
+fn an_f16_bundle_opens_in_f16_by_default() {
+    let f16 = tmp("f16-bundle").join("small.safetensors");
+    let o = bin().args(["synth", "--small", "--seed", "3", "--dtype", "f16", "--out"]).arg(&f16).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let default = attt2m::engine::EngineOptions::default();
+    let e = Engine::open(&f16, &default).unwrap();
+    assert_eq!(e.backend.dtype, WeightDType::F16);
+    let e = Engine::open(bundle(), &default).unwrap();
+    assert_eq!(e.backend.dtype, WeightDType::F32);
+    let e = Engine::open(bundle(), &attt2m::engine::EngineOptions { f16: true, ..Default::default() }).unwrap();
+    assert_eq!(e.backend.dtype, WeightDType::F16);
+}

@@ -472,6 +472,7 @@ fn hostile_inputs_fail_cleanly_and_write_nothing() {
         (vec!["metrics".into()], 1, vec!["--text", "--reference"]),
         (vec!["eval".into(), "--dataset".into(), s(&mini()), "--evaluator".into(), s(&finest), "--glove".into(), s(&mini()), "--repeats".into(), "0".into()], 2, vec!["--repeats"]),
         (vec!["eval".into(), "--dataset".into(), s(&mini()), "--evaluator".into(), s(&finest), "--glove".into(), s(&mini()), "--mm".into(), "--vq".into()], 2, vec!["--mm", "--vq"]),
+        (vec!["eval".into(), "--weights".into(), s(&small_bundle()), "--dataset".into(), s(&mini()), "--evaluator".into(), s(&finest), "--glove".into(), s(&mini().join("glove")), "--batches".into(), "99".into()], 1, vec!["--batches 99", "batch(es) of 32", "give 1 to"]),
         (vec!["eval".into(), "--weights".into(), s(&finest), "--dataset".into(), s(&mini()), "--evaluator".into(), s(&finest), "--glove".into(), s(&mini().join("glove")), "--out".into(), s(&finest)], 1, vec!["--out", "--weights"]),
     ];
     let before = std::fs::read(&finest).unwrap();

@@ -381,10 +381,22 @@ fn destinations_that_cannot_be_replaced_are_refused_up_front() {
 
 /// A weights file truncated while it is mapped (another process rewriting it): no SIGBUS, the
 /// bytes past the cut read as zeros, the store's check names the file, and no output is
-/// committed in this process after it. In-process, in this binary of subprocess tests.
+/// committed in this process after it. In a child process of this test binary (the fault is
+/// the process's for good, and other tests here write files in-process).
 #[cfg(target_os = "linux")]
 #[test]
 fn a_bundle_truncated_while_mapped_fails_its_load_and_commits_nothing() {
+    const CHILD: &str = "ATTT2M_TEST_TRUNCATED_CHILD";
+    if std::env::var_os(CHILD).is_none() {
+        let o = Command::new(std::env::current_exe().unwrap())
+            .args(["a_bundle_truncated_while_mapped_fails_its_load_and_commits_nothing", "--exact", "--nocapture", "--test-threads", "1"])
+            .env(CHILD, "1")
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success() && out.contains("1 passed"), "{out}{}", String::from_utf8_lossy(&o.stderr));
+        return;
+    }
     use attt2m::io::weights::WeightStore;
     let d = scratch("truncated");
     let st = bundle(&d);
@@ -402,4 +414,58 @@ fn a_bundle_truncated_while_mapped_fails_its_load_and_commits_nothing() {
     let e = attt2m::io::write_atomic(&out, b"{}").unwrap_err().to_string();
     assert!(e.contains("small.st") && e.contains("truncated"), "{e}");
     assert_eq!(listing(&d), ["small.st"]);
+}
+
+/// Options one run cannot honour together are refused naming both (clap's exit 2), a bundle's
+/// metadata that contradicts its tensors is refused naming the tensor, and an attention
+/// picture past its bound is refused before any sampling.
+#[test]
+fn contradictions_and_unbounded_pictures_are_refused() {
+    let d = scratch("contradictions");
+    let st = bundle(&d);
+    for (args, needles) in [
+        (vec!["plan", "--weights", "small.st", "--small"], vec!["--small", "--weights"]),
+        (vec!["synth", "--evaluator", "--dtype", "f16", "--out", "e.safetensors"], vec!["--evaluator", "--dtype"]),
+        (vec!["convert", "--vqvae", "small.st", "--n-head", "4", "--out", "x.safetensors"], vec!["--transformer"]),
+        (vec!["convert", "--vqvae", "small.st", "--transformer-heads", "4", "--out", "x.safetensors"], vec!["--clip"]),
+        (vec!["generate", "--weights", "small.st", "--text", "walk", "--greedy", "--temperature", "0.5", "--out", "o.bvh"], vec!["--greedy", "--temperature"]),
+    ] {
+        let before = listing(&d);
+        let o = bin().args(&args).current_dir(&d).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(needles.iter().all(|n| err.contains(n)), "{args:?}: {err}");
+        assert_eq!(listing(&d), before);
+    }
+    // The same bundle with a metadata `dtype` its tensors contradict, or another file's format.
+    let store = attt2m::io::weights::WeightStore::open(&st).unwrap();
+    for (key, value, needles) in [
+        ("dtype", "f16", vec!["metadata `dtype` = \"f16\"", "is F32"]),
+        ("dtype", "int8", vec!["neither f32 nor f16"]),
+        ("format", "attt2m-weights/1", vec!["metadata `format`", "holds a bundle"]),
+        ("format", "attt2m-bundle/9", vec!["not a format this attt2m reads"]),
+        ("format", "t2m-evaluator", vec!["T2M evaluator"]),
+    ] {
+        let mut meta = store.metadata.clone();
+        meta.insert(key.into(), value.into());
+        let p = d.join(format!("meta-{key}-{value}.st").replace('/', "_"));
+        attt2m::io::weights::write_safetensors(&p, &store.tensors, &meta).unwrap();
+        let name = p.file_name().unwrap().to_str().unwrap().to_string();
+        for args in [vec!["inspect", name.as_str()], vec!["generate", "--weights", name.as_str(), "--text", "walk", "--out", "o.bvh"]] {
+            let mut n = needles.clone();
+            n.push(name.as_str());
+            refused(&d, &args, &n, &[&p]);
+        }
+    }
+    // Twenty 60-second segments (7416×16680 px) and one of 25 minutes (180216 px wide): past
+    // 2^26 pixels and 32767 px a side, refused before sampling.
+    let mut a = vec!["generate", "--weights", "small.st", "--attention-png", "a.png", "--out", "o.bvh"];
+    for _ in 0..20 {
+        a.extend(["--compose", "a person walks#60"]);
+    }
+    refused(&d, &a, &["--attention-png", "7416×16680 px", "67108864 pixels"], &[&st]);
+    let a = ["generate", "--weights", "small.st", "--attention-png", "a.png", "--out", "o.bvh", "--compose", "a person walks#1500"];
+    let t = std::time::Instant::now();
+    refused(&d, &a, &["--attention-png", "px", "at most 32767"], &[&st]);
+    assert!(t.elapsed().as_secs() < 20, "refused only after {:?}", t.elapsed());
 }

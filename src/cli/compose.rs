@@ -32,7 +32,7 @@ pub fn script(compose: &[String], file: Option<&Path>) -> anyhow::Result<Vec<Seg
         script.push(Segment::parse(spec).with_context(|| "--compose".to_string())?);
     }
     if let Some(f) = file {
-        let lines = crate::io::text_lines(f).with_context(|| format!("{}: cannot read the --compose-file", f.display()))?;
+        let lines = crate::io::text_lines(f).context("cannot read the --compose-file")?;
         let before = script.len();
         for (n, line) in lines.iter().filter(|(_, l)| !l.starts_with("//")) {
             script.push(Segment::parse(line).with_context(|| format!("{}:{n}: --compose-file", f.display()))?);

@@ -26,8 +26,9 @@ pub struct ConvertArgs {
     /// Dataset (t2m or kit); must agree with the VQ-VAE and the statistics when given.
     #[arg(long)]
     pub dataset: Option<Dataset>,
-    /// Float storage: f32, or f16 (codebook and mean/std stay f32).
-    #[arg(long, default_value = "f32")]
+    /// Float storage: keep (each tensor as the input stores it), f32, or f16 (codebook and
+    /// mean/std stay f32).
+    #[arg(long, default_value = "keep")]
     pub dtype: FloatDType,
     /// Transformer attention heads (not visible in shapes; default: input metadata, else 16).
     #[arg(long, requires = "transformer")]

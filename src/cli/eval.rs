@@ -163,6 +163,12 @@ pub fn run_eval(args: &EvalArgs) -> anyhow::Result<()> {
     let evaluator = load_evaluator_on(&mut engine.backend, &args.evaluator);
     engine.backend.dtype = model_dtype;
     let evaluator = evaluator?;
+    // The evaluator and the model must score the same features before the dataset is blamed.
+    let model_channels = engine.stats().0.numel();
+    if evaluator.config.channels != model_channels {
+        let name = |c: usize| crate::io::bundle::Dataset::from_channels(c).map_or(format!("{c}-d features"), |d| format!("{d}, {c}-d features"));
+        anyhow::bail!("{}: the --evaluator scores {}, but the --weights model makes {}: give the evaluator of the model's dataset", args.evaluator.display(), name(evaluator.config.channels), name(model_channels));
+    }
     let rules = SplitRules::for_channels(evaluator.config.channels).with_context(|| format!("{}: the evaluator", args.evaluator.display()))?;
     let split = TestSplit::read(&args.dataset, rules)?;
     let (mean, std) = match &stats {
@@ -289,7 +295,7 @@ pub fn run_eval_embed(args: &EvalEmbedArgs) -> anyhow::Result<()> {
     let m_lens = ints(&io, "m_lens", batch)?;
     for (name, t) in [("word_embs", &word_embs), ("pos_ohot", &pos_ohot), ("motions", &motions)] {
         if t.shape.len() != 3 || Some(t.shape[0]) != batch {
-            bail!("{}: `{name}` must be [B, ·, ·] with the B of word_embs ({batch:?}), got {:?}", args.inputs.display(), t.shape);
+            bail!("{}: `{name}` must be [B, ·, ·] with the B of word_embs ({}), got {:?}", args.inputs.display(), batch.map_or("none: it is a scalar".into(), |b| b.to_string()), t.shape);
         }
         if let Some(i) = t.data.iter().position(|v| !v.is_finite()) {
             bail!("{}: `{name}` holds a non-finite value at element {i}", args.inputs.display());

@@ -91,7 +91,7 @@ pub struct GenerateArgs {
     /// At most this many codes (50 = the official cap, 200 frames).
     #[arg(long)]
     pub max_tokens: Option<usize>,
-    /// Store weights as f16 on the device.
+    /// Store weights as f16 on the device (an f16 bundle always is).
     #[arg(long)]
     pub f16: bool,
     /// Adapter name substring.
@@ -114,7 +114,7 @@ pub fn prompts(args: &GenerateArgs) -> anyhow::Result<Vec<String>> {
         }
     }
     if let Some(p) = &args.prompts {
-        let lines = crate::io::text_lines(p).with_context(|| format!("{}: cannot read the prompts file", p.display()))?;
+        let lines = crate::io::text_lines(p).context("cannot read the --prompts file")?;
         if lines.is_empty() {
             bail!("{}: the prompts file has no prompts (one per line)", p.display());
         }

@@ -38,7 +38,7 @@ pub struct SeamsArgs {
     /// Also write the report as JSON.
     #[arg(long, value_name = "FILE.json")]
     pub json: Option<PathBuf>,
-    /// Store weights as f16 on the device.
+    /// Store weights as f16 on the device (an f16 bundle always is).
     #[arg(long)]
     pub f16: bool,
     /// Adapter name substring.

@@ -43,8 +43,9 @@ pub struct BenchArgs {
     /// Only the end-to-end part (implies --e2e).
     #[arg(long)]
     pub e2e_only: bool,
-    /// Codes per sequence in the end-to-end runs (END is masked until then; 50 = the official cap).
-    #[arg(long, default_value_t = 50)]
+    /// Codes per sequence in the end-to-end runs (END is masked until then; 1 to 50, the
+    /// released model's cap).
+    #[arg(long, default_value_t = 50, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=50))]
     pub codes: usize,
     /// Batch sizes of the end-to-end runs.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1, 8], value_parser = super::batch_size)]

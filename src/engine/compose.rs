@@ -172,7 +172,7 @@ impl<B: Backend> Engine<B> {
         let c = m.vqvae.config().channels;
         let f = match features.shape.as_slice() {
             [t, ch] | [1, t, ch] if *ch == c => features.clone().reshape(&[*t, c])?,
-            s => return Err(Error::invalid(format!("clip: expected dataset features of shape (T, {c}) for this bundle ({:?}), got {s:?}", m.vqvae.config().dataset))),
+            s => return Err(Error::invalid(format!("clip: expected dataset features of shape (T, {c}) for this bundle ({}), got {s:?}", m.vqvae.config().dataset))),
         };
         if let Some(i) = f.data.iter().position(|v| !v.is_finite()) {
             return Err(Error::invalid(format!("clip: non-finite value {} at frame {}, channel {}", f.data[i], i / c, i % c)));

@@ -28,6 +28,8 @@ pub struct EngineOptions {
     /// Adapter name substring (None: `$ATTT2M_ADAPTER`, else the best adapter).
     pub adapter: Option<String>,
     /// Store weights as f16 on the device (half the memory and bandwidth, f32 accumulation).
+    /// A bundle stored in f16 always is: widening its weights would double the memory for the
+    /// same values.
     pub f16: bool,
     /// A HuggingFace `tokenizer.json` instead of the embedded CLIP tokenizer.
     pub tokenizer: Option<std::path::PathBuf>,
@@ -196,6 +198,13 @@ pub struct Engine<B: Backend> {
     pub backend: B,
 }
 
+/// Whether a bundle's weights are stored in f16 (every float tensor but those kept in f32, as
+/// `convert`/`synth --dtype f16` write them).
+fn stored_f16(store: &WeightStore) -> bool {
+    let mut weights = store.tensors.iter().filter(|(k, t)| t.dtype.is_float() && !crate::io::bundle::keeps_f32(k)).peekable();
+    weights.peek().is_some() && weights.all(|(_, t)| t.dtype == crate::io::weights::DType::F16)
+}
+
 /// The file as `inspect` judges it (shapes, sizes the model can run, metadata, finite values,
 /// usable statistics), and the parts a model needs: every component and the statistics.
 fn check_bundle(store: &WeightStore) -> Result<()> {
@@ -247,7 +256,7 @@ impl Model<GpuBackend> {
     }
 
     fn open_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions, t: Instant) -> Result<Arc<Self>> {
-        let dtype = if opts.f16 { WeightDType::F16 } else { WeightDType::F32 };
+        let dtype = if opts.f16 || stored_f16(store) { WeightDType::F16 } else { WeightDType::F32 };
         let tokenizer = match &opts.tokenizer {
             Some(p) => ClipTokenizer::from_file(p)?,
             None => ClipTokenizer::embedded()?,

@@ -55,24 +55,27 @@ pub struct PassCacheStats {
     pub prepared: u64,
 }
 
-fn bind_word(b: &BufRef, acc: Access, temps: &[super::graph::TempBuf]) -> u64 {
-    let w = (acc == Access::Write) as u64;
+/// A binding as two words of a [`Structure`]: its kind and access, then what it names (a
+/// buffer's or view's address, a temporary's or input texture's index). Whole words each, so no
+/// size or index can spill into another's bits (a temporary's size is in the temporaries' list).
+fn bind_words(b: &BufRef, acc: Access) -> [u64; 2] {
+    let w = ((acc == Access::Write) as u64) << 8;
     match b {
-        // Buffers are at least 8-aligned, so the low bits are free for the tag and the access.
-        BufRef::Fixed(buf) => Arc::as_ptr(buf) as usize as u64 | 1 | (w << 1),
-        BufRef::Texture(view, _) => Arc::as_ptr(view) as usize as u64 | 1 | (w << 1),
-        // Tag bit 1 set with bit 0 clear, and a temp index no graph reaches.
-        BufRef::InputTexture(i) => (u64::MAX << 34) | 2 | 1 << 32 | (*i as u64) << 33,
-        BufRef::Temp(i) => ((*i as u64) << 34) | (temps[*i].bytes << 2) | (w << 1),
+        BufRef::Fixed(buf) => [w, Arc::as_ptr(buf) as usize as u64],
+        BufRef::Texture(view, _) => [1 | w, Arc::as_ptr(view) as usize as u64],
+        BufRef::InputTexture(i) => [2 | w, *i as u64],
+        BufRef::Temp(i) => [3 | w, *i as u64],
     }
 }
 
 impl Graph {
     fn structure(&self, outputs: &[&GTensor]) -> (Structure, Vec<BufRef>) {
-        let mut words = Vec::with_capacity(self.temps.len() + self.dispatches.len() * 6 + outputs.len() + 2);
+        let mut words = Vec::with_capacity(self.temps.len() + self.dispatches.len() * 12 + outputs.len() * 3 + 3);
         let mut fixed = Vec::new();
         words.push(self.temps.len() as u64);
-        words.extend(self.temps.iter().map(|t| (t.bytes << 1) | t.init.is_some() as u64));
+        for t in &self.temps {
+            words.extend([t.bytes, t.init.is_some() as u64]);
+        }
         let mut note = |b: &BufRef| {
             if !matches!(b, BufRef::Temp(_) | BufRef::InputTexture(_)) {
                 fixed.push(b.clone());
@@ -81,14 +84,15 @@ impl Graph {
         for d in &self.dispatches {
             words.push(d.bindings.len() as u64);
             for (b, acc) in &d.bindings {
-                words.push(bind_word(b, *acc, &self.temps));
+                words.extend(bind_words(b, *acc));
                 note(b);
             }
         }
         words.push(self.input_texture_bytes);
         words.push(outputs.len() as u64);
         for o in outputs {
-            words.push(bind_word(&o.buf, Access::Read, &self.temps) | ((o.numel() as u64) << 40));
+            words.extend(bind_words(&o.buf, Access::Read));
+            words.push(o.numel() as u64);
             note(&o.buf);
         }
         (Structure { kernels: self.dispatches.iter().map(|d| d.kernel).collect(), words }, fixed)
@@ -329,5 +333,24 @@ impl Submitted {
             );
         }
         Ok(result)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each binding's words say which it is alone: before whole words, an output's element count
+    /// shifted into a temporary's word made temporary 64 of one element read as temporary 0.
+    #[test]
+    fn binding_words_never_coincide() {
+        let mut seen = std::collections::HashSet::new();
+        let temps = [0usize, 1, 2, 63, 64, 65, 255, 1 << 20, (1 << 30) + 1].map(BufRef::Temp);
+        let textures = [0u8, 1, 2, 64, 255].map(BufRef::InputTexture);
+        for b in temps.iter().chain(&textures) {
+            for acc in [Access::Read, Access::Write] {
+                assert!(seen.insert(bind_words(b, acc)), "{b:?} {acc:?}");
+            }
+        }
     }
 }

@@ -183,7 +183,7 @@ fn select_state_dict(
                 [one] => (*one).clone(),
                 _ => {
                     return Err(format!(
-                        "cannot tell which entry holds the state_dict; name one of: {}",
+                        "cannot tell which of its entries ({}) holds the state_dict: the official checkpoints keep it under `net` (VQ-VAE), `trans` (transformer), or are one",
                         keys()
                     ))
                 }

@@ -22,8 +22,10 @@ pub use crate::io::bundle::{keeps_f32, SINGLE_FORMAT};
 /// Storage type of float weights in the output.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum FloatDType {
-    /// Keep f32 (f16/bf16 inputs widen exactly).
+    /// Each tensor as the input stores it (a conversion never doubles a file's size silently).
     #[default]
+    Keep,
+    /// f32 (f16/bf16 inputs widen exactly).
     F32,
     /// Round float weights to f16 — except the VQ codebook (nearest-code search is sensitive to
     /// rounding, and it is small) and `mean`/`std`, which stay f32.
@@ -34,9 +36,10 @@ impl std::str::FromStr for FloatDType {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         match s.to_ascii_lowercase().as_str() {
+            "keep" => Ok(FloatDType::Keep),
             "f32" | "float32" => Ok(FloatDType::F32),
             "f16" | "float16" | "half" => Ok(FloatDType::F16),
-            o => Err(Error::invalid(format!("unknown dtype `{o}` (expected f32 or f16)"))),
+            o => Err(Error::invalid(format!("unknown dtype `{o}` (expected keep, f32 or f16)"))),
         }
     }
 }
@@ -155,15 +158,16 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
     match opts.dtype {
         FloatDType::F16 => cast_floats_f16(&mut tensors, keeps_f32),
         FloatDType::F32 => widen_floats_f32(&mut tensors),
+        FloatDType::Keep => {}
     }
-    meta.insert(
-        "dtype".into(),
-        match opts.dtype {
-            FloatDType::F32 => "f32",
-            FloatDType::F16 => "f16",
-        }
-        .into(),
-    );
+    // What the tensors are: every weight in f16 (the codebook and statistics may stay f32), or
+    // every float in f32; a mixed input gets no `dtype`.
+    let weights = || tensors.iter().filter(|(k, t)| t.dtype.is_float() && !keeps_f32(k));
+    if weights().all(|(_, t)| t.dtype == DType::F16) && weights().next().is_some() {
+        meta.insert("dtype".into(), "f16".into());
+    } else if tensors.values().filter(|t| t.dtype.is_float()).all(|t| t.dtype == DType::F32) {
+        meta.insert("dtype".into(), "f32".into());
+    }
     let out_store = WeightStore::from_parts(&opts.out, tensors, meta);
     let configs = schema::validate_all(&out_store)?;
     write_safetensors(&opts.out, &out_store.tensors, &out_store.metadata)?;

@@ -29,9 +29,20 @@ pub fn read_file(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
-/// Reads an input text file (a regular one, UTF-8).
+/// The largest JSON or other text input read whole (codes of a 10^7-code motion are ~70 MB).
+pub const MAX_TEXT_INPUT: u64 = 256 << 20;
+
+/// Reads an input text file (a regular one of at most [`MAX_TEXT_INPUT`] bytes, UTF-8).
 pub fn read_text(path: &Path) -> Result<String> {
-    String::from_utf8(read_file(path)?).map_err(|e| Error::format(path, format!("not UTF-8 text: {e}")))
+    regular_file(path)?;
+    let len = std::fs::metadata(path).map_err(|e| Error::io(path, e))?.len();
+    if len > MAX_TEXT_INPUT {
+        return Err(Error::format(path, format!("is {len} bytes; a text or JSON input may be at most {} MiB", MAX_TEXT_INPUT >> 20)));
+    }
+    String::from_utf8(read_file(path)?).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        Error::format(path, format!("not UTF-8 text (a binary file? byte {at} is not UTF-8); a text or JSON file was expected"))
+    })
 }
 
 /// The largest prompts or script file read (10^5 prompts of CLIP's length are ~30 MB).

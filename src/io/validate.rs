@@ -156,14 +156,19 @@ fn check_metadata(
     }
     if let Some(f) = m.get("format").filter(|f| f.as_str() == EVALUATOR_FORMAT) {
         problems.push(format!("metadata `format` = {f:?}: a T2M evaluator (for `attt2m eval --evaluator`), not AttT2M weights"));
-    } else if let Some(f) = m.get("format") {
+    } else if let Some(f) = m.get("format").filter(|f| f.starts_with("attt2m-")) {
+        // Others' tags (HuggingFace's "pt", the fixtures' class names) say nothing about ours.
+        // A single component's tag on a bundle is a contradiction; a bundle's tag on one
+        // component is a bundle's part (a component taken out of it) and reads as one.
         let bundle = present.len() > 1 || store.contains("mean");
-        let (ours, want) = if bundle { (BUNDLE_FORMAT, "a bundle") } else { (SINGLE_FORMAT, "one component") };
-        if f != ours {
-            problems.push(format!("metadata `format` = {f:?}, but the file holds {want} (format {ours:?})"));
+        if f == SINGLE_FORMAT && bundle {
+            problems.push(format!("metadata `format` = {f:?} (one component), but the file holds a bundle (format {BUNDLE_FORMAT:?})"));
+        } else if f != SINGLE_FORMAT && f != BUNDLE_FORMAT {
+            problems.push(format!("metadata `format` = {f:?} is not a format this attt2m reads ({BUNDLE_FORMAT:?}, {SINGLE_FORMAT:?}): written by a newer version?"));
         }
     }
-    if let Some(d) = m.get("dtype") {
+    let ours = m.get("format").is_some_and(|f| f.starts_with("attt2m-"));
+    if let Some(d) = m.get("dtype").filter(|_| ours) {
         // What `convert`/`synth --dtype` write: every float in that type but the f32 ones.
         let want = match d.as_str() {
             "f32" => Some(DType::F32),

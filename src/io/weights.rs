@@ -257,7 +257,23 @@ fn not_safetensors(path: &Path, bytes: &[u8], e: impl std::fmt::Display) -> Erro
             msg: "it is a PyTorch checkpoint (.pth), not safetensors: convert it with `attt2m convert` (see README, \"With the released weights\")".into(),
         };
     }
-    Error::format(path, format!("not a valid safetensors file: {e}"))
+    let kind = if bytes.starts_with(b"\x93NUMPY") {
+        Some("a NumPy `.npy` array")
+    } else if bytes.starts_with(&[0x1f, 0x8b]) {
+        Some("a gzip archive")
+    } else if bytes.get(257..262) == Some(b"ustar") {
+        Some("a tar archive")
+    } else if bytes.len() >= 8 && std::str::from_utf8(&bytes[..bytes.len().min(512)]).is_ok_and(|t| t.chars().all(|c| !c.is_control() || c.is_whitespace())) {
+        Some("a text file")
+    } else {
+        None
+    };
+    match kind {
+        // The crate's own words ("header too large") describe bytes read as a length.
+        Some(k) => Error::format(path, format!("not a safetensors file: it looks like {k} (starts with {:?})", String::from_utf8_lossy(&bytes[..bytes.len().min(16)]))),
+        None if bytes.len() < 8 => Error::format(path, format!("not a safetensors file: {} bytes, shorter than the 8-byte header length", bytes.len())),
+        None => Error::format(path, format!("not a valid safetensors file: {e}")),
+    }
 }
 
 impl WeightStore {

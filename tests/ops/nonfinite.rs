@@ -173,19 +173,23 @@ fn gru_step() {
     }
 }
 
-/// Rows holding NaN or an infinity get the same code from the kernel (every variant) as from the
-/// reference.
+/// Rows holding NaN or an infinity, or finite values whose distances overflow, get
+/// `NON_FINITE_ID` from the kernel (every variant) as from the reference; the others their code.
 #[test]
 fn codebook_nearest_neighbour() {
     let mut rng = Rng::new(31);
     let cb = rng.tensor(&[40, 16], 1.0);
-    let x = poisoned(rng.tensor(&[9, 16], 1.0), 10);
+    let mut x = poisoned(rng.tensor(&[9, 16], 1.0), 10);
+    x.data[8 * 16 + 3] = 3e38;
     fn ids<B: Backend>(b: &mut B, x: &Tensor, cb: &Tensor) -> Vec<u32> {
         let (cbt, xt) = (b.codebook("cb", cb).unwrap(), b.input(x));
         let o = b.nearest_code(&xt, &cbt);
         b.read_ids(&o).unwrap()
     }
     let want = ids(&mut cpu(), &x, &cb);
+    let flagged = want.iter().filter(|&&i| i == attt2m::ops::NON_FINITE_ID).count();
+    let poisoned_rows = (0..9).filter(|r| x.data[r * 16..(r + 1) * 16].iter().any(|v| !v.is_finite() || v.abs() > 1e30)).count();
+    assert_eq!(flagged, poisoned_rows, "{want:?}");
     let _g = lock();
     for (variant, mut b) in gpu_variants(WeightDType::F32, true, false) {
         assert_eq!(ids(&mut b, &x, &cb), want, "{variant}");

@@ -115,7 +115,7 @@ fn each_row_draws_by_its_own_options_at_any_row() {
 #[test]
 fn non_finite_logits_are_flagged_not_drawn() {
     use attt2m::ops::NON_FINITE_ID;
-    assert_eq!(attt2m::gpu::shaders::const_u32("sample", "NON_FINITE_ID"), NON_FINITE_ID, "one value in the kernel and the host");
+    assert_eq!(attt2m::gpu::shaders::const_u32("common", "NON_FINITE_ID"), NON_FINITE_ID, "one value in the kernels (common.wgsl) and the host");
     assert_eq!(NON_FINITE_ID as f32 as u32, NON_FINITE_ID, "exact in the CPU backend's f32 ids");
     let (rows, vocab) = (6, 37);
     let mut logits = Rng::new(9).tensor(&[rows, vocab], 2.0);

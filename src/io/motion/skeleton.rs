@@ -17,6 +17,15 @@ pub enum Dataset {
     Kit,
 }
 
+impl std::fmt::Display for Dataset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Dataset::HumanML3D => "HumanML3D",
+            Dataset::Kit => "KIT-ML",
+        })
+    }
+}
+
 impl Dataset {
     /// Parses `t2m`, `humanml3d`, `humanml` or `kit` (case-insensitive).
     pub fn parse(s: &str) -> Result<Self> {

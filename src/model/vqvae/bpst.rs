@@ -183,7 +183,7 @@ impl<B: Backend> Bpst<B> {
         if lists.len() != cfg.parts {
             return Err(Error::Shape {
                 name: n.full(&format!("{ST}parameter_part")),
-                expected: format!("{} body parts ({:?})", lists.len(), cfg.dataset),
+                expected: format!("{} body parts ({})", lists.len(), cfg.dataset),
                 got: format!("{} part tokens", cfg.parts),
             });
         }

@@ -131,7 +131,7 @@ impl<B: Backend> VqVae<B> {
         let m = self.check_motion(motion)?;
         let x = b.input(&m);
         let (_, _, ids) = self.record_encode(b, &x, m.shape[0]);
-        b.read_ids(&ids)
+        encoded(b.read_ids(&ids)?)
     }
 
     /// [`VqVae::encode`] of a clip of any length, in windows of `chunk` codes plus the encoder's
@@ -169,7 +169,7 @@ impl<B: Backend> VqVae<B> {
         Ok(EncodeParts {
             encoder_out: z.reshape(&[latents, self.cfg.code_dim])?,
             bpst_features: f.pop().expect("bpst_features"),
-            codes: i.pop().expect("codes"),
+            codes: encoded(i.pop().expect("codes"))?,
         })
     }
 
@@ -260,6 +260,15 @@ impl<B: Backend> VqVae<B> {
         let (mut f, mut i) = b.fetch(&[&out], &[&ids])?;
         let t = f.pop().expect("reconstruction");
         let (frames, c) = (t.shape[1], t.shape[2]);
-        Ok(Reconstruction { codes: i.pop().expect("codes"), motion: t.reshape(&[frames, c])? })
+        Ok(Reconstruction { codes: encoded(i.pop().expect("codes"))?, motion: t.reshape(&[frames, c])? })
+    }
+}
+
+/// The codes of an encode, or an error where a latent had no nearest code (the quantizer's
+/// `NON_FINITE_ID`): absurd features such as 3e38 overflow the encoder.
+fn encoded(codes: Vec<u32>) -> Result<Vec<u32>> {
+    match codes.iter().position(|&c| c == crate::ops::NON_FINITE_ID) {
+        Some(i) => Err(Error::invalid(format!("encoder: latent {i} of the window is NaN or infinite: the features (or the VQ-VAE's weights) hold values too large for it to compute with"))),
+        None => Ok(codes),
     }
 }
