@@ -180,9 +180,9 @@ fn check_replaceable(path: &Path, dir: &Path) -> Result<()> {
     #[cfg(unix)]
     if let (Some(m), Ok(d)) = (&existing, std::fs::metadata(dir)) {
         use std::os::unix::fs::MetadataExt;
-        // SAFETY: geteuid has no preconditions.
+        // SAFETY: geteuid has no preconditions. (0o1000: the sticky bit, S_ISVTX.)
         let me = unsafe { libc::geteuid() };
-        if d.mode() & libc::S_ISVTX as u32 != 0 && me != 0 && m.uid() != me && d.uid() != me {
+        if d.mode() & 0o1000 != 0 && me != 0 && m.uid() != me && d.uid() != me {
             return Err(Error::format(path, format!("belongs to another user (uid {}) in the sticky directory {}, so it cannot be replaced; choose another name", m.uid(), dir.display())));
         }
     }
