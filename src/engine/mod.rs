@@ -198,13 +198,6 @@ pub struct Engine<B: Backend> {
     pub backend: B,
 }
 
-/// Whether a bundle's weights are stored in f16 (every float tensor but those kept in f32, as
-/// `convert`/`synth --dtype f16` write them).
-fn stored_f16(store: &WeightStore) -> bool {
-    let mut weights = store.tensors.iter().filter(|(k, t)| t.dtype.is_float() && !crate::io::bundle::keeps_f32(k)).peekable();
-    weights.peek().is_some() && weights.all(|(_, t)| t.dtype == crate::io::weights::DType::F16)
-}
-
 /// The file as `inspect` judges it (shapes, sizes the model can run, metadata, finite values,
 /// usable statistics), and the parts a model needs: every component and the statistics.
 fn check_bundle(store: &WeightStore) -> Result<()> {
@@ -256,7 +249,9 @@ impl Model<GpuBackend> {
     }
 
     fn open_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions, t: Instant) -> Result<Arc<Self>> {
-        let dtype = if opts.f16 || stored_f16(store) { WeightDType::F16 } else { WeightDType::F32 };
+        // An f16 bundle stays f16: widening it doubles the memory for the same values.
+        let stored_f16 = crate::io::bundle::stored_dtype(&store.tensors) == Some(crate::io::weights::DType::F16);
+        let dtype = if opts.f16 || stored_f16 { WeightDType::F16 } else { WeightDType::F32 };
         let tokenizer = match &opts.tokenizer {
             Some(p) => ClipTokenizer::from_file(p)?,
             None => ClipTokenizer::embedded()?,

@@ -7,7 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::io::schema::Component;
-use crate::io::weights::WeightStore;
+use crate::io::weights::{DType, StoredTensor, WeightStore};
 
 /// Prefix of the CLIP text tower inside a bundle.
 pub const CLIP_PREFIX: &str = "clip.";
@@ -21,6 +21,20 @@ pub const EVALUATOR_FORMAT: &str = "t2m-evaluator";
 /// Tensors never narrowed to f16: the VQ codebook and the statistics.
 pub fn keeps_f32(name: &str) -> bool {
     name.ends_with("quantizer.codebook") || STATS.contains(&name)
+}
+
+/// The float storage the `dtype` metadata names for these tensors: F16 where every weight (each
+/// float but those [`keeps_f32`] names) is F16, F32 where every float is F32, None for a mix.
+pub fn stored_dtype(tensors: &std::collections::BTreeMap<String, StoredTensor>) -> Option<DType> {
+    let floats = || tensors.iter().filter(|(_, t)| t.dtype.is_float());
+    let mut weights = floats().filter(|(k, _)| !keeps_f32(k)).peekable();
+    if weights.peek().is_some() && weights.all(|(_, t)| t.dtype == DType::F16) {
+        Some(DType::F16)
+    } else if floats().all(|(_, t)| t.dtype == DType::F32) {
+        Some(DType::F32)
+    } else {
+        None
+    }
 }
 
 fn is_vq(k: &str) -> bool {

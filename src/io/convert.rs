@@ -160,13 +160,9 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConvertReport> {
         FloatDType::F32 => widen_floats_f32(&mut tensors),
         FloatDType::Keep => {}
     }
-    // What the tensors are: every weight in f16 (the codebook and statistics may stay f32), or
-    // every float in f32; a mixed input gets no `dtype`.
-    let weights = || tensors.iter().filter(|(k, t)| t.dtype.is_float() && !keeps_f32(k));
-    if weights().all(|(_, t)| t.dtype == DType::F16) && weights().next().is_some() {
-        meta.insert("dtype".into(), "f16".into());
-    } else if tensors.values().filter(|t| t.dtype.is_float()).all(|t| t.dtype == DType::F32) {
-        meta.insert("dtype".into(), "f32".into());
+    // What the tensors are (a mixed input gets no `dtype`).
+    if let Some(d) = bundle::stored_dtype(&tensors) {
+        meta.insert("dtype".into(), d.name().to_ascii_lowercase());
     }
     let out_store = WeightStore::from_parts(&opts.out, tensors, meta);
     let configs = schema::validate_all(&out_store)?;

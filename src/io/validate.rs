@@ -8,7 +8,7 @@
 //! agrees with the tensors, every float is finite, and the feature statistics can be used.
 
 use crate::error::{Error, Result};
-use crate::io::bundle::{assign, detect, keeps_f32, Dataset, EVALUATOR_FORMAT, SINGLE_FORMAT, STATS};
+use crate::io::bundle::{assign, detect, keeps_f32, stored_dtype, Dataset, EVALUATOR_FORMAT, SINGLE_FORMAT, STATS};
 use crate::io::synth::BUNDLE_FORMAT;
 use crate::io::finite;
 use crate::io::schema::{check_table, Component, Config, ShapeTable};
@@ -177,12 +177,16 @@ fn check_metadata(
         };
         match want {
             None => problems.push(format!("metadata `dtype` = {d:?} is neither f32 nor f16")),
-            Some(want) => {
-                let odd = store.tensors.iter().find(|(k, t)| t.dtype.is_float() && t.dtype != want && !(want == DType::F16 && t.dtype == DType::F32 && keeps_f32(k)));
-                if let Some((k, t)) = odd {
-                    problems.push(format!("metadata `dtype` = {d:?}, but tensor `{k}` is {}", t.dtype));
+            Some(want) if stored_dtype(&store.tensors) != Some(want) => {
+                // Named by the first float tensor of another type (one kept in f32 is no witness
+                // against f16).
+                let odd = store.tensors.iter().find(|(k, t)| t.dtype.is_float() && t.dtype != want && !(want == DType::F16 && keeps_f32(k)));
+                match odd.or_else(|| store.tensors.iter().find(|(_, t)| t.dtype.is_float())) {
+                    Some((k, t)) => problems.push(format!("metadata `dtype` = {d:?}, but tensor `{k}` is {}", t.dtype)),
+                    None => problems.push(format!("metadata `dtype` = {d:?}, but the file holds no float weights")),
                 }
             }
+            Some(_) => {}
         }
     }
     for key in ["dataset", "dataname"] {
