@@ -14,6 +14,9 @@ fn main() -> Result<(), attt2m::Error> {
     ctx.warm_up(1)?;
     let cancel = CancelToken::new();
     let mut hooks = Hooks { cancel: Some(cancel.clone()), ..Hooks::progress(|p| {
+        if p.phase != attt2m::engine::Phase::Sampling {
+            return true;
+        }
         eprint!("\rstep {}/{}", p.step + 1, p.max_steps);
         true
     }) };

@@ -39,7 +39,7 @@ pub enum Error {
     Shape { name: String, expected: String, got: String },
     /// The device could not allocate memory for `what`. `available` is the memory the device can
     /// still give where that is known (free host memory for CPU devices such as lavapipe).
-    #[error("out of device memory: {what} needs {} MB{}; run fewer sequences at once (generate --batch-size) or store weights as f16 (--f16)", mb(*needed), available.map(|a| format!(", about {} MB free", mb(a))).unwrap_or_default())]
+    #[error("out of device memory: {what} needs {} MB{}; run fewer sequences at once (a smaller batch) or store the weights as f16", mb(*needed), available.map(|a| format!(", about {} MB free", mb(a))).unwrap_or_default())]
     OutOfMemory { what: String, needed: u64, available: Option<u64> },
     /// The device was lost (driver reset, GPU removed, or destroyed); nothing on it can be used.
     #[error("GPU device lost: {0}. Open the engine again (a new device)")]

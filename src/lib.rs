@@ -8,7 +8,8 @@
 
 /// A line to stderr that never panics: a closed or full stderr (`2>/dev/full`, a pipe whose
 /// reader has gone) loses the line, not the run (`eprintln!` would panic, even in the signal
-/// handler).
+/// handler). The command line's only: the library prints nothing (it logs, `log`).
+#[cfg(feature = "cli")]
 macro_rules! note {
     ($($t:tt)*) => {{
         use std::io::Write as _;
@@ -17,7 +18,6 @@ macro_rules! note {
 }
 
 pub mod backend;
-pub mod capi;
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod diag;

@@ -41,6 +41,8 @@ fn main() -> ExitCode {
     // SIGINT, SIGTERM and the like: remove unfinished outputs (all or nothing), exit as a shell
     // expects.
     attt2m::cli::signals::install();
+    // What the library reports (warnings, timings asked for) goes to stderr.
+    attt2m::cli::log::install();
     let cli = attt2m::cli::Cli::parse();
     match std::panic::catch_unwind(|| attt2m::cli::run(cli)) {
         Ok(Ok(())) => ExitCode::SUCCESS,

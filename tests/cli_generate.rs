@@ -254,6 +254,6 @@ fn an_f16_bundle_opens_in_f16_by_default() {
     assert_eq!(e.backend.dtype, WeightDType::F16);
     let e = Engine::open(bundle(), &default).unwrap();
     assert_eq!(e.backend.dtype, WeightDType::F32);
-    let e = Engine::open(bundle(), &attt2m::engine::EngineOptions { f16: true, ..Default::default() }).unwrap();
+    let e = Engine::open(bundle(), &attt2m::engine::EngineOptions { dtype: attt2m::engine::Dtype::F16, ..Default::default() }).unwrap();
     assert_eq!(e.backend.dtype, WeightDType::F16);
 }

@@ -94,6 +94,9 @@ fn sixty_prompts_make_ten_minutes_with_bounded_windows() {
     let script: Vec<Segment> = (0..60).map(|i| seg(&format!("a person {}", acts[i % acts.len()]), 10.0)).collect();
     let seen = std::sync::Mutex::new((0usize, 0usize));
     let mut hooks = Hooks::progress(|p| {
+        if p.phase != attt2m::engine::Phase::Sampling {
+            return true;
+        }
         let s = p.segment.expect("a composition reports its segment");
         let mut g = seen.lock().unwrap();
         assert!(s.index >= g.0 && s.count == 60 && p.codes.len() == 1 && p.codes[0].len() == p.step + 1 && p.max_steps == 3000, "{s:?} {}", p.step);

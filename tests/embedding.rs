@@ -2,7 +2,7 @@
 //! compiles every kernel of a generation, on lavapipe with a small synthetic bundle.
 
 use attt2m::backend::GpuBackend;
-use attt2m::engine::{CancelToken, Engine, GenerateOptions, Hooks};
+use attt2m::engine::{CancelToken, Engine, GenerateOptions, Hooks, Phase};
 use attt2m::gpu::{Gpu, WeightDType};
 use attt2m::io::tokenizer::ClipTokenizer;
 use attt2m::io::weights::WeightStore;
@@ -28,7 +28,12 @@ fn progress_reports_every_step_and_cancel_leaves_the_engine_usable() {
     let want = e.generate(&texts, &opts(12)).unwrap();
     // Every step is reported with the codes so far: prefixes of the final codes.
     let seen = Mutex::new(Vec::new());
+    let phases = Mutex::new(Vec::new());
     let mut hooks = Hooks::progress(|p| {
+        phases.lock().unwrap().push((p.phase, p.step, p.max_steps));
+        if p.phase != Phase::Sampling {
+            return true;
+        }
         assert_eq!((p.rows.clone(), p.total_rows, p.max_steps), (0..4, 4, 12));
         seen.lock().unwrap().push((p.step, p.codes.to_vec()));
         true
@@ -36,6 +41,20 @@ fn progress_reports_every_step_and_cancel_leaves_the_engine_usable() {
     let got = e.generate_with(&texts, &opts(12), &mut hooks).unwrap();
     drop(hooks);
     let seen = seen.into_inner().unwrap();
+    // The phases in order, each step of each: the tokenizer, every CLIP block, the codes, every
+    // decoder stage.
+    let phases = phases.into_inner().unwrap();
+    let order: Vec<Phase> = phases.iter().map(|p| p.0).fold(Vec::new(), |mut v, p| {
+        if v.last() != Some(&p) {
+            v.push(p);
+        }
+        v
+    });
+    assert_eq!(order, [Phase::Tokenize, Phase::Text, Phase::Sampling, Phase::Decode], "{phases:?}");
+    for phase in [Phase::Text, Phase::Decode] {
+        let steps: Vec<(usize, usize)> = phases.iter().filter(|p| p.0 == phase).map(|p| (p.1, p.2)).collect();
+        assert!(steps.len() >= 2 && steps.iter().enumerate().all(|(i, &(s, n))| s == i && n == steps.len()), "{phase:?}: {steps:?}");
+    }
     assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), (0..12).collect::<Vec<_>>());
     for (step, codes) in &seen {
         for (row, c) in codes.iter().enumerate() {
@@ -43,6 +62,16 @@ fn progress_reports_every_step_and_cancel_leaves_the_engine_usable() {
         }
     }
     assert_eq!(got.motions.iter().map(|m| &m.codes).collect::<Vec<_>>(), want.motions.iter().map(|m| &m.codes).collect::<Vec<_>>());
+    // Watched, CLIP and the decoder run a pass per block or stage: the same bits.
+    for (g, w) in got.motions.iter().zip(&want.motions) {
+        assert_eq!(g.word_features.data, w.word_features.data);
+        assert_eq!(g.motion.joints.data, w.motion.joints.data);
+    }
+    // A cancel within CLIP or the decoder stops there.
+    for phase in [Phase::Text, Phase::Decode] {
+        let err = e.generate_with(&texts, &opts(12), &mut Hooks::progress(|p| !(p.phase == phase && p.step == 1))).expect_err("cancelled");
+        assert!(matches!(err, Error::Cancelled), "{phase:?}: {err:?}");
+    }
     // The callback cancels at step 3: a typed error, then the same request gives the same motions.
     let err = e.generate_with(&texts, &opts(12), &mut Hooks::progress(|p| p.step < 3)).expect_err("cancelled");
     assert!(matches!(err, Error::Cancelled), "{err:?}");
@@ -218,8 +247,32 @@ fn an_application_device_and_runtime_options_instead_of_environment_variables() 
         ..Default::default()
     };
     let (device, queue) = pollster::block_on(adapter.request_device(&desc)).unwrap();
-    let gpu = Gpu::from_device(device, queue, adapter.get_info(), &RuntimeOptions::default()).unwrap();
-    assert_eq!(codes(gpu), want, "the same motions on the application's device");
+    // The application's own error handler, which the engine must leave in place.
+    let seen = Arc::new(Mutex::new(Vec::<String>::new()));
+    let s2 = seen.clone();
+    device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| s2.lock().unwrap().push(e.to_string())));
+    let app_device = device.clone();
+    let gpu = Arc::new(Gpu::from_device(device, queue, adapter.get_info(), &RuntimeOptions::default()).unwrap());
+    let mut e = Engine::load(GpuBackend::new(gpu.clone(), WeightDType::F32), &store, ClipTokenizer::embedded().unwrap()).unwrap();
+    let run = |e: &mut Engine<GpuBackend>| e.generate(&["a person walks"], &opts(1)).map(|g| g.motions.into_iter().map(|m| m.codes).collect::<Vec<_>>());
+    assert_eq!(run(&mut e).unwrap(), want, "the same motions on the application's device");
+    // An error of the application's own on the shared device: its handler hears it, and the
+    // model, and a new context, go on working.
+    let _bad = app_device.create_buffer(&wgpu::BufferDescriptor { label: Some("the application's mistake"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::MAP_WRITE, mapped_at_creation: false });
+    let _ = app_device.poll(wgpu::PollType::Poll);
+    assert_eq!(seen.lock().unwrap().len(), 1, "the application's handler is called for its own error");
+    assert_eq!(run(&mut e).unwrap(), want, "an application error does not poison the engine");
+    assert_eq!(run(&mut e.context()).unwrap(), want);
+    assert_eq!(seen.lock().unwrap().len(), 1, "nothing of the engine's reaches the application's handler");
+    drop(e);
+    // A device created with the default limits is enough (the kernels fit them); the required
+    // features and limits are stated.
+    assert!(attt2m::gpu::required_limits().check_limits(&wgpu::Limits::default()), "default limits cover the kernels");
+    let small = wgpu::Limits { max_storage_buffers_per_shader_stage: 4, ..wgpu::Limits::default() };
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor { required_limits: small, ..Default::default() })).unwrap();
+    let err = Gpu::from_device(device, queue, adapter.get_info(), &RuntimeOptions::default()).err().expect("below the required limits");
+    assert!(err.to_string().contains("max_storage_buffers_per_shader_stage") && err.to_string().contains("required_limits"), "{err}");
+    assert!(attt2m::gpu::required_features().contains(wgpu::Features::SUBGROUP));
     // Adapter selection by backend, device type and index; an impossible one is NoAdapter.
     let by = |f: AdapterFilter| Gpu::with_options(&RuntimeOptions { adapter: f, ..RuntimeOptions::default() });
     let g = by(AdapterFilter { backend: Some(BackendKind::Vulkan), device_type: Some(DeviceKind::Cpu), index: Some(0), ..Default::default() }).unwrap();

@@ -281,7 +281,7 @@ fn bad_inputs_are_errors() {
     for (o, needle) in [
         (SampleOptions { max_tokens: Some(0), ..opts.clone() }, "at least 1".to_string()),
         (SampleOptions { max_tokens: Some(cap + 1), ..opts.clone() }, format!("{} exceeds the model's {cap}", cap + 1)),
-        (SampleOptions { min_tokens: 5, max_tokens: Some(4), ..opts.clone() }, "min tokens (--min-tokens) 5".to_string()),
+        (SampleOptions { min_tokens: 5, max_tokens: Some(4), ..opts.clone() }, "min tokens 5".to_string()),
         (SampleOptions { min_tokens: cap + 1, ..opts.clone() }, format!("{}", cap + 1)),
     ] {
         let e = generate(b, &t, &one, &o).unwrap_err().to_string();

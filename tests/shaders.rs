@@ -75,3 +75,43 @@ fn a_shader_dir_is_read_whole_or_refused() {
         assert!(err.contains(&path.display().to_string()), "{what}: the error should name {}: {err}", path.display());
     }
 }
+
+/// Every kernel variant fits `attt2m::gpu::required_limits()` (what an application's device must
+/// allow, `Gpu::from_device`): storage buffers and textures per kernel, workgroup size and
+/// workgroup memory, read from naga's module of each expansion.
+#[test]
+fn every_kernel_fits_the_required_limits() {
+    let need = attt2m::gpu::required_limits();
+    let mut most = (0u32, 0u32, 0u32, 0u32);
+    for k in all_kernels() {
+        let src = expand(&k);
+        let module = naga::front::wgsl::parse_str(&src).unwrap();
+        let (mut buffers, mut textures, mut shared) = (0u32, 0u32, 0u32);
+        for (_, g) in module.global_variables.iter() {
+            match g.space {
+                naga::AddressSpace::Storage { .. } => buffers += 1,
+                naga::AddressSpace::WorkGroup => {
+                    let mut layouter = naga::proc::Layouter::default();
+                    layouter.update(module.to_ctx()).unwrap();
+                    shared += layouter[g.ty].size;
+                }
+                naga::AddressSpace::Handle => {
+                    if matches!(module.types[g.ty].inner, naga::TypeInner::Image { class: naga::ImageClass::Storage { .. }, .. }) {
+                        textures += 1;
+                    }
+                }
+                _ => {}
+            }
+        }
+        let ep = module.entry_points.iter().find(|e| e.name == k.entry).unwrap();
+        let invocations = ep.workgroup_size.iter().product::<u32>();
+        most = (most.0.max(buffers), most.1.max(textures), most.2.max(invocations), most.3.max(shared));
+        assert!(buffers <= need.max_storage_buffers_per_shader_stage, "{k:?}: {buffers} storage buffers");
+        assert!(textures <= need.max_storage_textures_per_shader_stage, "{k:?}: {textures} storage textures");
+        assert!(invocations <= need.max_compute_invocations_per_workgroup && ep.workgroup_size[0] <= need.max_compute_workgroup_size_x, "{k:?}: workgroup {:?}", ep.workgroup_size);
+        assert!(shared <= need.max_compute_workgroup_storage_size, "{k:?}: {shared} bytes of workgroup memory");
+    }
+    // The limits are what the kernels use, not far above it.
+    let stated = (need.max_storage_buffers_per_shader_stage, need.max_storage_textures_per_shader_stage, need.max_compute_invocations_per_workgroup, need.max_compute_workgroup_storage_size);
+    assert_eq!(most, stated, "the most any kernel uses (buffers, textures, invocations, workgroup bytes)");
+}

@@ -23,11 +23,18 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-fn greedy_codes(bundle: &Path) -> (Vec<Vec<u32>>, [Variant; 4]) {
-    let mut e = Engine::open(bundle, &EngineOptions::default()).unwrap();
+/// Codes and kernels of an engine opened as the command line opens it (the variables applied),
+/// or with the library's defaults (`env` false: nothing read).
+fn greedy_codes_with(bundle: &Path, env: bool) -> (Vec<Vec<u32>>, [Variant; 4]) {
+    let runtime = env.then(|| attt2m::gpu::RuntimeOptions::from_env().unwrap());
+    let mut e = Engine::open(bundle, &EngineOptions { runtime, ..Default::default() }).unwrap();
     let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(6), ..Default::default() }, samples: 1, ..Default::default() };
     let out = e.generate(&["a person jumps", "a person sits down"], &opts).unwrap();
     (out.motions.iter().map(|m| m.codes.clone()).collect(), e.backend.choices())
+}
+
+fn greedy_codes(bundle: &Path) -> (Vec<Vec<u32>>, [Variant; 4]) {
+    greedy_codes_with(bundle, true)
 }
 
 #[test]
@@ -73,10 +80,20 @@ fn tune_cache_decides_the_kernels_and_is_keyed_by_adapter_and_build() {
     let (tuned_codes, tuned) = greedy_codes(&bundle);
     assert_eq!(tuned[OpClass::Linear as usize].family, KernelFamily::Portable);
     assert_eq!(tuned[OpClass::Attention as usize].family, KernelFamily::Portable);
+    let profile = attt2m::gpu::Choices::for_gpu(&gpu);
+    // The library's defaults read no variable: not the cache the environment names, and a
+    // junk value there (which the command line refuses) changes nothing.
+    std::env::set_var("ATTT2M_CHECKED", "maybe");
+    std::env::set_var("ATTT2M_SHADER_DIR", dir.join("no-such-shaders"));
+    let (hermetic_codes, hermetic) = greedy_codes_with(&bundle, false);
+    assert!(attt2m::gpu::RuntimeOptions::from_env().is_err(), "the command line's reading refuses ATTT2M_CHECKED=maybe");
+    std::env::remove_var("ATTT2M_CHECKED");
+    std::env::remove_var("ATTT2M_SHADER_DIR");
+    assert_eq!(hermetic, OpClass::ALL.map(|c| profile.of(c).clamp(&gpu)), "EngineOptions::default(): the profile, no tune cache");
     std::env::set_var("ATTT2M_TUNE", "0");
     let (default_codes, default) = greedy_codes(&bundle);
     std::env::remove_var("ATTT2M_TUNE");
-    let profile = attt2m::gpu::Choices::for_gpu(&gpu);
+    assert_eq!(hermetic_codes, default_codes);
     assert_eq!(default, OpClass::ALL.map(|c| profile.of(c).clamp(&gpu)), "ATTT2M_TUNE=0: the profile");
     assert_eq!(tuned_codes, default_codes, "greedy codes with the tuned and the default kernels");
 

@@ -1,8 +1,9 @@
 /* Generates a motion through the C ABI and prints it; checks cancellation and error codes.
  *
  *   cargo build --release
- *   cc -std=c11 -Wall -Wextra -Werror examples/c/generate.c -Iinclude -Ltarget/release -lattt2m -o generate
+ *   cc -std=c11 -Wall -Wextra -Werror examples/c/generate.c -Iinclude -Ltarget/release -lattt2m -lm -o generate
  *   LD_LIBRARY_PATH=target/release ./generate BUNDLE.safetensors "a person walks forward"
+ * (or, installed with capi/install.sh: cc ... $(pkg-config --cflags --libs attt2m))
  */
 #include <attt2m.h>
 #include <math.h>
@@ -41,6 +42,10 @@ int main(int argc, char **argv) {
     rc = attt2m_engine_open(argv[1], &open, &engine);
     if (rc != ATTT2M_OK) {
         fprintf(stderr, "open %s: %d: %s\n", argv[1], rc, attt2m_last_error());
+        return 1;
+    }
+    if (attt2m_abi_version() != ATTT2M_ABI_VERSION) {
+        fprintf(stderr, "built for ABI %d, running on %u\n", ATTT2M_ABI_VERSION, attt2m_abi_version());
         return 1;
     }
     attt2m_engine_warm_up(engine);
@@ -98,7 +103,8 @@ int main(int argc, char **argv) {
     attt2m_motion_free(motion);
 
     /* A long motion: two prompts with durations, then one END decides, as one clip. */
-    attt2m_segment script[3] = {{"a person walks forward", 6.0f}, {"a person jumps twice", 5.0f}, {"a person sits down", 0.0f}};
+    attt2m_segment script[3] = {ATTT2M_SEGMENT_INIT("a person walks forward", 6.0f), ATTT2M_SEGMENT_INIT("a person jumps twice", 5.0f),
+                                ATTT2M_SEGMENT_INIT("a person sits down", 0.0f)};
     opts.progress = NULL;
     rc = attt2m_compose(engine, script, 3, &opts, NULL, &motion);
     if (rc != ATTT2M_OK) {

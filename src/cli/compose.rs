@@ -104,6 +104,9 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
         for (p, script) in scripts.iter().enumerate() {
             let count = script.len();
             let mut hooks = Hooks::progress(|pr| {
+                if pr.phase != crate::engine::Phase::Sampling {
+                    return true;
+                }
                 pb.set_length(pr.max_steps as u64);
                 pb.set_position(pr.step as u64 + 1);
                 if let Some(s) = pr.segment {

@@ -76,9 +76,13 @@ pub struct EvalArgs {
     /// Also write the JSON report to this file.
     #[arg(long, value_name = "REPORT.json")]
     pub out: Option<PathBuf>,
-    /// Store the model's weights as f16 on the device (the evaluator stays f32).
+    /// Store the model's weights as f16 on the device (the evaluator stays f32): `--dtype f16`.
     #[arg(long)]
     pub f16: bool,
+    /// How weights are stored on the device: f16 or f32 (default: as the bundle stores them).
+    #[arg(long, value_name = "f16|f32", conflicts_with = "f16")]
+    pub dtype: Option<super::DeviceDtype>,
+
     /// Adapter name substring.
     #[arg(long)]
     pub adapter: Option<String>,
@@ -156,7 +160,7 @@ pub fn run_eval(args: &EvalArgs) -> anyhow::Result<()> {
         (Some(m), Some(s)) => Some((read_npy_f32(m)?, read_npy_f32(s)?)),
         _ => None,
     };
-    let mut engine = Engine::open(&weights, &EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: None, runtime: None })?;
+    let mut engine = Engine::open(&weights, &EngineOptions { adapter: args.adapter.clone(), dtype: super::dtype_flag(args.dtype, args.f16), tokenizer: None, runtime: Some(crate::gpu::RuntimeOptions::from_env()?) })?;
     // The evaluator is scored in f32, whatever the model's storage.
     let model_dtype = engine.backend.dtype;
     engine.backend.dtype = WeightDType::F32;

@@ -91,9 +91,13 @@ pub struct GenerateArgs {
     /// At most this many codes (50 = the official cap, 200 frames).
     #[arg(long)]
     pub max_tokens: Option<usize>,
-    /// Store weights as f16 on the device (an f16 bundle always is).
+    /// Store weights as f16 on the device: `--dtype f16`.
     #[arg(long)]
     pub f16: bool,
+    /// How weights are stored on the device: f16 or f32 (default: as the bundle stores them).
+    #[arg(long, value_name = "f16|f32", conflicts_with = "f16")]
+    pub dtype: Option<super::DeviceDtype>,
+
     /// Adapter name substring.
     #[arg(long)]
     pub adapter: Option<String>,
@@ -207,7 +211,7 @@ pub(crate) fn open_engine(args: &GenerateArgs) -> anyhow::Result<Engine<crate::b
         bail!("{}: no such file.\n{NO_WEIGHTS_HELP}", weights.display());
     }
     let pb = spinner(args.quiet, &format!("loading {}", weights.display()));
-    let opts = EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: args.tokenizer.clone(), runtime: None };
+    let opts = EngineOptions { adapter: args.adapter.clone(), dtype: super::dtype_flag(args.dtype, args.f16), tokenizer: args.tokenizer.clone(), runtime: Some(crate::gpu::RuntimeOptions::from_env()?) };
     let engine = Engine::open(&weights, &opts)?;
     pb.finish_and_clear();
     Ok(engine)

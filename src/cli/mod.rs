@@ -6,6 +6,7 @@ pub mod convert;
 pub mod eval;
 pub mod generate;
 pub mod inspect;
+pub mod log;
 pub mod joints;
 pub mod paths;
 pub mod plan;
@@ -100,9 +101,53 @@ pub(crate) fn repetitions(s: &str) -> Result<usize, String> {
     count_in(s, 1, 100_000)
 }
 
+/// `--dtype` of the commands that open a model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DeviceDtype {
+    F16,
+    F32,
+}
+
+/// The storage `--dtype` (or its alias `--f16`) asks for; neither: as the bundle stores it.
+fn dtype_flag(dtype: Option<DeviceDtype>, f16: bool) -> crate::engine::Dtype {
+    match (dtype, f16) {
+        (Some(DeviceDtype::F32), _) => crate::engine::Dtype::F32,
+        (Some(DeviceDtype::F16), _) | (None, true) => crate::engine::Dtype::F16,
+        (None, false) => crate::engine::Dtype::FromBundle,
+    }
+}
+
+/// The flag of each library option (the library's messages name its own options).
+const FLAGS: [(&str, &str); 8] = [
+    ("temperature", "--temperature"),
+    ("max_tokens", "--max-tokens"),
+    ("min_tokens", "--min-tokens"),
+    ("top_k", "--top-k"),
+    ("greedy", "--greedy"),
+    ("keep", "--keep"),
+    ("samples", "--samples"),
+    ("batch_size", "--batch-size"),
+];
+
+/// A library error as the command line says it: a bad option led by its flag, running out of
+/// device memory with the flags that help.
+fn with_flags(e: anyhow::Error) -> anyhow::Error {
+    if e.chain().count() > 1 {
+        return e;
+    }
+    match e.downcast_ref::<crate::Error>() {
+        Some(crate::Error::BadOption { option, .. }) => match FLAGS.iter().find(|(o, _)| o == option) {
+            Some((_, flag)) => e.context(*flag),
+            None => e,
+        },
+        Some(crate::Error::OutOfMemory { .. }) => e.context("give fewer rows at once (generate --batch-size) or --dtype f16"),
+        _ => e,
+    }
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    let done = run_command(cli);
+    let done = run_command(cli).map_err(with_flags);
     // A report printed from a file cut short under us (inspect, plan) is no result either.
     match crate::io::mapping::faulted_files() {
         Some(e) if done.is_ok() => Err(e.into()),
@@ -132,7 +177,7 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Seams(a) => seams::run(&a),
         Command::Plan(a) => plan::run(&a),
         Command::Adapters => {
-            let list = crate::gpu::list_adapters();
+            let list = crate::gpu::list_adapters(crate::gpu::RuntimeOptions::from_env()?.backends);
             if list.is_empty() {
                 anyhow::bail!(crate::Error::NoAdapter(String::new()));
             }

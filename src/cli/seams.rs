@@ -38,9 +38,13 @@ pub struct SeamsArgs {
     /// Also write the report as JSON.
     #[arg(long, value_name = "FILE.json")]
     pub json: Option<PathBuf>,
-    /// Store weights as f16 on the device (an f16 bundle always is).
+    /// Store weights as f16 on the device: `--dtype f16`.
     #[arg(long)]
     pub f16: bool,
+    /// How weights are stored on the device: f16 or f32 (default: as the bundle stores them).
+    #[arg(long, value_name = "f16|f32", conflicts_with = "f16")]
+    pub dtype: Option<super::DeviceDtype>,
+
     /// Adapter name substring.
     #[arg(long)]
     pub adapter: Option<String>,
@@ -79,7 +83,7 @@ pub fn run(args: &SeamsArgs) -> anyhow::Result<()> {
     if let Some(j) = &args.json {
         super::paths::check_ext("--json", j, "json")?;
     }
-    let mut engine = Engine::open(&weights, &EngineOptions { adapter: args.adapter.clone(), f16: args.f16, tokenizer: None, runtime: None })?;
+    let mut engine = Engine::open(&weights, &EngineOptions { adapter: args.adapter.clone(), dtype: super::dtype_flag(args.dtype, args.f16), tokenizer: None, runtime: Some(crate::gpu::RuntimeOptions::from_env()?) })?;
     let sampling = SampleOptions { seed: args.seed, temperature: args.temperature, top_k: args.top_k, ..SampleOptions::default() };
     let opts = ComposeOptions { sampling, samples: args.samples, keep: args.keep, prefix: Prefix::None, decode_chunk: DEFAULT_DECODE_CHUNK, batch_size: None };
     let comp = engine.compose(&script, &opts)?;

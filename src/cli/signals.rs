@@ -6,7 +6,25 @@
 //! number as a shell reports it. SIGXFSZ (a file-size limit) is ignored, so the write that
 //! passes the limit fails with "File too large" and the run discards its temporaries.
 
-use crate::io::output::exit_removing_temporaries;
+use crate::io::output::{stop_removing_temporaries, Stopped};
+
+/// Removes unfinished outputs and exits with `code` (0 where every output was in place).
+fn exit_removing_temporaries(code: i32) -> ! {
+    stop_removing_temporaries(code, |stopped, code| match stopped {
+        Stopped::AllCommitted => {
+            note!("interrupted after every output was written");
+            std::process::exit(0)
+        }
+        Stopped::Removed(0) => {
+            note!("interrupted");
+            std::process::exit(code)
+        }
+        Stopped::Removed(n) => {
+            note!("interrupted: removed {n} unfinished output file(s)");
+            std::process::exit(code)
+        }
+    })
+}
 
 /// Installs the handlers; call once, before any work.
 pub fn install() {

@@ -106,11 +106,7 @@ pub struct TuneCache {
 /// The cache file's path: `$ATTT2M_TUNE_CACHE`, else `$XDG_CACHE_HOME/attt2m/tune.json`, else
 /// `~/.cache/attt2m/tune.json`.
 pub fn default_cache_path() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("ATTT2M_TUNE_CACHE") {
-        return Some(PathBuf::from(p));
-    }
-    let base = std::env::var_os("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
-    Some(base.join("attt2m").join("tune.json"))
+    std::env::var_os("ATTT2M_TUNE_CACHE").filter(|p| !p.is_empty()).map(PathBuf::from).or_else(crate::gpu::options::default_tune_cache)
 }
 
 /// The largest tune cache read (an entry is a few KB; thousands of adapters and builds fit).
@@ -139,7 +135,7 @@ impl TuneCache {
     /// tune` replaces it.
     pub fn load_or_warn(path: &Path) -> TuneCache {
         TuneCache::load(path).unwrap_or_else(|e| {
-            note!("warning: ignoring the tune cache: {e}");
+            log::warn!("warning: ignoring the tune cache: {e}");
             TuneCache::default()
         })
     }
@@ -194,11 +190,11 @@ pub fn choices_of(entry: &TuneEntry, gpu: &Gpu, path: &Path) -> Choices {
 }
 
 /// The choices for `gpu`: a matching entry of the cache at `path` (default
-/// [`RuntimeOptions::tune_cache`](crate::gpu::RuntimeOptions), else [`default_cache_path`])
+/// [`RuntimeOptions::tune_cache`](crate::gpu::RuntimeOptions); none: no cache is read)
 /// unless tuning is off ([`RuntimeOptions::tune`](crate::gpu::RuntimeOptions), `ATTT2M_TUNE=0`),
 /// else the adapter profile's defaults.
 pub fn choices_for(gpu: &Gpu, path: Option<&Path>) -> Result<Choices> {
-    let path = match path.map(Path::to_path_buf).or_else(|| gpu.options.tune_cache.clone()).or_else(default_cache_path) {
+    let path = match path.map(Path::to_path_buf).or_else(|| gpu.options.tune_cache.clone()) {
         Some(p) if gpu.options.tune => p,
         _ => return Ok(Choices::for_gpu(gpu)),
     };
@@ -269,7 +265,7 @@ pub fn tune(gpu: &Arc<Gpu>, reps: usize, progress: bool) -> Result<TuneEntry> {
                 measurements.push(Measurement { class, case: format!("{} {}", case.op, case.shape), variant: v, ms: o.gpu_ms, pass: o.pass == Some(true) });
             }
             if progress {
-                note!("  {:<10} {:<10} {:>10.2} ms (weighted){}", class.label(), v.label(), cost, if ok { "" } else { "  (fails its check: out)" });
+                log::info!("  {:<10} {:<10} {:>10.2} ms (weighted){}", class.label(), v.label(), cost, if ok { "" } else { "  (fails its check: out)" });
             }
             // The first that passes is the default; later ones must beat the best by the margin.
             if ok && best.is_none_or(|(b, _)| cost < b * MARGIN) {

@@ -53,7 +53,7 @@ impl<B: Backend> Engine<B> {
     pub fn rows_per_batch(&self, rows: usize, opts: &GenerateOptions) -> Result<usize> {
         if let Some(n) = opts.batch_size {
             if n == 0 {
-                return Err(Error::option("batch_size", "batch size (--batch-size) must be at least 1"));
+                return Err(Error::option("batch_size", "batch size must be at least 1"));
             }
             return Ok(n.min(rows).max(1));
         }
@@ -75,7 +75,7 @@ impl<B: Backend> Engine<B> {
             return Err(Error::invalid("no prompts given"));
         }
         if opts.samples == 0 {
-            return Err(Error::option("samples", "samples (--samples) must be at least 1"));
+            return Err(Error::option("samples", "samples must be at least 1"));
         }
         let rows = texts.checked_mul(opts.samples).filter(|&r| r <= u32::MAX as usize).ok_or_else(|| {
             Error::option("samples", format!("{texts} prompts × {} samples is more motions than one request can hold", opts.samples))

@@ -4,7 +4,7 @@
 //! sequence is decoded at once ([`VqVae::decode_long`](crate::model::vqvae::VqVae::decode_long)),
 //! so segments meet without a decoding seam.
 
-use super::{Engine, Hooks, Length, PhaseTimes, Progress};
+use super::{Engine, Hooks, Length, Phase, PhaseTimes, Progress};
 use crate::backend::Backend;
 use crate::io::motion::joints::{denormalize, normalize, Motion};
 use crate::model::compose::{compose, SegmentPlan, WindowSpan, DEFAULT_KEEP};
@@ -136,6 +136,12 @@ pub struct Composed {
 }
 
 impl Composed {
+    /// The motion after the prefix (for a continuation, what has not been played yet): the tail
+    /// of the whole decode, so it joins the prefix's frames without a seam.
+    pub fn new_frames(&self) -> Result<Motion> {
+        self.motion.tail(self.segments.first().map_or(self.motion.num_frames(), |s| s.frames.start))
+    }
+
     /// Frames where a segment starts after another segment or the prefix (text switches).
     pub fn boundaries(&self) -> Vec<usize> {
         self.segments.iter().map(|s| s.frames.start).filter(|&f| f > 0).collect()
@@ -205,7 +211,7 @@ impl<B: Backend> Engine<B> {
             return Err(Error::invalid("a composition needs at least one segment"));
         }
         if opts.samples == 0 {
-            return Err(Error::option("samples", "samples (--samples) must be at least 1"));
+            return Err(Error::option("samples", "samples must be at least 1"));
         }
         let m = self.model.clone();
         let cap = m.transformer.config.block_size - 1;
@@ -248,10 +254,17 @@ impl<B: Backend> Engine<B> {
             truncated.push(cut);
         }
         times.tokenize = t.elapsed();
+        let all = 0..opts.samples;
+        hooks.phase(Phase::Tokenize, 0, 1, &all, opts.samples, None)?;
         let t = Instant::now();
         let mut conds = Vec::with_capacity(texts.len());
         for chunk in tokens.chunks(super::DEFAULT_MAX_ROWS) {
-            let (word, sentence) = m.clip.embed(&mut self.backend, chunk)?;
+            let (word, sentence) = if hooks.watching() {
+                let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Text, step, steps, &all, opts.samples, None);
+                m.clip.embed_watched(&mut self.backend, chunk, &mut watch)?
+            } else {
+                m.clip.embed(&mut self.backend, chunk)?
+            };
             let (ctx, w, e) = (word.shape[1], word.shape[2], sentence.shape[1]);
             for p in 0..chunk.len() {
                 let wp = Tensor::new(vec![ctx, w], word.data[p * ctx * w..(p + 1) * ctx * w].to_vec())?;
@@ -278,14 +291,20 @@ impl<B: Backend> Engine<B> {
             let count = segments.len();
             let mut on_code = |index: usize, codes: &[Vec<u32>]| {
                 let step = codes[0].len().saturating_sub(prefix.len() + 1);
-                hooks.step(&Progress { step, max_steps, rows: batch.clone(), total_rows: opts.samples, codes, segment: Some(SegmentProgress { index, count }) })
+                hooks.step(&Progress { phase: super::Phase::Sampling, step, max_steps, rows: batch.clone(), total_rows: opts.samples, codes, segment: Some(SegmentProgress { index, count }) })
             };
             let composed = compose(&mut self.backend, &m.transformer, &prefix, &plans, &draws, opts.keep, &mut on_code)?;
             times.sample += t.elapsed();
             for (sample, composed) in batch.clone().zip(composed) {
                 times.steps += composed.codes.len() - composed.prefix;
                 let t = Instant::now();
-                let f = m.vqvae.decode_long(&mut self.backend, &composed.codes, opts.decode_chunk)?;
+                let f = if hooks.watching() {
+                    let one = sample..sample + 1;
+                    let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Decode, step, steps, &one, opts.samples, None);
+                    m.vqvae.decode_long_watched(&mut self.backend, &composed.codes, opts.decode_chunk, Some(&mut watch))?
+                } else {
+                    m.vqvae.decode_long(&mut self.backend, &composed.codes, opts.decode_chunk)?
+                };
                 times.decode += t.elapsed();
                 let t = Instant::now();
                 let motion = Motion::from_features(denormalize(&f, &m.mean, &m.std)?)?;

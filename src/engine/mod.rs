@@ -25,17 +25,28 @@ use std::time::{Duration, Instant};
 /// How to open an engine on the GPU.
 #[derive(Clone, Debug, Default)]
 pub struct EngineOptions {
-    /// Adapter name substring (None: `$ATTT2M_ADAPTER`, else the best adapter).
+    /// Adapter name substring (None: the runtime's choice, else the best adapter).
     pub adapter: Option<String>,
-    /// Store weights as f16 on the device (half the memory and bandwidth, f32 accumulation).
-    /// A bundle stored in f16 always is: widening its weights would double the memory for the
-    /// same values.
-    pub f16: bool,
+    /// How the weights are stored on the device: as the bundle stores them, or f16 / f32.
+    pub dtype: Dtype,
     /// A HuggingFace `tokenizer.json` instead of the embedded CLIP tokenizer.
     pub tokenizer: Option<std::path::PathBuf>,
-    /// The runtime's knobs; None: the defaults with the `ATTT2M_*` variables applied
-    /// ([`RuntimeOptions::from_env`]). `adapter` above, where given, overrides its adapter name.
+    /// The runtime's knobs; None: [`RuntimeOptions::default`] (the environment is not read; a
+    /// command line passes [`RuntimeOptions::from_env`]). `adapter` above, where given,
+    /// overrides its adapter name.
     pub runtime: Option<RuntimeOptions>,
+}
+
+/// How a model's weights are stored on the device.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Dtype {
+    /// As the bundle stores them (an f16 bundle in f16, an f32 one in f32).
+    #[default]
+    FromBundle,
+    /// f16 (half the memory and bandwidth, f32 accumulation).
+    F16,
+    /// f32 (an f16 bundle widened: twice the memory for the same values).
+    F32,
 }
 
 mod batch;
@@ -45,7 +56,7 @@ mod progress;
 pub use crate::model::compose::{WindowSpan, DEFAULT_KEEP};
 pub use batch::DEFAULT_MAX_ROWS;
 pub use compose::{ComposeOptions, Composed, ComposedSegment, Composition, Prefix, Segment, SegmentProgress, DEFAULT_DECODE_CHUNK};
-pub use progress::{CancelToken, Hooks, Progress};
+pub use progress::{CancelToken, Hooks, Phase, Progress};
 
 /// How to generate.
 #[derive(Clone, Debug)]
@@ -82,6 +93,10 @@ pub struct PromptOptions {
     pub top_k: Option<usize>,
     /// An exact length (END masked before it, forced at it); None: END decides.
     pub length: Option<Length>,
+    /// END masked until this many codes (with no `length`).
+    pub min_tokens: Option<usize>,
+    /// At most this many codes (with no `length`).
+    pub max_tokens: Option<usize>,
 }
 
 /// A motion length.
@@ -184,6 +199,8 @@ pub struct Model<B: Backend> {
     pub metadata: std::collections::BTreeMap<String, String>,
     /// Time it took to read and upload the weights.
     pub load_time: Duration,
+    /// How the weights are stored on the device.
+    dtype: WeightDType,
     /// The backend the weights were uploaded through; contexts' backends are forks of it.
     base: Mutex<B>,
 }
@@ -228,10 +245,7 @@ impl Model<GpuBackend> {
         let store = WeightStore::open(path)?;
         // A bad file is refused before the device is touched.
         check_bundle(&store)?;
-        let mut runtime = match &opts.runtime {
-            Some(r) => r.clone(),
-            None => RuntimeOptions::from_env()?,
-        };
+        let mut runtime = opts.runtime.clone().unwrap_or_default();
         if let Some(a) = opts.adapter.as_ref().filter(|a| !a.is_empty()) {
             runtime.adapter.name = Some(a.clone());
         }
@@ -249,15 +263,20 @@ impl Model<GpuBackend> {
     }
 
     fn open_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions, t: Instant) -> Result<Arc<Self>> {
-        // An f16 bundle stays f16: widening it doubles the memory for the same values.
         let stored_f16 = crate::io::bundle::stored_dtype(&store.tensors) == Some(crate::io::weights::DType::F16);
-        let dtype = if opts.f16 || stored_f16 { WeightDType::F16 } else { WeightDType::F32 };
+        let dtype = match opts.dtype {
+            Dtype::F16 => WeightDType::F16,
+            Dtype::F32 => WeightDType::F32,
+            Dtype::FromBundle if stored_f16 => WeightDType::F16,
+            Dtype::FromBundle => WeightDType::F32,
+        };
         let tokenizer = match &opts.tokenizer {
             Some(p) => ClipTokenizer::from_file(p)?,
             None => ClipTokenizer::embedded()?,
         };
         // The kernels `attt2m tune` measured fastest on this adapter and build, else its profile's.
         let mut m = Model::load_checked(crate::diag::tune::backend(gpu.clone(), dtype)?, store, tokenizer)?;
+        m.dtype = dtype;
         gpu.wait()?;
         m.load_time = t.elapsed();
         Ok(Arc::new(m))
@@ -287,7 +306,9 @@ impl<B: Backend> Model<B> {
                 format!("the transformer predicts {} codes but the VQ-VAE codebook has {}", transformer.config.num_vq, vqvae.config().nb_code),
             ));
         }
-        Ok(Model { tokenizer, clip, transformer, vqvae, mean, std, metadata: store.metadata.clone(), load_time: t.elapsed(), base: Mutex::new(backend) })
+        let stored_f16 = crate::io::bundle::stored_dtype(&store.tensors) == Some(crate::io::weights::DType::F16);
+        let dtype = if stored_f16 { WeightDType::F16 } else { WeightDType::F32 };
+        Ok(Model { tokenizer, clip, transformer, vqvae, mean, std, metadata: store.metadata.clone(), load_time: t.elapsed(), dtype, base: Mutex::new(backend) })
     }
 
     /// A new context on this model (a fork of the loading backend: same device and kernels).
@@ -305,6 +326,43 @@ impl<B: Backend> Model<B> {
     pub fn frames_per_code(&self) -> usize {
         self.vqvae.config().frames_per_code()
     }
+
+    /// What the model makes: dataset, frame rate, joints, lengths, units and storage.
+    pub fn info(&self) -> ModelInfo {
+        let dataset = if self.mean.numel() == crate::io::bundle::Dataset::Kit.channels() { crate::io::bundle::Dataset::Kit } else { crate::io::bundle::Dataset::T2m };
+        let skeleton = crate::io::motion::skeleton::Skeleton::for_dataset(match dataset {
+            crate::io::bundle::Dataset::T2m => crate::io::motion::skeleton::Dataset::HumanML3D,
+            crate::io::bundle::Dataset::Kit => crate::io::motion::skeleton::Dataset::Kit,
+        });
+        ModelInfo {
+            dataset,
+            fps: skeleton.fps,
+            joints: skeleton.num_joints(),
+            frames_per_code: self.frames_per_code(),
+            max_codes: self.transformer.config.block_size - 1,
+            units_per_meter: if skeleton.unit == "mm" { 1000.0 } else { 1.0 },
+            dtype: self.dtype,
+        }
+    }
+}
+
+/// What a loaded model makes ([`Model::info`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModelInfo {
+    /// The dataset it was trained on (its features and skeleton).
+    pub dataset: crate::io::bundle::Dataset,
+    /// Frames per second of its motions.
+    pub fps: f32,
+    /// Joints of its skeleton.
+    pub joints: usize,
+    /// Motion frames per code.
+    pub frames_per_code: usize,
+    /// Most codes of one motion (one window).
+    pub max_codes: usize,
+    /// Position units per metre: 1 (HumanML3D, metres) or 1000 (KIT, millimetres).
+    pub units_per_meter: f32,
+    /// How the weights are stored on the device.
+    pub dtype: WeightDType,
 }
 
 impl Engine<GpuBackend> {
@@ -341,6 +399,8 @@ impl<B: Backend> Engine<B> {
             o.greedy = p.greedy.unwrap_or(o.greedy);
             o.temperature = p.temperature.unwrap_or(o.temperature);
             o.top_k = p.top_k.unwrap_or(o.top_k);
+            o.min_tokens = p.min_tokens.unwrap_or(o.min_tokens);
+            o.max_tokens = p.max_tokens.or(o.max_tokens);
             if let Some(len) = p.length {
                 let n = self.codes_for(len)?;
                 (o.min_tokens, o.max_tokens) = (n, Some(n));
@@ -377,6 +437,19 @@ impl<B: Backend> Engine<B> {
         let opts = GenerateOptions { sampling, samples: rows.max(1), ..GenerateOptions::default() };
         self.generate(&["warm up"], &opts)?;
         Ok(t.elapsed())
+    }
+
+    /// [`Engine::warm_up`] for each batch size in `rows` (kernels are chosen by row count: a
+    /// batch of 6 runs other kernels than one motion). Returns the time it took in all.
+    pub fn warm_up_rows(&mut self, rows: &[usize]) -> Result<Duration> {
+        let mut sizes: Vec<usize> = rows.iter().map(|&r| r.max(1)).collect();
+        sizes.sort_unstable();
+        sizes.dedup();
+        let mut total = Duration::ZERO;
+        for r in sizes {
+            total += self.warm_up(r)?;
+        }
+        Ok(total)
     }
 
     /// The tokenizer (for attention-map labels and the `tokenize` command).
@@ -437,9 +510,15 @@ impl<B: Backend> Engine<B> {
             truncated.push(cut);
         }
         times.tokenize = t.elapsed();
+        hooks.phase(Phase::Tokenize, 0, 1, &rows, total, None)?;
 
         let t = Instant::now();
-        let (word, sentence) = m.clip.embed(&mut self.backend, &tokens)?;
+        let (word, sentence) = if hooks.watching() {
+            let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Text, step, steps, &rows, total, None);
+            m.clip.embed_watched(&mut self.backend, &tokens, &mut watch)?
+        } else {
+            m.clip.embed(&mut self.backend, &tokens)?
+        };
         times.clip = t.elapsed();
 
         let (ctx, w) = (word.shape[1], word.shape[2]);
@@ -455,13 +534,18 @@ impl<B: Backend> Engine<B> {
         let seqs: Vec<SequenceDraw> = rows.clone().map(|row| self.sequence(opts, row / samples, row % samples)).collect::<Result<_>>()?;
         let cap = m.transformer.config.block_size - 1;
         let max_steps = seqs.iter().map(|q| q.options.max_tokens.unwrap_or(cap)).max().unwrap_or(cap);
-        let mut on_step = |step: usize, codes: &[Vec<u32>]| hooks.step(&Progress { step, max_steps, rows: rows.clone(), total_rows: total, codes, segment: None });
+        let mut on_step = |step: usize, codes: &[Vec<u32>]| hooks.step(&Progress { phase: Phase::Sampling, step, max_steps, rows: rows.clone(), total_rows: total, codes, segment: None });
         let codes = generate_sequences(&mut self.backend, &m.transformer, &conds, &seqs, &mut times.step_done, &mut on_step)?;
         times.sample = t.elapsed();
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
 
         let t = Instant::now();
-        let feats = m.vqvae.decode_batch(&mut self.backend, &codes)?;
+        let feats = if hooks.watching() {
+            let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Decode, step, steps, &rows, total, None);
+            m.vqvae.decode_batch_watched(&mut self.backend, &codes, Some(&mut watch))?
+        } else {
+            m.vqvae.decode_batch(&mut self.backend, &codes)?
+        };
         times.decode = t.elapsed();
 
         let t = Instant::now();

@@ -1,6 +1,8 @@
-//! Watching and stopping a generation: a per-step callback with the codes so far, and a
-//! cancel token another thread may set. Both are checked after every sampling step; a cancelled
-//! generation ends with [`crate::Error::Cancelled`] and leaves the engine ready for the next.
+//! Watching and stopping a generation: a callback with the phase and the codes so far, and a
+//! cancel token another thread may set. Both are checked after every sampling step and, when
+//! something watches, between the dispatch groups of the text tower and of the decoder; a
+//! cancelled generation ends with [`crate::Error::Cancelled`] and leaves the engine ready for
+//! the next.
 
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -29,18 +31,46 @@ impl CancelToken {
     }
 }
 
-/// Where a generation stands after one sampling step.
+/// The phases of a generation, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Texts to CLIP token ids.
+    Tokenize,
+    /// The CLIP text tower (`step` counts its blocks).
+    Text,
+    /// Drawing codes (`step` counts codes).
+    Sampling,
+    /// The VQ-VAE decoder (`step` counts its stages) and the joints.
+    Decode,
+}
+
+impl Phase {
+    /// `tokenize`, `text`, `sampling` or `decode`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Tokenize => "tokenize",
+            Phase::Text => "text",
+            Phase::Sampling => "sampling",
+            Phase::Decode => "decode",
+        }
+    }
+}
+
+/// Where a generation stands: after one step of its phase.
 #[derive(Debug)]
 pub struct Progress<'a> {
-    /// The step just done (0-based) of the current batch.
+    /// What is running.
+    pub phase: Phase,
+    /// The step just done (0-based) of the current batch in this phase.
     pub step: usize,
-    /// Most steps a batch can take (the code cap).
+    /// Steps of the phase (for sampling: the most a batch can take, the code cap).
     pub max_steps: usize,
     /// The request rows (prompt × samples + sample) of the current batch.
     pub rows: Range<usize>,
     /// Rows of the whole request.
     pub total_rows: usize,
-    /// Codes so far of each row of the current batch (a finished row keeps its codes).
+    /// Codes so far of each row of the current batch (a finished row keeps its codes); empty
+    /// before sampling.
     pub codes: &'a [Vec<u32>],
     /// In a composition ([`super::Engine::compose`]): the segment being sampled. `step` then
     /// counts the motion's sampled codes, `max_steps` its planned length (free-length segments
@@ -71,6 +101,20 @@ impl<'a> Hooks<'a> {
     }
     pub(super) fn cancelled(&self) -> bool {
         self.cancel.as_ref().is_some_and(CancelToken::is_cancelled)
+    }
+    /// Whether anything watches: then the text tower and the decoder run in groups, reporting
+    /// and checking between them.
+    pub(super) fn watching(&self) -> bool {
+        self.on_step.is_some() || self.cancel.is_some()
+    }
+    /// Reports step `step` of `steps` of a phase other than sampling; `Err(Cancelled)` to stop.
+    pub(super) fn phase(&mut self, phase: Phase, step: usize, steps: usize, rows: &Range<usize>, total_rows: usize, segment: Option<super::compose::SegmentProgress>) -> crate::Result<()> {
+        let p = Progress { phase, step, max_steps: steps, rows: rows.clone(), total_rows, codes: &[], segment };
+        if self.step(&p) {
+            Ok(())
+        } else {
+            Err(crate::Error::Cancelled)
+        }
     }
     /// Reports `p`; whether to go on.
     pub(super) fn step(&mut self, p: &Progress<'_>) -> bool {

@@ -5,22 +5,21 @@ use super::options::{AdapterFilter, BackendKind, DeviceKind};
 use crate::error::{Error, Result};
 
 /// Every adapter wgpu can see, as `(name, backend, device type)`.
-pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
-    let instance = instance();
+pub fn list_adapters(backends: Option<wgpu::Backends>) -> Vec<wgpu::AdapterInfo> {
+    let instance = instance(backends);
     pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
         .iter()
         .map(|a| a.get_info())
         .collect()
 }
 
-/// An instance over the compute-capable native backends (Vulkan, Metal, DX12); `WGPU_BACKEND`
-/// overrides (`WGPU_BACKEND=gl`: OpenGL 4.3+ / GLES 3.1 compute, e.g. Mesa's llvmpipe). GL is not
-/// chosen by default: it has no subgroups, so only the portable kernels run there.
-fn instance() -> wgpu::Instance {
-    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-    if std::env::var_os("WGPU_BACKEND").is_none() {
-        desc.backends = wgpu::Backends::PRIMARY;
-    }
+/// An instance over the compute-capable native backends (Vulkan, Metal, DX12), or `backends`
+/// (`gl`: OpenGL 4.3+ / GLES 3.1 compute, e.g. Mesa's llvmpipe; the command line reads
+/// `WGPU_BACKEND`). GL is not chosen by default: it has no subgroups, so only the portable
+/// kernels run there. No variable is read here.
+fn instance(backends: Option<wgpu::Backends>) -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends.unwrap_or(wgpu::Backends::PRIMARY);
     wgpu::Instance::new(desc)
 }
 
@@ -28,8 +27,8 @@ fn instance() -> wgpu::Instance {
 /// backend and device type, the `index`-th in enumeration order, or else a real GPU before a CPU
 /// one. GL adapters only with `allow_gl` (`WGPU_BACKEND=gl`): without subgroups they run the
 /// portable kernels.
-pub(super) fn pick(filter: &AdapterFilter, allow_gl: bool) -> Result<wgpu::Adapter> {
-    let instance = instance();
+pub(super) fn pick(filter: &AdapterFilter, allow_gl: bool, backends: Option<wgpu::Backends>) -> Result<wgpu::Adapter> {
+    let instance = instance(backends);
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     let adapters: Vec<_> = adapters.into_iter().filter(|a| a.get_info().backend != wgpu::Backend::Gl || allow_gl).collect();
     let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
@@ -61,8 +60,8 @@ pub(super) fn pick(filter: &AdapterFilter, allow_gl: bool) -> Result<wgpu::Adapt
         if !described.is_empty() {
             why.push_str(&format!(" (available: {})", if names.is_empty() { "none".into() } else { names.join(", ") }));
         }
-        if let Ok(b) = std::env::var("WGPU_BACKEND") {
-            why.push_str(&format!(" for WGPU_BACKEND={b} (unset it to search Vulkan, Metal and DX12)"));
+        if let Some(b) = backends {
+            why.push_str(&format!(" on {b:?} (WGPU_BACKEND; unset it to search Vulkan, Metal and DX12)"));
         }
         Error::NoAdapter(why)
     };

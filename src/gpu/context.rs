@@ -185,8 +185,8 @@ impl Gpu {
     /// Opens a device on the adapter `opts.adapter` picks, with `opts`.
     pub fn with_options(opts: &RuntimeOptions) -> Result<Gpu> {
         // A kernel development directory must hold every shader (no silent fall back).
-        super::shaders::load_shader_dir()?;
-        let adapter = super::adapter::pick(&opts.adapter, opts.allow_gl)?;
+        super::shaders::load_shader_dir(opts.shader_dir.as_deref())?;
+        let adapter = super::adapter::pick(&opts.adapter, opts.allow_gl, opts.backends)?;
         let info = adapter.get_info();
         let limits = adapter.limits();
         let features = adapter.features();
@@ -208,19 +208,32 @@ impl Gpu {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("request_device on `{}`: {e}", info.name)))?;
-        Gpu::from_device(device, queue, info, opts)
+        // Our own device: its uncaptured errors and its loss are ours to record.
+        let faults = super::memory::watch(&device);
+        Gpu::on_device(device, queue, info, opts, faults)
     }
 
     /// Runs on an application's own device and queue (of the adapter `info` describes): the
-    /// kernels use what the device was created with (its features, such as `SUBGROUP` and
-    /// `SHADER_INT64`, and its limits), so request the adapter's limits for full speed. The
-    /// device's uncaptured-error and device-lost handlers are replaced by the engine's
-    /// ([`Gpu::check_health`]).
+    /// kernels use what the device was created with (its features and limits: request
+    /// [`required_features`] and at least [`required_limits`], best the adapter's own limits).
+    /// The application's handlers stay in place: the engine installs none, and only errors
+    /// inside its own error scopes (its allocations, pipelines and passes) are its failures, so
+    /// an application error on the shared device leaves the model working. A device below
+    /// [`required_limits`] is refused naming the limit; one without the fast kernels' features
+    /// is logged (`log::warn!`) and runs the portable kernels.
     pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo, opts: &RuntimeOptions) -> Result<Gpu> {
-        super::shaders::load_shader_dir()?;
+        check_limits(&device.limits(), &info)?;
+        let missing = required_features() - device.features();
+        if !missing.is_empty() {
+            log::warn!("attt2m: the device on `{}` lacks {missing:?}: the portable kernels run (several times slower); request attt2m::gpu::required_features()", info.name);
+        }
+        Gpu::on_device(device, queue, info, opts, Default::default())
+    }
+
+    fn on_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo, opts: &RuntimeOptions, faults: Arc<Mutex<super::memory::Faults>>) -> Result<Gpu> {
+        super::shaders::load_shader_dir(opts.shader_dir.as_deref())?;
         let features = device.features();
         let limits = device.limits();
-        let faults = super::memory::watch(&device);
         let checks = opts.bounds_checks;
         let cpu_device = info.device_type == wgpu::DeviceType::Cpu;
         let profile = match opts.adapter_profile {
@@ -413,6 +426,39 @@ impl Gpu {
     }
 }
 
+
+/// The device features the fast kernels use: subgroup operations and 64-bit shader integers
+/// (without them the portable kernels run). Request those of them the adapter has.
+pub fn required_features() -> wgpu::Features {
+    wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64
+}
+
+/// The least a device must allow for every kernel to run (bindings per kernel, workgroup size,
+/// workgroup memory); request the adapter's own limits for the largest models and batches
+/// (a binding must hold the largest weight matrix).
+pub fn required_limits() -> wgpu::Limits {
+    wgpu::Limits {
+        max_storage_buffers_per_shader_stage: 6,
+        max_storage_textures_per_shader_stage: 3,
+        max_compute_invocations_per_workgroup: super::WG,
+        max_compute_workgroup_size_x: super::WG,
+        max_compute_workgroup_storage_size: 6144,
+        ..wgpu::Limits::downlevel_defaults()
+    }
+}
+
+/// Refuses a device below [`required_limits`], naming the first limit short.
+fn check_limits(have: &wgpu::Limits, info: &wgpu::AdapterInfo) -> Result<()> {
+    let need = required_limits();
+    let mut short = None;
+    need.check_limits_with_fail_fn(have, true, |name, want, got| {
+        short.get_or_insert(format!("{name} is {got}, the kernels need at least {want}"));
+    });
+    match short {
+        Some(why) => Err(Error::Gpu(format!("the device on `{}` is below attt2m::gpu::required_limits(): {why}", info.name))),
+        None => Ok(()),
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -109,7 +109,7 @@ pub(super) fn run(g: &Graph, gpu: &Gpu, p: &Prepared, mode: Mode) -> Result<()> 
         if mode == Mode::Time {
             gpu.queue.submit([enc.finish()]);
             gpu.wait()?;
-            note!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
+            log::info!("  {:>9.3} ms  {}", t.elapsed().as_secs_f64() * 1e3, d.label);
             continue;
         }
         // The stated range back where the pass reads it; every byte past it into the check.

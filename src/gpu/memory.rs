@@ -66,9 +66,16 @@ impl Gpu {
         if let Some(free) = (bytes >= 1 << 20).then(|| self.available_memory()).flatten().filter(|&free| bytes > free) {
             return Err(Error::OutOfMemory { what: what.to_string(), needed: bytes, available: Some(free) });
         }
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        // Both kinds in scopes of our own: on an application's device nothing of ours reaches
+        // its handler, and nothing of its own is taken for ours.
+        let invalid = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let made = create();
-        if pollster::block_on(scope.pop()).is_some() {
+        let out_of_memory = pollster::block_on(oom.pop()).is_some();
+        if let Some(e) = pollster::block_on(invalid.pop()) {
+            return Err(Error::Gpu(format!("allocating {what}: {e}")));
+        }
+        if out_of_memory {
             return Err(Error::OutOfMemory { what: what.to_string(), needed: bytes, available: self.available_memory() });
         }
         Ok(made)

@@ -23,7 +23,7 @@ pub mod weights;
 pub use choice::{Choices, OpClass, Variant};
 pub use adapter::list_adapters;
 pub(crate) use bounds::Bind;
-pub use context::{BoundsChecks, Gpu, KernelFamily, Unchecked};
+pub use context::{required_features, required_limits, BoundsChecks, Gpu, KernelFamily, Unchecked};
 pub use graph::{BufRef, GTensor, Graph};
 pub use memory::host_available;
 pub use options::{AdapterFilter, AdapterProfile, BackendKind, DeviceKind, RuntimeOptions};

@@ -141,12 +141,19 @@ pub struct RuntimeOptions {
     pub pipeline: Option<bool>,
     /// Use the kernels `attt2m tune` cached for this adapter (`ATTT2M_TUNE=0` turns it off).
     pub tune: bool,
-    /// The tune cache file; None: `$XDG_CACHE_HOME/attt2m/tune.json` (`ATTT2M_TUNE_CACHE`).
+    /// The tune cache file; None: none is read (the command line's default is
+    /// `$XDG_CACHE_HOME/attt2m/tune.json`, [`default_tune_cache`]; `ATTT2M_TUNE_CACHE`).
     pub tune_cache: Option<PathBuf>,
     /// Print pass timings (1), or time every dispatch (2) (`ATTT2M_PROFILE`).
     pub profile: u8,
     /// The device class whose choices run (`ATTT2M_ADAPTER_PROFILE=gpu|cpu|portable|auto`).
     pub adapter_profile: AdapterProfile,
+    /// Kernel development: every shader from this directory instead of the embedded copies
+    /// (`ATTT2M_SHADER_DIR`; see [`crate::gpu::shaders::load_shader_dir`]).
+    pub shader_dir: Option<PathBuf>,
+    /// The graphics APIs searched for adapters; None: Vulkan, Metal and DX12 (`WGPU_BACKEND`,
+    /// e.g. `gl`).
+    pub backends: Option<wgpu::Backends>,
     /// Tests only: run every dispatch on its own with each buffer bound at exactly the range its
     /// launcher states, inside poison, and fail a pass whose kernels write past it
     /// (`ATTT2M_GUARD_BAND=1`; gpu/guard.rs). Slow.
@@ -174,8 +181,17 @@ impl Default for RuntimeOptions {
             profile: 0,
             adapter_profile: AdapterProfile::Auto,
             guard_band: false,
+            shader_dir: None,
+            backends: None,
         }
     }
+}
+
+/// `$XDG_CACHE_HOME/attt2m/tune.json` (else `~/.cache/attt2m/tune.json`), where `attt2m tune`
+/// keeps what it measured.
+pub fn default_tune_cache() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_CACHE_HOME").filter(|p| !p.is_empty()).map(PathBuf::from).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("attt2m").join("tune.json"))
 }
 
 /// A switch variable: `1` on, `0` off, unset or empty the default; anything else is an error
@@ -229,7 +245,9 @@ impl RuntimeOptions {
         };
         o.coalesced = flag("ATTT2M_COALESCED")?;
         o.pipeline = flag("ATTT2M_PIPELINE")?;
-        o.tune_cache = std::env::var_os("ATTT2M_TUNE_CACHE").filter(|p| !p.is_empty()).map(PathBuf::from);
+        o.tune_cache = std::env::var_os("ATTT2M_TUNE_CACHE").filter(|p| !p.is_empty()).map(PathBuf::from).or_else(default_tune_cache);
+        o.shader_dir = std::env::var_os("ATTT2M_SHADER_DIR").filter(|d| !d.is_empty()).map(PathBuf::from);
+        o.backends = std::env::var("WGPU_BACKEND").ok().filter(|b| !b.is_empty()).map(|b| wgpu::Backends::from_comma_list(&b));
         o.profile = match std::env::var("ATTT2M_PROFILE").as_deref() {
             Err(std::env::VarError::NotPresent) | Ok("") | Ok("0") => 0,
             Ok("1") => 1,

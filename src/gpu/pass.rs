@@ -321,7 +321,7 @@ impl Submitted {
         }
         if gpu.options.profile > 0 {
             let s = gpu.pass_cache_stats();
-            note!(
+            log::info!(
                 "graph: {} dispatches, device objects {} in {:?}, encoded at {:?}, total {:?} (passes reused {}, prepared {})",
                 self.dispatches,
                 if self.reused { "reused" } else { "prepared" },

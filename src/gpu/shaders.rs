@@ -70,20 +70,17 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("subgroup_probe", include_str!("../../shaders/subgroup_probe.wgsl")),
 ];
 
-/// The raw source of a shader file: the embedded copy, or with `ATTT2M_SHADER_DIR` set the
-/// directory's ([`load_shader_dir`]).
+/// The raw source of a shader file: the embedded copy, or the development directory's
+/// ([`load_shader_dir`]).
 pub fn source(stem: &str) -> &'static str {
     let embedded = SOURCES
         .iter()
         .find(|(s, _)| *s == stem)
         .map(|(_, src)| *src)
         .unwrap_or_else(|| panic!("unknown shader `{stem}`"));
-    match shader_dir() {
-        Ok(None) => embedded,
-        Ok(Some(dir)) => dir.iter().find(|(s, _)| *s == stem).map(|(_, src)| *src).expect("the directory holds every shader"),
-        // Gpu::new returns this error first; only a caller that builds sources without a device
-        // gets here.
-        Err((path, e)) => panic!("{}: {e} (ATTT2M_SHADER_DIR)", path.display()),
+    match SHADER_DIR.get() {
+        Some(Ok((_, dir))) => dir.iter().find(|(s, _)| *s == stem).map(|(_, src)| *src).expect("the directory holds every shader"),
+        _ => embedded,
     }
 }
 
@@ -103,28 +100,32 @@ fn read_files(dir: &std::path::Path) -> std::result::Result<Vec<(&'static str, S
         .collect()
 }
 
-/// Reads `ATTT2M_SHADER_DIR` (kernel development: kernels edited and re-benchmarked without a
-/// rebuild), once per process: every shader then comes from there. A file missing or unreadable
-/// there is an error naming its path, not a silent fall back to the embedded copy (which would
-/// run other code than the one being edited); start the directory from a copy of `shaders/`.
-/// Unset or empty: the embedded sources. [`crate::gpu::Gpu::new`] calls this.
-pub fn load_shader_dir() -> crate::Result<()> {
-    shader_dir().as_ref().map(|_| ()).map_err(|(path, e)| {
-        let why = format!("{e} (ATTT2M_SHADER_DIR is set: it must hold every shader, as a copy of shaders/ does)");
-        crate::Error::io(path, std::io::Error::new(e.kind(), why))
-    })
+/// Kernel development: every shader from `dir` (edited and re-benchmarked without a rebuild),
+/// for the rest of the process ([`crate::gpu::RuntimeOptions::shader_dir`]; the command line
+/// reads `ATTT2M_SHADER_DIR`). A file missing or unreadable there is an error naming its path,
+/// not a silent fall back to the embedded copy (which would run other code than the one being
+/// edited); start the directory from a copy of `shaders/`. None: nothing is read (the embedded
+/// sources, unless an earlier device of this process named a directory). A second, different
+/// directory in one process is an error.
+pub fn load_shader_dir(dir: Option<&std::path::Path>) -> crate::Result<()> {
+    let Some(dir) = dir.filter(|d| !d.as_os_str().is_empty()) else { return Ok(()) };
+    let loaded = SHADER_DIR.get_or_init(|| {
+        let files = read_files(dir)?;
+        Ok((dir.to_path_buf(), files.into_iter().map(|(stem, text)| (stem, &*Box::leak(text.into_boxed_str()))).collect()))
+    });
+    match loaded {
+        Ok((d, _)) if d == dir => Ok(()),
+        Ok((d, _)) => Err(crate::Error::invalid(format!("shader directory {}: this process already runs the shaders of {}", dir.display(), d.display()))),
+        Err((path, e)) => {
+            let why = format!("{e} (a shader directory must hold every shader, as a copy of shaders/ does)");
+            Err(crate::Error::io(path, std::io::Error::new(e.kind(), why)))
+        }
+    }
 }
 
-type ShaderDir = std::result::Result<Option<Vec<(&'static str, &'static str)>>, (std::path::PathBuf, std::io::Error)>;
+type ShaderDir = std::result::Result<(std::path::PathBuf, Vec<(&'static str, &'static str)>), (std::path::PathBuf, std::io::Error)>;
 
-fn shader_dir() -> &'static ShaderDir {
-    static DIR: std::sync::OnceLock<ShaderDir> = std::sync::OnceLock::new();
-    DIR.get_or_init(|| {
-        let Some(dir) = std::env::var_os("ATTT2M_SHADER_DIR").filter(|d| !d.is_empty()) else { return Ok(None) };
-        let files = read_files(std::path::Path::new(&dir))?;
-        Ok(Some(files.into_iter().map(|(stem, text)| (stem, &*Box::leak(text.into_boxed_str()))).collect()))
-    })
-}
+static SHADER_DIR: std::sync::OnceLock<ShaderDir> = std::sync::OnceLock::new();
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
 pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attention_out", "lanes", "linear_io", "conv_io", "subgroup_tile", "workgroup_tile", "layernorm_io"];

@@ -1,7 +1,7 @@
 //! Output files, all or nothing. Every output is written to a temporary file beside it and
 //! renamed into place; inside [`staged`] the renames wait until every output of the run has been
 //! written, so a failure (or a signal) leaves none of them. Every temporary alive is registered,
-//! so error paths and [`exit_removing_temporaries`] (the CLI's SIGINT/SIGTERM handler) can delete them.
+//! so error paths and [`stop_removing_temporaries`] (the CLI's SIGINT/SIGTERM handler) can delete them.
 
 use crate::error::{Error, Result};
 use std::cell::RefCell;
@@ -12,7 +12,7 @@ use std::sync::Mutex;
 /// Temporaries that exist now. Renames happen under this lock, so a signal handler that takes it
 /// sees either every output of a commit in place or none.
 static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
-/// Set by [`exit_removing_temporaries`]: no writer starts or commits after it.
+/// Set by [`stop_removing_temporaries`]: no writer starts or commits after it.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Makes temporaries of one process distinct (two outputs in one directory, or one path twice).
 static SERIAL: AtomicU64 = AtomicU64::new(0);
@@ -326,30 +326,33 @@ pub fn staged<T, E: From<Error>>(f: impl FnOnce() -> std::result::Result<T, E>) 
     }
 }
 
-/// Deletes every temporary alive and exits the process with `code`, holding the lock to the end
-/// so no writer creates or renames a file after it. For a signal handler (the CLI's, on SIGINT
-/// and SIGTERM); outputs of a commit already under way are all in place or all removed.
-pub fn exit_removing_temporaries(code: i32) -> ! {
+/// What [`stop_removing_temporaries`] found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stopped {
+    /// Every output was already in place: the run is done.
+    AllCommitted,
+    /// This many unfinished output files were removed.
+    Removed(usize),
+}
+
+/// Deletes every temporary alive, then calls `then(what, code)` (which ends the process: the command
+/// line's signal handler exits there) while still holding the lock, so no writer creates or
+/// renames a file after it. Outputs of a commit already under way are all in place or all
+/// removed. The library never exits the process itself.
+pub fn stop_removing_temporaries(code: i32, then: fn(Stopped, i32) -> !) -> ! {
     INTERRUPTED.store(true, Ordering::SeqCst);
     let mut live = live();
     if COMMITTED.load(Ordering::SeqCst) && live.is_empty() {
-        // The outputs were all in place when the signal came: the run is done.
-        note!("interrupted after every output was written");
-        std::process::exit(0)
+        then(Stopped::AllCommitted, code)
     }
     let n = live.len();
     for t in live.drain(..) {
         let _ = std::fs::remove_file(t);
     }
-    if n > 0 {
-        note!("interrupted: removed {n} unfinished output file(s)");
-    } else {
-        note!("interrupted");
-    }
-    std::process::exit(code)
+    then(Stopped::Removed(n), code)
 }
 
-/// Whether [`exit_removing_temporaries`] has begun (long loops stop early).
+/// Whether [`stop_removing_temporaries`] has begun (long loops stop early).
 pub fn interrupted() -> bool {
     INTERRUPTED.load(Ordering::SeqCst)
 }

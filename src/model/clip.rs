@@ -113,15 +113,28 @@ impl<B: Backend> ClipText<B> {
     /// Records one pass over `tokens` (N rows of `context` ids) without reading it back, so a
     /// caller can feed the features to later stages in the same pass.
     pub fn record<I: AsRef<[u32]>>(&self, b: &mut B, tokens: &[I]) -> Result<ClipTextOutput<B::T>> {
+        let (mut x, eot) = self.record_input(b, tokens)?;
+        for blk in &self.blocks {
+            x = self.record_block(b, blk, &x, tokens.len());
+        }
+        Ok(self.record_output(b, &x, &eot))
+    }
+
+    /// Token and position embeddings of `tokens`, and each row's EOT position.
+    fn record_input<I: AsRef<[u32]>>(&self, b: &mut B, tokens: &[I]) -> Result<(B::T, Vec<usize>)> {
         let eot = self.eot_positions(tokens)?;
-        let c = self.config;
-        let (n, ctx, w) = (tokens.len(), c.context, c.width);
-        let rows = n * ctx;
+        let rows = tokens.len() * self.config.context;
         let flat: Vec<u32> = tokens.iter().flat_map(|r| r.as_ref().iter().copied()).collect();
         let ids = b.input_ids(&flat);
         let x = b.embedding(&self.token_embedding, &ids, 0, rows);
-        let mut x = b.axpby(&x, &self.positional, 1.0, 1.0);
+        Ok((b.axpby(&x, &self.positional, 1.0, 1.0), eot))
+    }
 
+    /// One residual attention block over the `[n · context, width]` stream.
+    fn record_block(&self, b: &mut B, blk: &Block<B>, x: &B::T, n: usize) -> B::T {
+        let c = self.config;
+        let (ctx, w) = (c.context, c.width);
+        let rows = n * ctx;
         let hd = w / c.heads;
         let spec = AttnSpec {
             batch: n,
@@ -136,18 +149,20 @@ impl<B: Backend> ClipText<B> {
         // Q, K and V are column blocks of the packed [rows, 3W] projection.
         let view = |col: usize| strides(col, 3 * w, ctx * 3 * w);
         let plain = LinearOpts::default();
-        for blk in &self.blocks {
-            let h = b.layernorm(&x, &blk.ln_1.0, &blk.ln_1.1, LN_EPS);
-            let qkv = b.linear(&h, &blk.qkv_w, Some(&blk.qkv_b), plain, None);
-            let att = b.attention((&qkv, view(0)), (&qkv, view(w)), (&qkv, view(2 * w)), &spec, None);
-            let att = b.reshape(&att, &[rows, w]);
-            x = b.linear(&att, &blk.out_w, Some(&blk.out_b), plain, Some(&x));
-            let h = b.layernorm(&x, &blk.ln_2.0, &blk.ln_2.1, LN_EPS);
-            let h = b.linear(&h, &blk.fc_w, Some(&blk.fc_b), LinearOpts { act: Act::QuickGelu, x_relu: false }, None);
-            x = b.linear(&h, &blk.proj_w, Some(&blk.proj_b), plain, Some(&x));
-        }
-        let word = b.layernorm(&x, &self.ln_final.0, &self.ln_final.1, LN_EPS);
+        let h = b.layernorm(x, &blk.ln_1.0, &blk.ln_1.1, LN_EPS);
+        let qkv = b.linear(&h, &blk.qkv_w, Some(&blk.qkv_b), plain, None);
+        let att = b.attention((&qkv, view(0)), (&qkv, view(w)), (&qkv, view(2 * w)), &spec, None);
+        let att = b.reshape(&att, &[rows, w]);
+        let x = b.linear(&att, &blk.out_w, Some(&blk.out_b), plain, Some(x));
+        let h = b.layernorm(&x, &blk.ln_2.0, &blk.ln_2.1, LN_EPS);
+        let h = b.linear(&h, &blk.fc_w, Some(&blk.fc_b), LinearOpts { act: Act::QuickGelu, x_relu: false }, None);
+        b.linear(&h, &blk.proj_w, Some(&blk.proj_b), plain, Some(&x))
+    }
 
+    /// The final layernorm (word features) and the projected EOT rows (sentence features).
+    fn record_output(&self, b: &mut B, x: &B::T, eot: &[usize]) -> ClipTextOutput<B::T> {
+        let (n, ctx, w) = (eot.len(), self.config.context, self.config.width);
+        let word = b.layernorm(x, &self.ln_final.0, &self.ln_final.1, LN_EPS);
         // The EOT rows of all texts in one gather, then one batched projection.
         let map: Vec<u32> = eot
             .iter()
@@ -155,9 +170,31 @@ impl<B: Backend> ClipText<B> {
             .flat_map(|(i, &p)| (0..w).map(move |j| gather_index(0, (i * ctx + p) * w + j)))
             .collect();
         let pooled = b.gather(&[&word], &map, &[n, w]);
-        let sentence = b.linear(&pooled, &self.projection, None, plain, None);
+        let sentence = b.linear(&pooled, &self.projection, None, LinearOpts::default(), None);
         let word = b.reshape(&word, &[n, ctx, w]);
-        Ok(ClipTextOutput { word_features: word, sentence_features: sentence })
+        ClipTextOutput { word_features: word, sentence_features: sentence }
+    }
+
+    /// [`ClipText::embed`] one pass per block, calling `watch(block, blocks)` after each (an
+    /// error stops it): for a caller that must be able to stop within a block's time. The
+    /// stream between blocks goes through the host as f32, so the result is the same.
+    pub fn embed_watched<I: AsRef<[u32]>>(&self, b: &mut B, tokens: &[I], watch: &mut dyn FnMut(usize, usize) -> Result<()>) -> Result<(Tensor, Tensor)> {
+        let (mut x, eot) = self.record_input(b, tokens)?;
+        let blocks = self.blocks.len();
+        for (i, blk) in self.blocks.iter().enumerate() {
+            x = self.record_block(b, blk, &x, tokens.len());
+            if i + 1 < blocks {
+                let t = b.read(&[&x])?.pop().expect("one output");
+                watch(i, blocks)?;
+                x = b.input(&t);
+            }
+        }
+        let out = self.record_output(b, &x, &eot);
+        let mut t = b.read(&[&out.word_features, &out.sentence_features])?;
+        watch(blocks.saturating_sub(1), blocks)?;
+        let sentence = t.pop().expect("two outputs");
+        let word = t.pop().expect("two outputs");
+        Ok((word, sentence))
     }
 
     /// Word features `[N, context, width]` and sentence features `[N, embed_dim]` of N token

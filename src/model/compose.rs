@@ -52,7 +52,7 @@ pub struct ComposedCodes {
 /// Checks `keep` against the model's window; the error names the option.
 pub fn check_keep(keep: usize, cap: usize) -> Result<()> {
     if keep >= cap {
-        return Err(Error::option("keep", format!("keep (--keep) {keep} leaves no room: the window holds {cap} codes, so keep at most {}", cap - 1)));
+        return Err(Error::option("keep", format!("keep {keep} leaves no room: the window holds {cap} codes, so keep at most {}", cap - 1)));
     }
     Ok(())
 }

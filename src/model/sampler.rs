@@ -88,18 +88,18 @@ pub fn max_codes(opts: &SampleOptions, cap: usize) -> Result<usize> {
         return Err(Error::option("greedy", format!("greedy decoding takes the most likely code, so temperature {} and top-k {} would be ignored: leave them at 1 and 0, or sample instead", opts.temperature, opts.top_k)));
     }
     if !opts.greedy && !temperature_ok {
-        return Err(Error::option("temperature", format!("temperature (--temperature) must be positive, finite and at least {:e} (1/T must be finite), got {}", 1.0 / f32::MAX, opts.temperature)));
+        return Err(Error::option("temperature", format!("temperature must be positive, finite and at least {:e} (1/T must be finite), got {}", 1.0 / f32::MAX, opts.temperature)));
     }
     let max = match opts.max_tokens {
-        Some(0) => return Err(Error::option("max_tokens", "max tokens (--max-tokens) must be at least 1")),
+        Some(0) => return Err(Error::option("max_tokens", "max tokens must be at least 1")),
         Some(m) if m > cap => {
-            return Err(Error::option("max_tokens", format!("max tokens (--max-tokens) {m} exceeds the model's {cap} codes per sequence (block_size - 1)")))
+            return Err(Error::option("max_tokens", format!("max tokens {m} exceeds the model's {cap} codes per sequence (block_size - 1)")))
         }
         Some(m) => m,
         None => cap,
     };
     if opts.min_tokens > max {
-        return Err(Error::option("min_tokens", format!("min tokens (--min-tokens) {} exceeds the {max} codes a sequence may have (--max-tokens, or the model's cap)", opts.min_tokens)));
+        return Err(Error::option("min_tokens", format!("min tokens {} exceeds the {max} codes a sequence may have (max tokens, or the model's cap)", opts.min_tokens)));
     }
     Ok(max)
 }

@@ -21,6 +21,21 @@ pub struct Motion {
 }
 
 impl Motion {
+    /// Frames `from..` of this motion (its features and joints; the same values, not
+    /// recomputed): e.g. the new frames of a continuation.
+    pub fn tail(&self, from: usize) -> Result<Motion> {
+        let t = self.num_frames();
+        if from > t {
+            return Err(Error::invalid(format!("frame {from} is past the motion's {t} frames")));
+        }
+        let cut = |x: &Tensor| -> Result<Tensor> {
+            let per = x.numel() / t.max(1);
+            let mut shape = x.shape.clone();
+            shape[0] = t - from;
+            Tensor::new(shape, x.data[from * per..].to_vec())
+        };
+        Ok(Motion { features: self.features.as_ref().map(cut).transpose()?, joints: cut(&self.joints)?, fps: self.fps, skeleton: self.skeleton.clone() })
+    }
     /// Wraps joint positions (T, J, 3) with `skeleton`; fps is the skeleton's.
     pub fn from_joints(joints: Tensor, skeleton: Skeleton) -> Result<Self> {
         check_joints(&joints, skeleton.num_joints())?;

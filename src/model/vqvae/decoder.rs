@@ -18,6 +18,9 @@ pub struct Decoder<B: Backend> {
     conv_out: Conv<B>,
 }
 
+/// What [`Decoder::forward_staged`] calls between stages: `(backend, stage, stream) -> stream`.
+pub type Between<'a, B> = dyn FnMut(&mut B, usize, <B as Backend>::T) -> crate::Result<<B as Backend>::T> + 'a;
+
 impl<B: Backend> Decoder<B> {
     /// Loads `decoder.model.*` for `cfg`.
     pub fn load(b: &mut B, n: &Names, cfg: &VqConfig) -> Result<Self> {
@@ -46,5 +49,25 @@ impl<B: Backend> Decoder<B> {
         }
         x = self.conv_mid.forward(b, &x, relu, None);
         self.conv_out.forward(b, &x, ConvOpts::default(), None)
+    }
+
+    /// Stages of [`Decoder::forward_staged`]: the input conv, each upsampling block, the rest.
+    pub fn stages(&self) -> usize {
+        self.ups.len() + 2
+    }
+
+    /// [`Decoder::forward`] with `between(stage, x)` called on the stream after each stage but
+    /// the last (it may read it back and stop, or hand it on).
+    pub fn forward_staged(&self, b: &mut B, z: &B::T, between: &mut Between<'_, B>) -> crate::Result<B::T> {
+        let relu = ConvOpts { act: Act::Relu, x_relu: false };
+        let mut x = self.conv_in.forward(b, z, relu, None);
+        x = between(b, 0, x)?;
+        for (k, (res, conv)) in self.ups.iter().enumerate() {
+            x = res.forward(b, &x);
+            x = conv.forward(b, &x, ConvOpts::default(), None);
+            x = between(b, k + 1, x)?;
+        }
+        x = self.conv_mid.forward(b, &x, relu, None);
+        Ok(self.conv_out.forward(b, &x, ConvOpts::default(), None))
     }
 }

@@ -181,6 +181,12 @@ impl<B: Backend> VqVae<B> {
     /// Decodes several code sequences in one pass: sequences of equal length share a batched
     /// decoder run (lengths never mix, so every output equals its own [`VqVae::decode`]).
     pub fn decode_batch(&self, b: &mut B, seqs: &[Vec<u32>]) -> Result<Vec<Tensor>> {
+        self.decode_batch_watched(b, seqs, None)
+    }
+
+    /// [`VqVae::decode_batch`]; with `watch`, one pass per decoder stage, `watch(stage, stages)`
+    /// after each (an error stops it), the same result.
+    pub fn decode_batch_watched(&self, b: &mut B, seqs: &[Vec<u32>], mut watch: Option<&mut dyn FnMut(usize, usize) -> Result<()>>) -> Result<Vec<Tensor>> {
         if seqs.is_empty() {
             return Ok(Vec::new());
         }
@@ -196,7 +202,24 @@ impl<B: Backend> VqVae<B> {
             let group: Vec<usize> = (0..seqs.len()).filter(|&k| seqs[k].len() == len).collect();
             let ids: Vec<u32> = group.iter().flat_map(|&k| seqs[k].iter().copied()).collect();
             let idt = b.input_ids(&ids);
-            outs.push(self.record_decode(b, &idt, 0, group.len(), len));
+            match watch.as_deref_mut() {
+                None => outs.push(self.record_decode(b, &idt, 0, group.len(), len)),
+                Some(w) => {
+                    let stages = self.decoder.stages();
+                    let z = self.quantizer.dequantize(b, &idt, 0, group.len() * len);
+                    let z = b.reshape(&z, &[group.len(), len, self.cfg.code_dim]);
+                    let mut between = |b: &mut B, stage: usize, x: B::T| -> Result<B::T> {
+                        let t = b.read(&[&x])?.pop().expect("one output");
+                        w(stage, stages)?;
+                        Ok(b.input(&t))
+                    };
+                    let out = self.decoder.forward_staged(b, &z, &mut between)?;
+                    // Each group alone, so a cancel is seen within one stage.
+                    let t = b.read(&[&out])?.pop().expect("one output");
+                    w(stages - 1, stages)?;
+                    outs.push(b.input(&t));
+                }
+            }
             members.push(group);
         }
         let refs: Vec<&B::T> = outs.iter().collect();
@@ -218,12 +241,19 @@ impl<B: Backend> VqVae<B> {
     /// own codes only, and those see exactly the codes they would see in one decode, so the
     /// result equals [`VqVae::decode`] (no seams between windows).
     pub fn decode_long(&self, b: &mut B, codes: &[u32], chunk: usize) -> Result<Tensor> {
+        self.decode_long_watched(b, codes, chunk, None)
+    }
+
+    /// [`VqVae::decode_long`]; with `watch`, called after every window (or, for one window,
+    /// every decoder stage) as `watch(step, steps)`; an error stops it.
+    pub fn decode_long_watched(&self, b: &mut B, codes: &[u32], chunk: usize, mut watch: Option<&mut dyn FnMut(usize, usize) -> Result<()>>) -> Result<Tensor> {
         self.check_codes(codes)?;
         let chunk = chunk.max(1);
         let margin = self.cfg.decoder_radius();
         if codes.len() <= chunk + 2 * margin {
-            return self.decode(b, codes);
+            return Ok(self.decode_batch_watched(b, &[codes.to_vec()], watch)?.remove(0));
         }
+        let windows = codes.len().div_ceil(chunk);
         let (fpc, c) = (self.cfg.frames_per_code(), self.cfg.channels);
         let mut out = Vec::with_capacity(codes.len() * fpc * c);
         for s in (0..codes.len()).step_by(chunk) {
@@ -231,6 +261,9 @@ impl<B: Backend> VqVae<B> {
             let (lo, hi) = (s.saturating_sub(margin), (e + margin).min(codes.len()));
             let f = self.decode(b, &codes[lo..hi])?;
             out.extend_from_slice(&f.data[(s - lo) * fpc * c..(e - lo) * fpc * c]);
+            if let Some(w) = watch.as_deref_mut() {
+                w(s / chunk, windows)?;
+            }
         }
         Tensor::new(vec![codes.len() * fpc, c], out)
     }
