@@ -97,6 +97,24 @@ uint32_t attt2m_abi_version(void);
  * silences them (the default). Process-wide. */
 void attt2m_set_log_callback(void (*callback)(int level, const char *message, void *user_data), void *user_data);
 
+/* The phases a call reports (attt2m_progress.phase): a generation's in order, and the load. */
+#define ATTT2M_PHASE_TOKENIZE 0
+#define ATTT2M_PHASE_TEXT 1     /* the CLIP text tower: step counts its blocks */
+#define ATTT2M_PHASE_SAMPLING 2 /* drawing codes: step counts codes */
+#define ATTT2M_PHASE_DECODE 3   /* the VQ-VAE decoder: step counts its stages (or windows) */
+#define ATTT2M_PHASE_LOAD 4     /* attt2m_model_open: step counts MB of weights read */
+
+typedef struct attt2m_progress {
+    uint32_t struct_size;      /* sizeof(attt2m_progress) of the library */
+    int phase;                 /* ATTT2M_PHASE_* */
+    uint32_t step;             /* the step of the phase just done, from 0 */
+    uint32_t steps;            /* steps of the phase (sampling: the most a batch may take) */
+    uint32_t segment;          /* compose, while sampling: the segment being sampled ... */
+    uint32_t segment_count;    /* ... of this many (0 outside a composition) */
+    uint32_t first_row;        /* the batch rows running: first_row .. first_row + rows - 1 */
+    uint32_t rows;
+} attt2m_progress;
+
 typedef struct attt2m_open_options {
     uint32_t struct_size;      /* sizeof(attt2m_open_options), set by the _default macro */
     const char *adapter;       /* adapter name substring, or NULL for the best adapter */
@@ -105,6 +123,10 @@ typedef struct attt2m_open_options {
     /* since 0.2 */
     const char *dtype;         /* "f16", "f32", or NULL: as the bundle stores them */
     int use_environment;       /* non-zero: apply the ATTT2M_* variables as the command line does */
+    /* Called as the weights load (phase ATTT2M_PHASE_LOAD, step = MB read of steps); non-zero
+     * cancels the open (ATTT2M_ERR_CANCELLED, nothing kept). */
+    int (*on_progress)(const attt2m_progress *progress, void *user_data);
+    void *user_data;
 } attt2m_open_options;
 
 /* Fills *opts with the defaults: attt2m_open_options_default(&opts). */
@@ -135,22 +157,6 @@ int attt2m_model_get_info(const attt2m_model *model, attt2m_model_info *info);
 int attt2m_context_new(attt2m_model *model, attt2m_context **out);
 void attt2m_context_free(attt2m_context *ctx);
 
-/* The phases a generation reports (attt2m_progress.phase), in order. */
-#define ATTT2M_PHASE_TOKENIZE 0
-#define ATTT2M_PHASE_TEXT 1     /* the CLIP text tower: step counts its blocks */
-#define ATTT2M_PHASE_SAMPLING 2 /* drawing codes: step counts codes */
-#define ATTT2M_PHASE_DECODE 3   /* the VQ-VAE decoder: step counts its stages (or windows) */
-
-typedef struct attt2m_progress {
-    uint32_t struct_size;      /* sizeof(attt2m_progress) of the library */
-    int phase;                 /* ATTT2M_PHASE_* */
-    uint32_t step;             /* the step of the phase just done, from 0 */
-    uint32_t steps;            /* steps of the phase (sampling: the most a batch may take) */
-    uint32_t segment;          /* compose, while sampling: the segment being sampled ... */
-    uint32_t segment_count;    /* ... of this many (0 outside a composition) */
-    uint32_t first_row;        /* the batch rows running: first_row .. first_row + rows - 1 */
-    uint32_t rows;
-} attt2m_progress;
 
 typedef struct attt2m_generate_options {
     uint32_t struct_size;      /* sizeof(attt2m_generate_options), set by the _default macro */

@@ -286,3 +286,29 @@ fn an_application_device_and_runtime_options_instead_of_environment_variables() 
     assert_eq!((plain.lanes, plain.subgroup_ops), (0, false));
     assert_eq!(codes(plain), want);
 }
+
+/// `Model::open_with` reports the load (MB read, in order) and stops when the hooks say so;
+/// opening holds the weights' pages a tensor at a time (io::weights tests the pages).
+#[test]
+fn the_open_reports_its_progress_and_can_be_cancelled() {
+    use attt2m::engine::{EngineOptions, Model};
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("open-progress.safetensors");
+    let (t, m) = attt2m::io::synth::synth_bundle(attt2m::io::bundle::Dataset::T2m, 5, true);
+    attt2m::io::weights::write_safetensors(&path, &t, &m).unwrap();
+    let seen = Mutex::new(Vec::new());
+    let mut hooks = Hooks::progress(|p| {
+        seen.lock().unwrap().push((p.phase, p.step, p.max_steps));
+        true
+    });
+    Model::open_with(&path, &EngineOptions::default(), &mut hooks).unwrap();
+    drop(hooks);
+    let seen = seen.into_inner().unwrap();
+    assert!(seen.len() > 3 && seen.iter().all(|s| s.0 == Phase::Load) && seen.windows(2).all(|w| w[0].1 <= w[1].1), "{seen:?}");
+    let token = CancelToken::new();
+    token.cancel();
+    let err = Model::open_with(&path, &EngineOptions::default(), &mut Hooks::cancellable(&token)).err().expect("cancelled before it starts");
+    assert!(matches!(err, Error::Cancelled), "{err:?}");
+    let err = Model::open_with(&path, &EngineOptions::default(), &mut Hooks::progress(|p| p.step < 2)).err().expect("cancelled while loading");
+    assert!(matches!(err, Error::Cancelled), "{err:?}");
+    std::fs::remove_file(&path).unwrap();
+}

@@ -11,8 +11,11 @@ use std::ffi::{c_char, c_int, c_void};
 /// Hooks calling each options' callbacks: `progress` on sampling steps, `on_progress` on
 /// every step of every phase; any non-zero return cancels.
 fn hooks<'a>(all: &[attt2m_generate_options]) -> Hooks<'a> {
-    let calls: Vec<(Option<ProgressFn>, Option<OnProgressFn>, usize)> =
-        all.iter().filter(|o| o.progress.is_some() || o.on_progress.is_some()).map(|o| (o.progress, o.on_progress, o.user_data as usize)).collect();
+    hooks_of(all.iter().filter(|o| o.progress.is_some() || o.on_progress.is_some()).map(|o| (o.progress, o.on_progress, o.user_data as usize)).collect())
+}
+
+/// Hooks calling `(progress, on_progress, user_data)` each.
+pub(crate) fn hooks_of<'a>(calls: Vec<(Option<ProgressFn>, Option<OnProgressFn>, usize)>) -> Hooks<'a> {
     if calls.is_empty() {
         return Hooks::default();
     }

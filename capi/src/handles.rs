@@ -3,7 +3,7 @@
 //! and a call on a context already in one returns `ATTT2M_ERR_BUSY` instead of waiting (a
 //! callback calling back into its own context would otherwise deadlock).
 
-use crate::options::{attt2m_model_info, engine_options, MODEL_INFO_V1};
+use crate::options::{attt2m_model_info, engine_options, open_options, MODEL_INFO_V1};
 use crate::{guard, invalid, text, Failure, ATTT2M_ERR_BUSY};
 use attt2m_rs::backend::GpuBackend;
 use attt2m_rs::engine::{Engine, Model};
@@ -59,8 +59,10 @@ impl attt2m_context {
 
 unsafe fn open(bundle_path: *const c_char, opts: *const crate::attt2m_open_options) -> Result<attt2m_model, Failure> {
     let path = text(bundle_path, "bundle_path", false)?.unwrap_or_default();
-    let options = engine_options(opts)?;
-    Ok(attt2m_model::new(Model::open(path.as_ref(), &options)?))
+    let o = open_options(opts)?;
+    let options = engine_options(&o)?;
+    let mut hooks = crate::generate::hooks_of(o.on_progress.map(|f| (None, Some(f), o.user_data as usize)).into_iter().collect());
+    Ok(attt2m_model::new(Model::open_with(path.as_ref(), &options, &mut hooks)?))
 }
 
 #[no_mangle]

@@ -19,6 +19,8 @@ pub struct attt2m_open_options {
     // since 0.2
     pub dtype: *const c_char,
     pub use_environment: c_int,
+    pub on_progress: Option<OnProgressFn>,
+    pub user_data: *mut c_void,
 }
 
 pub type ProgressFn = extern "C" fn(step: u32, total: u32, user_data: *mut c_void) -> c_int;
@@ -57,6 +59,7 @@ pub const ATTT2M_PHASE_TOKENIZE: c_int = 0;
 pub const ATTT2M_PHASE_TEXT: c_int = 1;
 pub const ATTT2M_PHASE_SAMPLING: c_int = 2;
 pub const ATTT2M_PHASE_DECODE: c_int = 3;
+pub const ATTT2M_PHASE_LOAD: c_int = 4;
 
 pub(crate) fn phase_code(p: Phase) -> c_int {
     match p {
@@ -64,6 +67,7 @@ pub(crate) fn phase_code(p: Phase) -> c_int {
         Phase::Text => ATTT2M_PHASE_TEXT,
         Phase::Sampling => ATTT2M_PHASE_SAMPLING,
         Phase::Decode => ATTT2M_PHASE_DECODE,
+        Phase::Load => ATTT2M_PHASE_LOAD,
     }
 }
 
@@ -124,7 +128,7 @@ pub(crate) unsafe fn versioned<T: Copy>(p: *const T, first: usize, defaults: T, 
 }
 
 pub(crate) fn open_defaults() -> attt2m_open_options {
-    attt2m_open_options { struct_size: size_of::<attt2m_open_options>() as u32, adapter: std::ptr::null(), f16: 0, tokenizer: std::ptr::null(), dtype: std::ptr::null(), use_environment: 0 }
+    attt2m_open_options { struct_size: size_of::<attt2m_open_options>() as u32, adapter: std::ptr::null(), f16: 0, tokenizer: std::ptr::null(), dtype: std::ptr::null(), use_environment: 0, on_progress: None, user_data: std::ptr::null_mut() }
 }
 
 pub(crate) fn generate_defaults() -> attt2m_generate_options {
@@ -217,12 +221,16 @@ pub(crate) unsafe fn compose_options(opts: *const attt2m_compose_options) -> Res
     }
 }
 
+/// The open options at `opts` (NULL: the defaults).
+pub(crate) unsafe fn open_options(opts: *const attt2m_open_options) -> Result<attt2m_open_options, Failure> {
+    match opts.is_null() {
+        true => Ok(open_defaults()),
+        false => versioned(opts, OPEN_OPTIONS_V1, open_defaults(), "attt2m_open_options"),
+    }
+}
+
 /// The library's options to open a model with (the environment only where asked).
-pub(crate) unsafe fn engine_options(opts: *const attt2m_open_options) -> Result<EngineOptions, Failure> {
-    let o = match opts.is_null() {
-        true => open_defaults(),
-        false => versioned(opts, OPEN_OPTIONS_V1, open_defaults(), "attt2m_open_options")?,
-    };
+pub(crate) unsafe fn engine_options(o: &attt2m_open_options) -> Result<EngineOptions, Failure> {
     let dtype = match text(o.dtype, "attt2m_open_options.dtype", true)? {
         None if o.f16 != 0 => Dtype::F16,
         None => Dtype::FromBundle,

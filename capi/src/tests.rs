@@ -249,6 +249,12 @@ extern "C" fn record_phase(p: *const attt2m_progress, user: *mut c_void) -> i32 
     0
 }
 
+extern "C" fn cancel_load_at_2(p: *const attt2m_progress, user: *mut c_void) -> i32 {
+    let (p, seen) = unsafe { (&*p, &mut *(user as *mut Vec<(i32, u32, u32)>)) };
+    seen.push((p.phase, p.step, p.steps));
+    (p.step >= 2) as i32
+}
+
 extern "C" fn cancel_in_text(p: *const attt2m_progress, _: *mut c_void) -> i32 {
     let p = unsafe { &*p };
     (p.phase == ATTT2M_PHASE_TEXT && p.step == 1) as i32
@@ -355,6 +361,21 @@ fn models_contexts_batches_versions_and_phases() {
         oo.dtype = junk.as_ptr();
         assert_eq!(attt2m_model_open(b.as_ptr(), &oo, &mut m16), ATTT2M_ERR_INVALID_ARGUMENT);
         assert!(last_error().contains("dtype is \"bf16\""), "{}", last_error());
+
+        // The load reports its progress, and a non-zero return cancels it.
+        let mut loads: Vec<(i32, u32, u32)> = Vec::new();
+        oo.dtype = null();
+        (oo.on_progress, oo.user_data) = (Some(record_phase as OnProgressFn), &mut loads as *mut _ as *mut c_void);
+        assert_eq!(attt2m_model_open(b.as_ptr(), &oo, &mut m16), ATTT2M_OK, "{}", last_error());
+        attt2m_model_free(m16);
+        assert!(loads.len() > 3 && loads.iter().all(|l| l.0 == ATTT2M_PHASE_LOAD) && loads.windows(2).all(|w| w[0].1 <= w[1].1), "{loads:?}");
+        let total = loads[0].2;
+        assert!(total >= 10 && loads.last().unwrap().1 + 1 >= total, "{loads:?}");
+        loads.clear();
+        oo.on_progress = Some(cancel_load_at_2 as OnProgressFn);
+        assert_eq!(attt2m_model_open(b.as_ptr(), &oo, &mut m16), ATTT2M_ERR_CANCELLED);
+        assert!(m16.is_null() && loads.last().unwrap().1 >= 2 && loads[..loads.len() - 1].iter().all(|l| l.1 < 2), "cancelled at the first report past 2 MB: {loads:?}");
+        oo.on_progress = None;
 
         // The library's log records reach the callback: the environment asked for, with a tune
         // cache there that cannot be read (a warning, not a failure).

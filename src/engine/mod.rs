@@ -241,6 +241,16 @@ fn check_bundle(store: &WeightStore) -> Result<()> {
 impl Model<GpuBackend> {
     /// Opens a bundle (`attt2m convert … --out BUNDLE` or `attt2m synth`) on the GPU.
     pub fn open(path: &Path, opts: &EngineOptions) -> Result<Arc<Self>> {
+        Self::open_with(path, opts, &mut Hooks::default())
+    }
+
+    /// [`Model::open`] reporting the load to `hooks` ([`Phase::Load`]: `step` MB of the weights
+    /// read of `max_steps`) and stopping with [`Error::Cancelled`] when they say so, between
+    /// tensors. The open holds about one tensor beyond the device's copy of the weights.
+    pub fn open_with(path: &Path, opts: &EngineOptions, hooks: &mut Hooks<'_>) -> Result<Arc<Self>> {
+        if hooks.cancelled() {
+            return Err(Error::Cancelled);
+        }
         let t = Instant::now();
         let store = WeightStore::open(path)?;
         // A bad file is refused before the device is touched.
@@ -249,7 +259,18 @@ impl Model<GpuBackend> {
         if let Some(a) = opts.adapter.as_ref().filter(|a| !a.is_empty()) {
             runtime.adapter.name = Some(a.clone());
         }
-        let model = Self::open_on(Arc::new(Gpu::with_options(&runtime)?), &store, opts, t)?;
+        let gpu = Arc::new(Gpu::with_options(&runtime)?);
+        let model = if hooks.watching() {
+            let total_mb = store.tensors.values().map(|t| t.bytes.len() as u64).sum::<u64>().div_ceil(1 << 20) as usize;
+            let mut read = 0u64;
+            let mut watch = |bytes: u64| {
+                read += bytes;
+                hooks.phase(Phase::Load, ((read >> 20) as usize).min(total_mb), total_mb, &(0..0), 0, None).is_ok()
+            };
+            crate::io::weights::watching_reads(&mut watch, || Self::open_on(gpu, &store, opts, t))?
+        } else {
+            Self::open_on(gpu, &store, opts, t)?
+        };
         store.check_intact()?;
         Ok(model)
     }

@@ -34,6 +34,8 @@ impl CancelToken {
 /// The phases of a generation, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Phase {
+    /// Reading and uploading the weights ([`super::Model::open_with`]; `step` counts MB).
+    Load,
     /// Texts to CLIP token ids.
     Tokenize,
     /// The CLIP text tower (`step` counts its blocks).
@@ -48,6 +50,7 @@ impl Phase {
     /// `tokenize`, `text`, `sampling` or `decode`.
     pub fn name(self) -> &'static str {
         match self {
+            Phase::Load => "load",
             Phase::Tokenize => "tokenize",
             Phase::Text => "text",
             Phase::Sampling => "sampling",
@@ -108,7 +111,7 @@ impl<'a> Hooks<'a> {
         self.on_step.is_some() || self.cancel.is_some()
     }
     /// Reports step `step` of `steps` of a phase other than sampling; `Err(Cancelled)` to stop.
-    pub(super) fn phase(&mut self, phase: Phase, step: usize, steps: usize, rows: &Range<usize>, total_rows: usize, segment: Option<super::compose::SegmentProgress>) -> crate::Result<()> {
+    pub(crate) fn phase(&mut self, phase: Phase, step: usize, steps: usize, rows: &Range<usize>, total_rows: usize, segment: Option<super::compose::SegmentProgress>) -> crate::Result<()> {
         let p = Progress { phase, step, max_steps: steps, rows: rows.clone(), total_rows, codes: &[], segment };
         if self.step(&p) {
             Ok(())

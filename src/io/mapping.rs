@@ -37,11 +37,15 @@ pub struct Mapping {
 }
 
 impl Mapping {
-    /// Maps `file` (read from `path`), populated: every byte is read anyway.
+    /// Maps `file` (read from `path`), read ahead into the page cache (every byte is read
+    /// anyway) but not into this process's memory: pages come in as tensors are read, and
+    /// [`Mapping::release`] lets them go, so a load holds a tensor's pages at a time, not the
+    /// file's.
     pub fn open(file: &std::fs::File, path: &Path) -> Result<Self> {
         // SAFETY: read-only. A concurrent truncation is caught by the SIGBUS guard (Linux);
         // a concurrent rewrite changes what is read, as for any reader of the file.
-        let map = unsafe { memmap2::MmapOptions::new().populate().map(file) }.map_err(|e| Error::io(path, e))?;
+        let map = unsafe { memmap2::MmapOptions::new().map(file) }.map_err(|e| Error::io(path, e))?;
+        let _ = map.advise(memmap2::Advice::WillNeed);
         let slot = watch(map.as_ptr() as usize, map.len());
         if let Some(s) = slot {
             LIVE.lock().unwrap_or_else(|e| e.into_inner()).push((s, path.to_path_buf()));
@@ -54,6 +58,23 @@ impl Mapping {
         &self.map
     }
 
+    /// Drops this process's copy of the pages around `start..start + len` (they are read again
+    /// from the page cache if touched again): for a range read once. The range is widened to
+    /// whole 2 MiB blocks: a fault maps a file's large folio whole, so reading one tensor maps
+    /// its neighbours' pages too, and those must go with it (a neighbour not yet read simply
+    /// faults them back).
+    pub fn release(&self, start: usize, len: usize) {
+        const BLOCK: usize = 2 << 20;
+        let page = page_size();
+        let lo = start / BLOCK * BLOCK;
+        let hi = (start + len).next_multiple_of(BLOCK).min(self.map.len()) / page * page;
+        if hi > lo {
+            // SAFETY: a private read-only file mapping: dropped pages read back the same bytes
+            // (or zeros past a truncation, as the guard maps there), and nothing here writes.
+            let _ = unsafe { self.map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, lo, hi - lo) };
+        }
+    }
+
     /// Fails if the file was truncated while mapped (its bytes from there on read as zeros).
     pub fn check(&self) -> Result<()> {
         match self.slot {
@@ -61,6 +82,12 @@ impl Mapping {
             _ => Ok(()),
         }
     }
+}
+
+fn page_size() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let p = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    if p > 0 { p as usize } else { 4096 }
 }
 
 fn truncated(path: &Path) -> Error {

@@ -80,7 +80,9 @@ pub fn check_finite<'a>(tensors: impl IntoIterator<Item = (&'a String, &'a Store
         if STATS.contains(&name.as_str()) {
             continue;
         }
-        if let Some((i, v)) = finite::first_non_finite(t) {
+        let found = finite::first_non_finite(t);
+        t.bytes.release();
+        if let Some((i, v)) = found {
             bad += 1;
             if bad <= NAMED_NON_FINITE {
                 problems.push(format!(

@@ -81,6 +81,16 @@ pub enum TensorBytes {
     Mapped { map: std::sync::Arc<Mapping>, start: usize, len: usize },
 }
 
+impl TensorBytes {
+    /// Lets this process's copy of mapped bytes go once they have been read (see
+    /// [`Mapping::release`]); owned bytes stay.
+    pub fn release(&self) {
+        if let TensorBytes::Mapped { map, start, len } = self {
+            map.release(*start, *len);
+        }
+    }
+}
+
 impl std::ops::Deref for TensorBytes {
     type Target = [u8];
     fn deref(&self) -> &[u8] {
@@ -363,7 +373,14 @@ impl WeightStore {
                 got: t.dtype.to_string(),
             });
         }
-        Tensor::new(t.shape.clone(), t.to_f32())
+        let values = t.to_f32();
+        // Loaded once: the mapped pages need not stay (the load's peak memory is then the
+        // device's copy and one tensor, not the file too).
+        t.bytes.release();
+        if !report_read(t.bytes.len() as u64) {
+            return Err(Error::Cancelled);
+        }
+        Tensor::new(t.shape.clone(), values)
     }
 
     /// Tensor `name` as f32, checking its shape; the error names the tensor and both shapes.
@@ -491,6 +508,40 @@ pub fn safetensors_bytes(
         .map_err(|e| Error::format(path_for_errors, format!("cannot serialise safetensors: {e}")))
 }
 
+/// What [`watching_reads`] calls with the bytes of each tensor read; `false` cancels.
+pub type ReadWatch<'a> = dyn FnMut(u64) -> bool + 'a;
+
+thread_local! {
+    /// The watch of the [`watching_reads`] running on this thread, if any.
+    static READ_WATCH: std::cell::Cell<Option<*mut ReadWatch<'static>>> = const { std::cell::Cell::new(None) };
+}
+
+/// Runs `body` with `watch` told the bytes of every tensor this thread reads as f32
+/// ([`WeightStore::f32`]: what a model load reads); when it returns `false`, that read and every
+/// later one fails with [`Error::Cancelled`]. For progress and cancel of a load.
+pub fn watching_reads<R>(watch: &mut ReadWatch<'_>, body: impl FnOnce() -> R) -> R {
+    struct Clear(Option<*mut ReadWatch<'static>>);
+    impl Drop for Clear {
+        fn drop(&mut self) {
+            READ_WATCH.with(|w| w.set(self.0));
+        }
+    }
+    // SAFETY: the pointer is only dereferenced on this thread while `body` runs (the guard
+    // restores the previous one on return or unwind), and `watch` outlives `body`.
+    let erased: *mut ReadWatch<'static> = unsafe { std::mem::transmute::<*mut ReadWatch<'_>, *mut ReadWatch<'static>>(watch as *mut ReadWatch<'_>) };
+    let _clear = Clear(READ_WATCH.with(|w| w.replace(Some(erased))));
+    body()
+}
+
+/// Tells this thread's read watch, if any, of `bytes` read; whether to go on.
+fn report_read(bytes: u64) -> bool {
+    match READ_WATCH.with(|w| w.get()) {
+        // SAFETY: set by `watching_reads`, whose `watch` is alive while its body runs.
+        Some(p) => unsafe { (*p)(bytes) },
+        None => true,
+    }
+}
+
 /// Writes a safetensors file atomically (temporary file, then rename).
 pub fn write_safetensors(
     path: &Path,
@@ -548,6 +599,44 @@ fn checked_f32(name: &str, shape: &[usize], data: &[f32]) -> Result<StoredTensor
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Resident kB of this process's mappings of `path` (`/proc/self/smaps`).
+    fn mapped_kb(path: &Path) -> u64 {
+        let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
+        let (mut inside, mut kb) = (false, 0);
+        for l in smaps.lines() {
+            if l.contains(" r") && l.contains('-') && l.split_whitespace().count() >= 5 {
+                inside = l.ends_with(path.to_str().unwrap());
+            } else if inside && l.starts_with("Rss:") {
+                kb += l.split_whitespace().nth(1).unwrap().parse::<u64>().unwrap();
+            }
+        }
+        kb
+    }
+
+    /// A load holds the pages of the tensor it reads, not the file's: reading every tensor of a
+    /// 96 MB file (odd sizes, out of file order) leaves a few MB mapped, not 96 (what made an open
+    /// peak at 1.8x its steady memory).
+    #[test]
+    fn reading_every_tensor_leaves_the_file_unmapped() {
+        let dir = std::env::temp_dir().join(format!("attt2m-release-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("big.safetensors");
+        let mut tensors = BTreeMap::new();
+        for i in 0..24 {
+            let n = (1 << 20) + 4099 * i;
+            tensors.insert(format!("t{i:02}"), StoredTensor::from_f32(&[n], &vec![i as f32; n]));
+        }
+        write_safetensors(&path, &tensors, &BTreeMap::new()).unwrap();
+        let store = WeightStore::open(&path).unwrap();
+        for i in (0..24).rev().step_by(2).chain((0..24).step_by(2)) {
+            assert_eq!(store.f32(&format!("t{i:02}")).unwrap().data[7], i as f32);
+        }
+        let kb = mapped_kb(&path);
+        assert!(kb < 8 << 10, "{kb} kB of the 96 MB file still mapped after the load");
+        drop(store);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn f16_and_f32_conversions_match_the_scalar_ones() {
