@@ -19,6 +19,8 @@ target/release/attt2m synth --small --seed 1 --out "$work/bundle.safetensors" >/
 flags=(-std=c11 -Wall -Wextra -Werror -pedantic)
 cc "${flags[@]}" examples/c/generate.c $(pkg-config --cflags --libs attt2m) -lm -o "$work/generate"
 cc "${flags[@]}" -pthread examples/c/threads.c $(pkg-config --cflags --libs attt2m) -o "$work/threads"
+# The full-size measurement (run by hand: minutes on lavapipe) is kept building.
+cc "${flags[@]}" -O2 -pthread examples/c/measure.c $(pkg-config --cflags --libs attt2m) -o "$work/measure"
 LD_LIBRARY_PATH=$work/prefix/lib "$work/generate" "$work/bundle.safetensors" "a person walks forward"
 LD_LIBRARY_PATH=$work/prefix/lib "$work/threads" "$work/bundle.safetensors"
 # The static library: no libattt2m.so needed at run time.

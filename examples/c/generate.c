@@ -1,9 +1,8 @@
 /* Generates a motion through the C ABI and prints it; checks cancellation and error codes.
  *
- *   cargo build --release
- *   cc -std=c11 -Wall -Wextra -Werror examples/c/generate.c -Iinclude -Ltarget/release -lattt2m -lm -o generate
- *   LD_LIBRARY_PATH=target/release ./generate BUNDLE.safetensors "a person walks forward"
- * (or, installed with capi/install.sh: cc ... $(pkg-config --cflags --libs attt2m))
+ *   cargo build --release && capi/install.sh /tmp/attt2m
+ *   cc -std=c11 -Wall -Wextra -Werror examples/c/generate.c $(PKG_CONFIG_PATH=/tmp/attt2m/lib/pkgconfig pkg-config --cflags --libs attt2m) -lm -o generate
+ *   LD_LIBRARY_PATH=/tmp/attt2m/lib ./generate BUNDLE.safetensors "a person walks forward"
  */
 #include <attt2m.h>
 #include <math.h>

@@ -4,8 +4,10 @@
  *   - how long a cancel takes to return when asked during CLIP, sampling or the decoder;
  *   - peak against steady resident memory of the open.
  *
- *   cc -std=c11 -O2 -pthread examples/c/measure.c -Iinclude -Ltarget/release -lattt2m -o measure
- *   LD_LIBRARY_PATH=target/release ./measure FULL_SIZE_BUNDLE.safetensors
+ *   cargo build --release && capi/install.sh /tmp/attt2m
+ *   target/release/attt2m synth --dtype f16 --out full.safetensors
+ *   cc -std=c11 -O2 -pthread examples/c/measure.c $(PKG_CONFIG_PATH=/tmp/attt2m/lib/pkgconfig pkg-config --cflags --libs attt2m) -o measure
+ *   LD_LIBRARY_PATH=/tmp/attt2m/lib ./measure full.safetensors
  */
 #define _POSIX_C_SOURCE 200809L
 #include <attt2m.h>

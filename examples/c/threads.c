@@ -2,9 +2,9 @@
  * checks that a batch row equals the same prompt generated alone, that re-entering a context
  * from its own callback is ATTT2M_ERR_BUSY, and what the model says about itself.
  *
- *   cargo build --release
- *   cc -std=c11 -Wall -Wextra -Werror -pthread examples/c/threads.c -Iinclude -Ltarget/release -lattt2m -o threads
- *   LD_LIBRARY_PATH=target/release ./threads BUNDLE.safetensors
+ *   cargo build --release && capi/install.sh /tmp/attt2m
+ *   cc -std=c11 -Wall -Wextra -Werror -pthread examples/c/threads.c $(PKG_CONFIG_PATH=/tmp/attt2m/lib/pkgconfig pkg-config --cflags --libs attt2m) -o threads
+ *   LD_LIBRARY_PATH=/tmp/attt2m/lib ./threads BUNDLE.safetensors
  */
 #include <attt2m.h>
 #include <pthread.h>
