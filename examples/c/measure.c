@@ -167,8 +167,13 @@ int main(int argc, char **argv) {
         c.start = now();
         int rc = attt2m_context_generate(a, texts[0], &co, &m[0]);
         double back = now() - (c.start + c.when);
+        if (rc == ATTT2M_OK) {
+            printf("cancel asked at %.0f ms (in %s): the generation had finished\n", c.when * 1e3, names[k + 1]);
+            attt2m_motion_free(m[0]);
+            continue;
+        }
         if (rc != ATTT2M_ERR_CANCELLED) {
-            fprintf(stderr, "cancel at %.3f s: %d\n", c.when, rc);
+            fprintf(stderr, "cancel at %.3f s: %d: %s\n", c.when, rc, attt2m_last_error());
             return 1;
         }
         printf("cancel asked at %.0f ms (in %s): returned %.1f ms later\n", c.when * 1e3, names[k + 1], back * 1e3);
