@@ -80,13 +80,18 @@ pub unsafe extern "C" fn attt2m_context_generate(ctx: *mut attt2m_context, text_
 
 #[no_mangle]
 pub unsafe extern "C" fn attt2m_generate(engine: *mut attt2m_engine, text_utf8: *const c_char, opts: *const attt2m_generate_options, out: *mut *mut attt2m_motion) -> c_int {
-    guard(|| {
-        let out = out.as_mut().ok_or_else(|| invalid("attt2m_generate: out is NULL"))?;
-        *out = std::ptr::null_mut();
-        let e = engine.as_ref().ok_or_else(|| invalid("engine is NULL"))?;
-        *out = Box::into_raw(Box::new(generate_on(&e.context, text_utf8, opts)?));
-        Ok(())
-    })
+    match engine.as_mut() {
+        Some(e) => attt2m_context_generate(&mut e.context, text_utf8, opts, out),
+        None => refuse_null_engine(out),
+    }
+}
+
+/// An engine call with a NULL engine: `*out` NULL where it can be written, and the error.
+unsafe fn refuse_null_engine(out: *mut *mut attt2m_motion) -> c_int {
+    if let Some(o) = out.as_mut() {
+        *o = std::ptr::null_mut();
+    }
+    guard(|| Err(invalid("engine is NULL")))
 }
 
 #[no_mangle]
@@ -209,11 +214,8 @@ pub unsafe extern "C" fn attt2m_compose(
     compose: *const attt2m_compose_options,
     out: *mut *mut attt2m_motion,
 ) -> c_int {
-    guard(|| {
-        let out = out.as_mut().ok_or_else(|| invalid("attt2m_compose: out is NULL"))?;
-        *out = std::ptr::null_mut();
-        let e = engine.as_ref().ok_or_else(|| invalid("engine is NULL"))?;
-        *out = Box::into_raw(Box::new(compose_on(&e.context, segments, segment_count, opts, compose)?));
-        Ok(())
-    })
+    match engine.as_mut() {
+        Some(e) => attt2m_context_compose(&mut e.context, segments, segment_count, opts, compose, out),
+        None => refuse_null_engine(out),
+    }
 }
