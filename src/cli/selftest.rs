@@ -86,19 +86,28 @@ pub fn run_selftest(args: &SelftestArgs) -> anyhow::Result<()> {
 /// Kernel benchmark: every op at the model's sizes, with the copy bandwidth as the yardstick.
 pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
-    let copy = diag::run_case(&cases::copy_probe(), &gpu, args.reps, false, diag::Variant::PORTABLE)?;
-    let copy_gbps = copy.gbps;
+    // The memory roof: the fastest copy kernel this device has.
+    let probe = cases::copy_probe();
+    let mut copy_gbps: Option<f64> = None;
+    for v in diag::variants(&probe, &gpu) {
+        if let Some(g) = diag::run_case(&probe, &gpu, args.reps, false, v)?.gbps {
+            copy_gbps = Some(copy_gbps.map_or(g, |c| c.max(g)));
+        }
+    }
+    let peaks = diag::roofline::Peaks { copy_gbps: copy_gbps.unwrap_or(0.0), fma_gflops: diag::roofline::fma_gflops(&gpu, args.reps)? };
     if !args.json {
         println!("adapter: {}", gpu.describe());
         println!("{}", diag::tune::describe_lanes(&gpu));
         println!("runs: {}", diag::tune::describe(&diag::tune::choices_for(&gpu, None)?));
-        println!("copy bandwidth (WGSL copy kernel, 32 MiB): {:.2} GB/s", copy_gbps.unwrap_or(0.0));
+        println!("roofline: copy bandwidth {:.2} GB/s (fastest WGSL copy kernel, 32 MiB), FMA rate {:.2} GFLOP/s (fma_peak.wgsl); `roof` is each row's share of the bound that limits it", peaks.copy_gbps, peaks.fma_gflops);
     }
     let mut outcomes = Vec::new();
     if !args.e2e_only {
         for c in cases::full().iter().filter(|c| args.filter.as_deref().is_none_or(|f| c.op.contains(f) || c.kernel.contains(f))) {
             for variant in diag::variants(c, &gpu) {
-                outcomes.push(diag::run_case(c, &gpu, args.reps, !args.no_reference, variant)?);
+                let mut o = diag::run_case(c, &gpu, args.reps, !args.no_reference, variant)?;
+                o.roof = diag::roofline::place(&peaks, o.flops, o.bytes, o.gpu_ms / 1e3);
+                outcomes.push(o);
             }
         }
         if !args.json {
@@ -110,7 +119,7 @@ pub fn run_bench(args: &BenchArgs) -> anyhow::Result<()> {
         e2e = crate::diag::e2e::run(&gpu, args.f16, args.codes, &args.batches, !args.json)?;
     }
     if args.json {
-        let j = serde_json::json!({ "adapter": gpu.describe(), "subgroups": diag::tune::describe_lanes(&gpu), "runs": diag::tune::describe(&diag::tune::choices_for(&gpu, None)?), "copy_gbps": copy_gbps, "kernels": outcomes, "end_to_end": e2e });
+        let j = serde_json::json!({ "adapter": gpu.describe(), "subgroups": diag::tune::describe_lanes(&gpu), "runs": diag::tune::describe(&diag::tune::choices_for(&gpu, None)?), "copy_gbps": copy_gbps, "roofline": peaks, "kernels": outcomes, "end_to_end": e2e });
         println!("{}", serde_json::to_string_pretty(&j)?);
     }
     Ok(())

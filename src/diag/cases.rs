@@ -33,7 +33,10 @@ pub(crate) fn linear_case(m: usize, k: usize, n: usize, dtype: WeightDType, act:
         dtype,
         atol: 1e-5 * (k as f32).sqrt(),
         rtol: 1e-4,
-        work: if gemv { Work::Bytes(wbytes + 4.0 * (m * (k + n)) as f64) } else { Work::Flops(2.0 * (m * n * k) as f64) },
+        work: {
+            let (flops, bytes) = (2.0 * (m * n * k) as f64, wbytes + 4.0 * (m * (k + n)) as f64);
+            if gemv { Work::Bytes(bytes, flops) } else { Work::Flops(flops, bytes) }
+        },
         run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| linear(b, &x, &w, &bias, act, reps))),
     }
 }
@@ -48,6 +51,8 @@ pub(crate) fn conv_case(t: usize, cin: usize, cout: usize, spec: ConvSpec, dtype
     let w = f16_round(rand(5, &[cout, cin, spec.ksize], 1.0 / ((cin * spec.ksize) as f32).sqrt()), dtype);
     let bias = rand(6, &[cout], 0.1);
     let flops = 2.0 * (spec.t_out(t) * cout * cin * spec.ksize) as f64;
+    let wbytes = (cout * cin * spec.ksize * if dtype == WeightDType::F16 { 2 } else { 4 }) as f64;
+    let bytes = wbytes + 4.0 * (t * cin + spec.t_out(t) * cout) as f64;
     Case {
         op: "temporal conv",
         kernel: "conv1d",
@@ -55,7 +60,7 @@ pub(crate) fn conv_case(t: usize, cin: usize, cout: usize, spec: ConvSpec, dtype
         dtype,
         atol: 1e-5 * ((cin * spec.ksize) as f32).sqrt(),
         rtol: 1e-4,
-        work: Work::Flops(flops),
+        work: Work::Flops(flops, bytes),
         run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| conv(b, &x, &w, &bias, spec, reps))),
     }
 }
@@ -74,7 +79,7 @@ pub(crate) fn layernorm_case(rows: usize, c: usize) -> Case {
         dtype: WeightDType::F32,
         atol: 1e-5,
         rtol: 1e-5,
-        work: Work::Bytes(8.0 * (rows * c) as f64),
+        work: Work::Bytes(8.0 * (rows * c) as f64, 8.0 * (rows * c) as f64),
         run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| layernorm(b, &x, &g, &bt, reps))),
     }
 }
@@ -116,6 +121,8 @@ fn attention_inputs(spec: &AttnSpec, kv_rows: usize) -> (Tensor, Tensor) {
 /// the model's operator and its variant.
 fn attention_like(kernel: &'static str, name: &str, spec: &AttnSpec, run: super::CaseRun) -> Case {
     let flops = 4.0 * (spec.batch * spec.heads * spec.q_len * spec.kv_len * spec.head_dim) as f64;
+    let c = (spec.heads * spec.head_dim) as f64;
+    let bytes = 4.0 * spec.batch as f64 * c * (2.0 * spec.q_len as f64 + 2.0 * spec.kv_len as f64);
     let (op, variant) = match name {
         "body-part" => ("body-part attention", ""),
         "clip" => ("causal self-attention", "CLIP "),
@@ -133,7 +140,7 @@ fn attention_like(kernel: &'static str, name: &str, spec: &AttnSpec, run: super:
         dtype: WeightDType::F32,
         atol: 1e-5,
         rtol: 1e-4,
-        work: Work::Flops(flops),
+        work: Work::Flops(flops, bytes),
         run,
     }
 }
@@ -187,7 +194,8 @@ fn unary_case(op: &'static str, rows: usize, c: usize, bytes_per: f64) -> Case {
         dtype: WeightDType::F32,
         atol: 1e-6,
         rtol: 1e-5,
-        work: Work::Bytes(bytes_per * (rows * c) as f64),
+        // About one operation per element moved (activations count a few; the roof is memory's).
+        work: Work::Bytes(bytes_per * (rows * c) as f64, 2.0 * (rows * c) as f64),
         run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| unary(b, op, &x, &y, reps))),
     }
 }
@@ -211,7 +219,7 @@ fn gru_case(batch: usize, t: usize, hidden: usize) -> Case {
         dtype: WeightDType::F32,
         atol: 2e-6,
         rtol: 1e-5,
-        work: Work::Bytes(4.0 * (8 * batch * hidden) as f64),
+        work: Work::Bytes(4.0 * (8 * batch * hidden) as f64, 20.0 * (batch * hidden) as f64),
         run: Box::new(move |r: &mut dyn DynRun, reps| on_backend!(r, |b| gru(b, &gi, &gh, &h, &lens, reps))),
     }
 }
@@ -278,7 +286,7 @@ fn codebook_case(rows: usize, dim: usize, codes: usize) -> Case {
             x.data[r * dim + d] = cb.data[k * dim + d] + rng.range(-0.05, 0.05);
         }
     }
-    indexing_case("codebook", x, cb, vec![], format!("{rows}x{dim} of {codes}"), Work::Flops(3.0 * (rows * dim * codes) as f64))
+    indexing_case("codebook", x, cb, vec![], format!("{rows}x{dim} of {codes}"), Work::Flops(3.0 * (rows * dim * codes) as f64, 4.0 * ((rows + codes) * dim + rows) as f64))
 }
 
 pub(crate) fn spec(ksize: usize, stride: usize, pad: usize, dil: usize) -> ConvSpec {
@@ -335,10 +343,10 @@ pub fn full() -> Vec<Case> {
     let frames = 196;
     let map: Vec<u32> = (0..frames * 23 * 12).map(|_| gather_index(0, rng.below(frames * 263))).collect();
     let n = map.len();
-    v.push(indexing_case("gather", rand(17, &[frames, 263], 1.0), Tensor::zeros(&[1, 1]), map, format!("{frames}x263 -> {frames}x23x12"), Work::Bytes(12.0 * n as f64)));
+    v.push(indexing_case("gather", rand(17, &[frames, 263], 1.0), Tensor::zeros(&[1, 1]), map, format!("{frames}x263 -> {frames}x23x12"), Work::Bytes(12.0 * n as f64, 0.0)));
     let ids: Vec<u32> = (0..51).map(|_| rng.below(514) as u32).collect();
-    v.push(indexing_case("embedding", Tensor::zeros(&[1]), rand(18, &[514, 1024], 1.0), ids, "51 of 514x1024".into(), Work::Bytes(8.0 * 51.0 * 1024.0)));
-    v.push(indexing_case("sample", rand(19, &[8, 513], 3.0), Tensor::zeros(&[1, 1]), vec![], "8x513".into(), Work::Bytes(4.0 * 8.0 * 513.0 * 3.0)));
+    v.push(indexing_case("embedding", Tensor::zeros(&[1]), rand(18, &[514, 1024], 1.0), ids, "51 of 514x1024".into(), Work::Bytes(8.0 * 51.0 * 1024.0, 0.0)));
+    v.push(indexing_case("sample", rand(19, &[8, 513], 3.0), Tensor::zeros(&[1, 1]), vec![], "8x513".into(), Work::Bytes(4.0 * 8.0 * 513.0 * 3.0, 3.0 * 8.0 * 513.0)));
     v
 }
 
@@ -364,8 +372,8 @@ pub fn quick() -> Vec<Case> {
         unary_case("softmax", 3, 17, 8.0),
         unary_case("copy", 7, 33, 8.0),
         codebook_case(5, 12, 31),
-        indexing_case("gather", rand(21, &[7, 26], 1.0), Tensor::zeros(&[1, 1]), map, "7x26 -> 300".into(), Work::Bytes(3600.0)),
-        indexing_case("sample", rand(22, &[3, 41], 3.0), Tensor::zeros(&[1, 1]), vec![], "3x41".into(), Work::Bytes(500.0)),
+        indexing_case("gather", rand(21, &[7, 26], 1.0), Tensor::zeros(&[1, 1]), map, "7x26 -> 300".into(), Work::Bytes(3600.0, 0.0)),
+        indexing_case("sample", rand(22, &[3, 41], 3.0), Tensor::zeros(&[1, 1]), vec![], "3x41".into(), Work::Bytes(500.0, 3.0 * 3.0 * 41.0)),
     ]
 }
 

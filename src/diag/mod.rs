@@ -3,6 +3,7 @@
 
 pub mod cases;
 pub mod e2e;
+pub mod roofline;
 pub mod tune;
 
 use crate::backend::{Backend, CpuBackend, GpuBackend};
@@ -14,10 +15,19 @@ use std::time::Instant;
 /// What a case's throughput is measured in.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Work {
-    /// Floating-point operations per run.
-    Flops(f64),
-    /// Bytes moved per run.
-    Bytes(f64),
+    /// Floating-point operations per run (reported as GFLOP/s), and the bytes it must move.
+    Flops(f64, f64),
+    /// Bytes moved per run (reported as GB/s), and the floating-point operations on them.
+    Bytes(f64, f64),
+}
+
+impl Work {
+    /// (FLOPs, bytes) per run.
+    pub fn amounts(&self) -> (f64, f64) {
+        match *self {
+            Work::Flops(f, b) | Work::Bytes(b, f) => (f, b),
+        }
+    }
 }
 
 /// One operator at one shape.
@@ -110,6 +120,11 @@ pub struct Outcome {
     pub gflops: Option<f64>,
     /// GB/s on the device (memory-bound ops).
     pub gbps: Option<f64>,
+    /// FLOPs and bytes of one run (what the roofline weighs).
+    pub flops: f64,
+    pub bytes: f64,
+    /// Where the run stands against the device's roofline ([`roofline::place`]), once measured.
+    pub roof: Option<roofline::Roof>,
 }
 
 /// Device time per repetition: the difference of a 1-rep and an `reps`-rep pass, so submit and
@@ -181,9 +196,10 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: 
     }
     let secs = gpu_ms / 1e3;
     let (gflops, gbps) = match case.work {
-        Work::Flops(f) => (Some(f / secs / 1e9), None),
-        Work::Bytes(b) => (None, Some(b / secs / 1e9)),
+        Work::Flops(f, _) => (Some(f / secs / 1e9), None),
+        Work::Bytes(b, _) => (None, Some(b / secs / 1e9)),
     };
+    let (flops, bytes) = case.work.amounts();
     Ok(Outcome {
         op: case.op.into(),
         shape: case.shape.clone(),
@@ -196,14 +212,18 @@ pub fn run_case(case: &Case, gpu: &Arc<Gpu>, reps: usize, check: bool, variant: 
         cpu_ms,
         gflops,
         gbps,
+        flops,
+        bytes,
+        roof: None,
     })
 }
 
-/// A plain-text table of outcomes.
+/// A plain-text table of outcomes: each row's throughput, and with a roofline measured
+/// ([`roofline::place`]) the fraction of the roof that bounds it (`mem` or `fma`).
 pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let _ = writeln!(s, "{:<22} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9} {:>9} {:>14} {:>7}", "op", "shape", "w", "kernels", "max|err|", "tolerance", "ok", "gpu ms", "ref ms", "throughput", "%copy");
+    let _ = writeln!(s, "{:<22} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9} {:>9} {:>14} {:>7} {:>9}", "op", "shape", "w", "kernels", "max|err|", "tolerance", "ok", "gpu ms", "ref ms", "throughput", "%copy", "roof");
     for o in outcomes {
         let tp = match (o.gflops, o.gbps) {
             (Some(g), _) => format!("{g:.2} GFLOP/s"),
@@ -214,9 +234,10 @@ pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
             (Some(b), Some(c)) if c > 0.0 => format!("{:.0}%", 100.0 * b / c),
             _ => "".into(),
         };
+        let roof = o.roof.map_or(String::new(), |r| format!("{:.0}% {}", 100.0 * r.fraction, if r.bound == "memory" { "mem" } else { "fma" }));
         let _ = writeln!(
             s,
-            "{:<22} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9.3} {:>9} {:>14} {:>7}",
+            "{:<22} {:<34} {:<4} {:<9} {:>10} {:>14} {:>5} {:>9.3} {:>9} {:>14} {:>7} {:>9}",
             o.op,
             o.shape,
             o.dtype,
@@ -231,7 +252,8 @@ pub fn table(outcomes: &[Outcome], copy_gbps: Option<f64>) -> String {
             o.gpu_ms,
             o.cpu_ms.map_or("-".into(), |t| format!("{t:.2}")),
             tp,
-            pct
+            pct,
+            roof
         );
     }
     s

@@ -68,6 +68,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("sample", include_str!("../../shaders/sample.wgsl")),
     ("copy", include_str!("../../shaders/copy.wgsl")),
     ("subgroup_probe", include_str!("../../shaders/subgroup_probe.wgsl")),
+    ("fma_peak", include_str!("../../shaders/fma_peak.wgsl")),
 ];
 
 /// The raw source of a shader file: the embedded copy, or the development directory's

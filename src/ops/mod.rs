@@ -73,6 +73,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         ("copy", "main", &["COPY_TEX"]),
         // Dispatched by the runtime when a device opens (gpu/probe.rs).
         ("subgroup_probe", "main", &[]),
+        // Dispatched by `attt2m bench` for the roofline (diag/roofline.rs).
+        ("fma_peak", "main", &[]),
     ] {
         v.push(Kernel { shader, entry, defines });
     }

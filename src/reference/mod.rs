@@ -14,4 +14,5 @@ pub mod layernorm;
 pub mod linear;
 pub mod sample;
 pub mod softmax;
+pub mod peak;
 pub mod upsample;

@@ -102,3 +102,22 @@ fn data_movement_is_exact() {
         }
     }
 }
+
+/// The roofline's FMA kernel (`shaders/fma_peak.wgsl`, `attt2m bench`) against its scalar twin:
+/// 1 vec4, a prime count, a count past one workgroup; 0, 1, a prime and many iterations.
+#[test]
+fn fma_peak_matches_its_reference() {
+    let gpu = gpu();
+    let mut rng = Rng::new(41);
+    for n in [1usize, 7, 131, 1000] {
+        let x: Vec<f32> = (0..4 * n).map(|_| rng.range(-2.0, 2.0)).collect();
+        for iters in [0usize, 1, 37, 600] {
+            let (got, _) = attt2m::diag::roofline::run_fma(&gpu, &x, iters, 1).unwrap();
+            let want = attt2m::reference::peak::fma_chains(&x, iters);
+            let (g, w) = (Tensor::new(vec![4 * n], got).unwrap(), Tensor::new(vec![4 * n], want).unwrap());
+            // Fused or not, a multiply-add rounds at most once more per step; the chains contract.
+            assert_close(&format!("fma_peak n{n} iters{iters}"), &g, &w, 1e-5, 1e-5);
+        }
+    }
+    assert!(attt2m::diag::roofline::run_fma(&gpu, &[1.0; 3], 1, 1).is_err(), "not whole vec4s");
+}
