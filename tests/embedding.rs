@@ -121,6 +121,15 @@ fn warm_up_compiles_every_kernel_of_a_generation() {
     assert_eq!(e.generate(&["a person walks"], &full).unwrap().motions[0].codes.len(), 50);
     let after = e.backend.gpu.compiled_kernels();
     assert_eq!(after.len(), before, "kernels compiled after warm-up");
+    // Batches of other sizes run other kernels; warm_up_rows compiles them for a set of sizes.
+    let mut e = engine();
+    let texts = ["a person walks", "a person waves", "a person sits", "a person runs", "a person kicks", "a person jumps"];
+    e.warm_up_rows(&[1, 6]).unwrap();
+    let before = e.backend.gpu.compiled_kernels().len();
+    let one_each = GenerateOptions { samples: 1, ..opts(6) };
+    e.generate(&texts, &one_each).unwrap();
+    e.generate(&texts[..1], &one_each).unwrap();
+    assert_eq!(e.backend.gpu.compiled_kernels().len(), before, "kernels compiled after warm_up_rows(&[1, 6])");
 }
 
 #[test]
