@@ -194,7 +194,7 @@ impl Gpu {
         // where all memory is, get them.
         let direct_upload = info.device_type == wgpu::DeviceType::Cpu && features.contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS) && opts.direct_upload;
         // f16 weights are unpacked from u32 pairs, so `shader-f16` is not needed.
-        let mut wanted = wgpu::Features::SUBGROUP | wgpu::Features::SHADER_INT64;
+        let mut wanted = required_features();
         if direct_upload {
             wanted |= wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
         }
