@@ -256,4 +256,19 @@ fn an_f16_bundle_opens_in_f16_by_default() {
     assert_eq!(e.backend.dtype, WeightDType::F32);
     let e = Engine::open(bundle(), &attt2m::engine::EngineOptions { dtype: attt2m::engine::Dtype::F16, ..Default::default() }).unwrap();
     assert_eq!(e.backend.dtype, WeightDType::F16);
+    // An f16 bundle widened on request, and the model says how it is stored.
+    let e = Engine::open(&f16, &attt2m::engine::EngineOptions { dtype: attt2m::engine::Dtype::F32, ..Default::default() }).unwrap();
+    assert_eq!((e.backend.dtype, e.model().info().dtype), (WeightDType::F32, WeightDType::F32));
+    assert_eq!(Engine::open(&f16, &default).unwrap().model().info().dtype, WeightDType::F16);
+    // --dtype on the command line: a bad value, and --f16 beside it, are usage errors; nothing written.
+    let dir = tmp("dtype-flags");
+    let out = dir.join("m.bvh");
+    for (args, words) in [(vec!["--dtype", "bf16"], "invalid value 'bf16'"), (vec!["--dtype", "f32", "--f16"], "cannot be used with")] {
+        let o = bin().args(["generate", "--weights"]).arg(&f16).args(["--text", "a person walks", "--out"]).arg(&out).args(&args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains(words), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(!out.exists());
+    }
+    let o = bin().args(["generate", "--quiet", "--weights"]).arg(&f16).args(["--text", "a person walks", "--max-tokens", "2", "--dtype", "f32", "--out"]).arg(&out).output().unwrap();
+    assert!(o.status.success() && out.exists(), "{}", String::from_utf8_lossy(&o.stderr));
 }
