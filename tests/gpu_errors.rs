@@ -63,3 +63,20 @@ fn a_batch_beyond_device_memory_is_out_of_memory_and_the_default_batch_fits() {
     assert_eq!(std::fs::read_dir(&out_dir).unwrap().count(), 1024);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// On an application's device (no handler of ours installed) a lost device is still
+/// `DeviceLost`, not a generic GPU error, and no panic.
+#[test]
+fn a_lost_application_device_is_device_lost() {
+    let store = small_bundle();
+    let instance = attt2m::wgpu::Instance::new(attt2m::wgpu::InstanceDescriptor::new_without_display_handle());
+    let adapter = pollster::block_on(instance.request_adapter(&Default::default())).unwrap();
+    let (device, queue) = pollster::block_on(adapter.request_device(&attt2m::wgpu::DeviceDescriptor { required_limits: adapter.limits(), ..Default::default() })).unwrap();
+    let gpu = Arc::new(Gpu::from_device(device.clone(), queue, adapter.get_info(), &Default::default()).unwrap());
+    let mut e = Engine::load(GpuBackend::new(gpu.clone(), WeightDType::F32), &store, ClipTokenizer::embedded().unwrap()).unwrap();
+    let opts = GenerateOptions { sampling: SampleOptions { greedy: true, max_tokens: Some(4), ..Default::default() }, samples: 1, ..Default::default() };
+    e.generate(&["a person walks"], &opts).unwrap();
+    device.destroy();
+    let err = e.generate(&["a person walks"], &opts).expect_err("a destroyed device cannot generate");
+    assert!(matches!(err, Error::DeviceLost(_)), "{err:?}");
+}

@@ -418,11 +418,7 @@ impl Gpu {
     /// Waits until the queue is idle, pending buffer writes (weight uploads) included.
     pub fn wait(&self) -> Result<()> {
         self.queue.submit([]);
-        if let Err(e) = self.device.poll(wgpu::PollType::wait_indefinitely()) {
-            self.explain_failure()?;
-            return Err(Error::Gpu(format!("poll: {e}")));
-        }
-        Ok(())
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ()).map_err(|e| self.poll_error(e))
     }
 }
 

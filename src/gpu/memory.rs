@@ -81,6 +81,19 @@ impl Gpu {
         Ok(made)
     }
 
+    /// A failed wait as an error: a submission that did not succeed although its validation scope
+    /// passed means the device is lost ([`Error::DeviceLost`]; on an application's device, where
+    /// no device-lost callback of ours says so, this is how it shows).
+    pub(crate) fn poll_error(&self, e: wgpu::PollError) -> Error {
+        if let Err(lost) = self.explain_failure() {
+            return lost;
+        }
+        match e {
+            wgpu::PollError::WrongSubmissionIndex(..) => Error::DeviceLost(format!("a submission failed ({e})")),
+            e => Error::Gpu(format!("poll: {e}")),
+        }
+    }
+
     /// Fails if the device was lost ([`Error::DeviceLost`]) or reported an error no scope caught.
     pub fn check_health(&self) -> Result<()> {
         self.faults_now()

@@ -252,7 +252,7 @@ impl Graph {
             // Profiling only: each dispatch timed alone on copies of its operands, after the pass
             // (whose results are already on their way to the staging buffer): nothing live is
             // written twice.
-            gpu.device.poll(wgpu::PollType::Wait { submission_index: Some(index.clone()), timeout: None }).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+            gpu.device.poll(wgpu::PollType::Wait { submission_index: Some(index.clone()), timeout: None }).map_err(|e| gpu.poll_error(e))?;
             if let Err(e) = super::guard::run(&self, gpu, &p, super::guard::Mode::Time) {
                 gpu.keep_prepared(p);
                 return Err(e);
@@ -292,7 +292,7 @@ impl Submitted {
         let until = wgpu::PollType::Wait { submission_index: Some(self.index.clone()), timeout: None };
         let result = match &self.staging {
             None => {
-                gpu.device.poll(until).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+                gpu.device.poll(until).map_err(|e| gpu.poll_error(e))?;
                 vec![Vec::new(); self.out_sizes.len()]
             }
             Some(staging) => {
@@ -300,7 +300,7 @@ impl Submitted {
                 staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
                     let _ = tx.send(r);
                 });
-                gpu.device.poll(until).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+                gpu.device.poll(until).map_err(|e| gpu.poll_error(e))?;
                 rx.recv()
                     .map_err(|_| Error::Gpu("readback callback dropped".into()))?
                     .map_err(|e| Error::Gpu(format!("readback: {e}")))?;

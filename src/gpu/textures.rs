@@ -54,7 +54,7 @@ impl Gpu {
                 });
                 self.device
                     .poll(wgpu::PollType::Wait { submission_index: Some(done), timeout: None })
-                    .map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+                    .map_err(|e| self.poll_error(e))?;
                 rx.recv()
                     .map_err(|_| Error::Gpu("upload mapping callback dropped".into()))?
                     .map_err(|e| Error::Gpu(format!("`{label}`: mapping the texture upload buffer: {e}")))?;
