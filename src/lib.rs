@@ -23,6 +23,7 @@ pub mod cli;
 pub mod diag;
 pub mod engine;
 pub mod error;
+pub(crate) mod expr;
 pub mod eval;
 pub mod gpu;
 pub mod io;

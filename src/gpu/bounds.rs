@@ -4,7 +4,7 @@
 //! compares each with what is bound there and, where a range runs past the end, records nothing and
 //! refuses the pass: [`Graph::submit`] then fails with an error naming the op, the binding and both
 //! sizes, before anything is dispatched. Only kernels whose launchers state every range may be
-//! compiled without wgpu's bounds checks ([`crate::ops::UNCHECKED_SHADERS`],
+//! compiled without wgpu's bounds checks ([`crate::gpu::shaders::UNCHECKED_SHADERS`],
 //! [`crate::gpu::Gpu::is_checked`]).
 
 use super::graph::{Access, BufRef, Graph};

@@ -117,7 +117,7 @@ fn executed_lanes(device: &wgpu::Device, queue: &wgpu::Queue, info: &wgpu::Adapt
 /// Which shader modules wgpu compiles with its injected bounds checks (`ATTT2M_CHECKED`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BoundsChecks {
-    /// The default: every kernel but those of [`crate::ops::UNCHECKED_SHADERS`], whose launchers
+    /// The default: every kernel but those of [`crate::gpu::shaders::UNCHECKED_SHADERS`], whose launchers
     /// check every binding's range (`gpu/bounds.rs`).
     Launchers,
     /// Every kernel (`ATTT2M_CHECKED=1`).
@@ -323,7 +323,7 @@ impl Gpu {
         match self.checks {
             BoundsChecks::All => true,
             BoundsChecks::None(_) => false,
-            BoundsChecks::Launchers => !crate::ops::compiled_unchecked(kernel),
+            BoundsChecks::Launchers => !super::shaders::compiled_unchecked(kernel),
         }
     }
 

@@ -128,6 +128,25 @@ type ShaderDir = std::result::Result<(std::path::PathBuf, Vec<(&'static str, &'s
 
 static SHADER_DIR: std::sync::OnceLock<ShaderDir> = std::sync::OnceLock::new();
 
+/// The shaders compiled without wgpu's bounds checks by default ([`crate::gpu::Gpu::is_checked`]).
+/// Each one's launcher gives `Graph::dispatch` the range of every binding from the op's spec
+/// (gpu/bounds.rs; `Graph::dispatch` asserts it, tests/ops/bindings.rs tries each launcher with
+/// out-of-range specs). Every launcher does, but two shaders stay checked: the gather, whose
+/// map the launcher checks on the host but the kernel reads from device memory, and the per-query attention kernel
+/// (`attention.wgsl`), which llvmpipe runs 1.4-2.8x faster with the checks than without
+/// (docs/performance.md, "Bounds checks"). A new shader is checked until it is listed here.
+pub const UNCHECKED_SHADERS: [&str; 24] = [
+    "matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop",
+    "conv1d", "conv1d_sg", "conv1d_wg", "layernorm", "layernorm_sg", "layernorm_coop",
+    "attention_sg", "attention_dec", "copy", "sample", "codebook", "embedding",
+    "elementwise", "activation", "softmax", "upsample",
+];
+
+/// Whether `kernel` is compiled without wgpu's bounds checks by default ([`UNCHECKED_SHADERS`]).
+pub fn compiled_unchecked(kernel: &Kernel) -> bool {
+    UNCHECKED_SHADERS.contains(&kernel.shader)
+}
+
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
 pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attention_out", "lanes", "linear_io", "conv_io", "subgroup_tile", "workgroup_tile", "layernorm_io"];
 
@@ -180,7 +199,7 @@ pub fn lanes_define(lanes: u32) -> &'static str {
 /// The subgroup widths the lane-generic kernels are built for.
 pub const LANE_WIDTHS: [u32; 5] = [4, 8, 16, 32, 64];
 
-use crate::io::schema::expr::{self, Vars};
+use crate::expr::{self, Vars};
 
 fn preprocess(src: &str, defines: &[&str], vars: &Vars, out: &mut String) {
     let lines: Vec<&str> = src.lines().collect();

@@ -7,7 +7,8 @@
 //! metadata, with the official default). [`validate`] reports **all** problems at once.
 
 mod check;
-pub(crate) mod expr;
+/// The expressions are the crate's (`crate::expr`: the shader preprocessor evaluates them too).
+pub(crate) use crate::expr;
 mod infer;
 
 pub use crate::io::bundle::detect;

@@ -108,24 +108,8 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
         .collect()
 }
 
-/// The shaders compiled without wgpu's bounds checks by default ([`crate::gpu::Gpu::is_checked`]).
-/// Each one's launcher gives `Graph::dispatch` the range of every binding from the op's spec
-/// (gpu/bounds.rs; `Graph::dispatch` asserts it, tests/ops/bindings.rs tries each launcher with
-/// out-of-range specs). Every launcher does, but two shaders stay checked: the gather, whose
-/// map the launcher checks on the host but the kernel reads from device memory, and the per-query attention kernel
-/// (`attention.wgsl`), which llvmpipe runs 1.4-2.8x faster with the checks than without
-/// (docs/performance.md, "Bounds checks"). A new shader is checked until it is listed here.
-pub const UNCHECKED_SHADERS: [&str; 24] = [
-    "matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop",
-    "conv1d", "conv1d_sg", "conv1d_wg", "layernorm", "layernorm_sg", "layernorm_coop",
-    "attention_sg", "attention_dec", "copy", "sample", "codebook", "embedding",
-    "elementwise", "activation", "softmax", "upsample",
-];
-
-/// Whether `kernel` is compiled without wgpu's bounds checks by default ([`UNCHECKED_SHADERS`]).
-pub fn compiled_unchecked(kernel: &crate::gpu::Kernel) -> bool {
-    UNCHECKED_SHADERS.contains(&kernel.shader)
-}
+// What each shader's launcher proves lives beside the shader sources, where the runtime reads it.
+pub use crate::gpu::shaders::{compiled_unchecked, UNCHECKED_SHADERS};
 
 /// Whether a shader is a subgroup kernel, built per subgroup width (`LANES=N`; shaders/lanes.wgsl).
 pub fn is_subgroup_kernel(shader: &str) -> bool {

@@ -1,4 +1,5 @@
-//! Integer expressions of the schema files: `2+down_t`, `fc_rate*embed_dim`, `x/2`,
+//! Integer expressions, of the weights schema files and of the shader preprocessor's `#if`,
+//! `#let` and `$(..)` (so neither `io` nor `gpu` reaches into the other): `2+down_t`, `fc_rate*embed_dim`, `x/2`,
 //! `embed_dim % n_head == 0`, `pow(dilation_growth_rate, depth - 1) <= 4096`. Checked
 //! arithmetic (a forged size is an error, never an overflow); `/` must divide exactly (a shape
 //! that is not a multiple is a mismatch, not a rounding).
