@@ -115,8 +115,11 @@ pub const SEGMENT_V1: usize = size_of::<attt2m_segment>();
 pub const MODEL_INFO_V1: usize = size_of::<attt2m_model_info>();
 
 /// `*p` as a caller of any version filled it: its `struct_size` bytes over `defaults`, the size
-/// field then ours. `what` names the struct in errors.
+/// field then ours; NULL: the defaults. `what` names the struct in errors.
 pub(crate) unsafe fn versioned<T: Copy>(p: *const T, first: usize, defaults: T, what: &str) -> Result<T, Failure> {
+    if p.is_null() {
+        return Ok(defaults);
+    }
     let size = (p as *const u32).read_unaligned() as usize;
     if size < first {
         return Err(invalid(format!("{what}.struct_size is {size}, below the first version's {first} bytes: fill it with {what}_default (or sizeof)")));
@@ -207,26 +210,17 @@ pub unsafe extern "C" fn attt2m_compose_options_default(opts: *mut attt2m_compos
 
 /// The generate options at `opts` (NULL: the defaults).
 pub(crate) unsafe fn generate_options(opts: *const attt2m_generate_options) -> Result<attt2m_generate_options, Failure> {
-    match opts.is_null() {
-        true => Ok(generate_defaults()),
-        false => versioned(opts, GENERATE_OPTIONS_V1, generate_defaults(), "attt2m_generate_options"),
-    }
+    versioned(opts, GENERATE_OPTIONS_V1, generate_defaults(), "attt2m_generate_options")
 }
 
 /// The compose options at `opts` (NULL: the defaults).
 pub(crate) unsafe fn compose_options(opts: *const attt2m_compose_options) -> Result<attt2m_compose_options, Failure> {
-    match opts.is_null() {
-        true => Ok(compose_defaults()),
-        false => versioned(opts, COMPOSE_OPTIONS_V1, compose_defaults(), "attt2m_compose_options"),
-    }
+    versioned(opts, COMPOSE_OPTIONS_V1, compose_defaults(), "attt2m_compose_options")
 }
 
 /// The open options at `opts` (NULL: the defaults).
 pub(crate) unsafe fn open_options(opts: *const attt2m_open_options) -> Result<attt2m_open_options, Failure> {
-    match opts.is_null() {
-        true => Ok(open_defaults()),
-        false => versioned(opts, OPEN_OPTIONS_V1, open_defaults(), "attt2m_open_options"),
-    }
+    versioned(opts, OPEN_OPTIONS_V1, open_defaults(), "attt2m_open_options")
 }
 
 /// The library's options to open a model with (the environment only where asked).

@@ -258,13 +258,10 @@ impl<B: Backend> Engine<B> {
         hooks.phase(Phase::Tokenize, 0, 1, &all, opts.samples, None)?;
         let t = Instant::now();
         let mut conds = Vec::with_capacity(texts.len());
+        let watching = hooks.watching();
         for chunk in tokens.chunks(super::DEFAULT_MAX_ROWS) {
-            let (word, sentence) = if hooks.watching() {
-                let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Text, step, steps, &all, opts.samples, None);
-                m.clip.embed_watched(&mut self.backend, chunk, &mut watch)?
-            } else {
-                m.clip.embed(&mut self.backend, chunk)?
-            };
+            let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Text, step, steps, &all, opts.samples, None);
+            let (word, sentence) = m.clip.embed_watched(&mut self.backend, chunk, watching.then_some(&mut watch as _))?;
             let (ctx, w, e) = (word.shape[1], word.shape[2], sentence.shape[1]);
             for p in 0..chunk.len() {
                 let wp = Tensor::new(vec![ctx, w], word.data[p * ctx * w..(p + 1) * ctx * w].to_vec())?;
@@ -298,13 +295,9 @@ impl<B: Backend> Engine<B> {
             for (sample, composed) in batch.clone().zip(composed) {
                 times.steps += composed.codes.len() - composed.prefix;
                 let t = Instant::now();
-                let f = if hooks.watching() {
-                    let one = sample..sample + 1;
-                    let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Decode, step, steps, &one, opts.samples, None);
-                    m.vqvae.decode_long_watched(&mut self.backend, &composed.codes, opts.decode_chunk, Some(&mut watch))?
-                } else {
-                    m.vqvae.decode_long(&mut self.backend, &composed.codes, opts.decode_chunk)?
-                };
+                let one = sample..sample + 1;
+                let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Decode, step, steps, &one, opts.samples, None);
+                let f = m.vqvae.decode_long_watched(&mut self.backend, &composed.codes, opts.decode_chunk, watching.then_some(&mut watch as _))?;
                 times.decode += t.elapsed();
                 let t = Instant::now();
                 let motion = Motion::from_features(denormalize(&f, &m.mean, &m.std)?)?;

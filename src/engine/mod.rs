@@ -215,6 +215,14 @@ pub struct Engine<B: Backend> {
     pub backend: B,
 }
 
+/// The device storage of a bundle's own type: f16 where it is stored in f16, else f32.
+fn stored_weight_dtype(store: &WeightStore) -> WeightDType {
+    match crate::io::bundle::stored_dtype(&store.tensors) {
+        Some(crate::io::weights::DType::F16) => WeightDType::F16,
+        _ => WeightDType::F32,
+    }
+}
+
 /// The file as `inspect` judges it (shapes, sizes the model can run, metadata, finite values,
 /// usable statistics), and the parts a model needs: every component and the statistics.
 fn check_bundle(store: &WeightStore) -> Result<()> {
@@ -284,12 +292,10 @@ impl Model<GpuBackend> {
     }
 
     fn open_on(gpu: Arc<Gpu>, store: &WeightStore, opts: &EngineOptions, t: Instant) -> Result<Arc<Self>> {
-        let stored_f16 = crate::io::bundle::stored_dtype(&store.tensors) == Some(crate::io::weights::DType::F16);
         let dtype = match opts.dtype {
             Dtype::F16 => WeightDType::F16,
             Dtype::F32 => WeightDType::F32,
-            Dtype::FromBundle if stored_f16 => WeightDType::F16,
-            Dtype::FromBundle => WeightDType::F32,
+            Dtype::FromBundle => stored_weight_dtype(store),
         };
         let tokenizer = match &opts.tokenizer {
             Some(p) => ClipTokenizer::from_file(p)?,
@@ -327,8 +333,7 @@ impl<B: Backend> Model<B> {
                 format!("the transformer predicts {} codes but the VQ-VAE codebook has {}", transformer.config.num_vq, vqvae.config().nb_code),
             ));
         }
-        let stored_f16 = crate::io::bundle::stored_dtype(&store.tensors) == Some(crate::io::weights::DType::F16);
-        let dtype = if stored_f16 { WeightDType::F16 } else { WeightDType::F32 };
+        let dtype = stored_weight_dtype(store);
         Ok(Model { tokenizer, clip, transformer, vqvae, mean, std, metadata: store.metadata.clone(), load_time: t.elapsed(), dtype, base: Mutex::new(backend) })
     }
 
@@ -350,11 +355,11 @@ impl<B: Backend> Model<B> {
 
     /// What the model makes: dataset, frame rate, joints, lengths, units and storage.
     pub fn info(&self) -> ModelInfo {
-        let dataset = if self.mean.numel() == crate::io::bundle::Dataset::Kit.channels() { crate::io::bundle::Dataset::Kit } else { crate::io::bundle::Dataset::T2m };
-        let skeleton = crate::io::motion::skeleton::Skeleton::for_dataset(match dataset {
-            crate::io::bundle::Dataset::T2m => crate::io::motion::skeleton::Dataset::HumanML3D,
-            crate::io::bundle::Dataset::Kit => crate::io::motion::skeleton::Dataset::Kit,
-        });
+        // By the features' width (a width of neither dataset's, which no motion can be made
+        // from, reads as HumanML3D's).
+        let channels = self.mean.numel();
+        let dataset = crate::io::bundle::Dataset::from_channels(channels).unwrap_or(crate::io::bundle::Dataset::T2m);
+        let skeleton = crate::io::motion::skeleton::Skeleton::from_feature_dim(dataset.channels()).expect("a dataset's width");
         ModelInfo {
             dataset,
             fps: skeleton.fps,
@@ -534,12 +539,9 @@ impl<B: Backend> Engine<B> {
         hooks.phase(Phase::Tokenize, 0, 1, &rows, total, None)?;
 
         let t = Instant::now();
-        let (word, sentence) = if hooks.watching() {
-            let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Text, step, steps, &rows, total, None);
-            m.clip.embed_watched(&mut self.backend, &tokens, &mut watch)?
-        } else {
-            m.clip.embed(&mut self.backend, &tokens)?
-        };
+        let watching = hooks.watching();
+        let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Text, step, steps, &rows, total, None);
+        let (word, sentence) = m.clip.embed_watched(&mut self.backend, &tokens, watching.then_some(&mut watch as _))?;
         times.clip = t.elapsed();
 
         let (ctx, w) = (word.shape[1], word.shape[2]);
@@ -561,12 +563,8 @@ impl<B: Backend> Engine<B> {
         times.steps = codes.iter().map(|c| c.len()).max().unwrap_or(0) + 1;
 
         let t = Instant::now();
-        let feats = if hooks.watching() {
-            let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Decode, step, steps, &rows, total, None);
-            m.vqvae.decode_batch_watched(&mut self.backend, &codes, Some(&mut watch))?
-        } else {
-            m.vqvae.decode_batch(&mut self.backend, &codes)?
-        };
+        let mut watch = |step: usize, steps: usize| hooks.phase(Phase::Decode, step, steps, &rows, total, None);
+        let feats = m.vqvae.decode_batch_watched(&mut self.backend, &codes, watching.then_some(&mut watch as _))?;
         times.decode = t.elapsed();
 
         let t = Instant::now();

@@ -175,10 +175,11 @@ impl<B: Backend> ClipText<B> {
         ClipTextOutput { word_features: word, sentence_features: sentence }
     }
 
-    /// [`ClipText::embed`] one pass per block, calling `watch(block, blocks)` after each (an
-    /// error stops it): for a caller that must be able to stop within a block's time. The
-    /// stream between blocks goes through the host as f32, so the result is the same.
-    pub fn embed_watched<I: AsRef<[u32]>>(&self, b: &mut B, tokens: &[I], watch: &mut dyn FnMut(usize, usize) -> Result<()>) -> Result<(Tensor, Tensor)> {
+    /// [`ClipText::embed`]; with `watch`, one pass per block, calling `watch(block, blocks)`
+    /// after each (an error stops it): for a caller that must be able to stop within a block's
+    /// time. The stream between blocks goes through the host as f32, so the result is the same.
+    pub fn embed_watched<I: AsRef<[u32]>>(&self, b: &mut B, tokens: &[I], watch: Option<&mut dyn FnMut(usize, usize) -> Result<()>>) -> Result<(Tensor, Tensor)> {
+        let Some(watch) = watch else { return self.embed(b, tokens) };
         let (mut x, eot) = self.record_input(b, tokens)?;
         let blocks = self.blocks.len();
         for (i, blk) in self.blocks.iter().enumerate() {

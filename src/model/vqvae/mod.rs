@@ -196,7 +196,8 @@ impl<B: Backend> VqVae<B> {
         let mut lens: Vec<usize> = seqs.iter().map(|s| s.len()).collect();
         lens.sort_unstable();
         lens.dedup();
-        let mut outs = Vec::new();
+        // Unwatched, every group in one pass, read once; watched, each group read as it ends.
+        let (mut outs, mut read) = (Vec::new(), Vec::new());
         let mut members = Vec::new();
         for &len in &lens {
             let group: Vec<usize> = (0..seqs.len()).filter(|&k| seqs[k].len() == len).collect();
@@ -215,15 +216,17 @@ impl<B: Backend> VqVae<B> {
                     };
                     let out = self.decoder.forward_staged(b, &z, &mut between)?;
                     // Each group alone, so a cancel is seen within one stage.
-                    let t = b.read(&[&out])?.pop().expect("one output");
+                    read.push(b.read(&[&out])?.pop().expect("one output"));
                     w(stages - 1, stages)?;
-                    outs.push(b.input(&t));
                 }
             }
             members.push(group);
         }
-        let refs: Vec<&B::T> = outs.iter().collect();
-        let got = b.read(&refs)?;
+        if !outs.is_empty() {
+            let refs: Vec<&B::T> = outs.iter().collect();
+            read = b.read(&refs)?;
+        }
+        let got = read;
         let mut result: Vec<Option<Tensor>> = vec![None; seqs.len()];
         for (t, group) in got.into_iter().zip(members) {
             let (frames, c) = (t.shape[1], t.shape[2]);
