@@ -54,7 +54,7 @@ fn bar(quiet: bool) -> ProgressBar {
 }
 
 /// The segments of a composed motion as `--segments-out` writes them.
-fn segments_json(c: &Composed, fps: f32, keep: usize, asked: &[Segment]) -> serde_json::Value {
+pub(crate) fn segments_json(c: &Composed, fps: f32, keep: usize, asked: &[Segment]) -> serde_json::Value {
     let secs = |f: usize| f as f64 / fps as f64;
     let fpc = c.motion.num_frames() / c.codes.len().max(1);
     serde_json::json!({
@@ -130,7 +130,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
                     export(&c.motion, &numbered(o, many, p, c.sample), &caption)?;
                 }
                 if let Some(a) = &args.attention_png {
-                    write_attention(&mut engine, c, &numbered(a, many, p, c.sample))?;
+                    crate::io::write_atomic(&numbered(a, many, p, c.sample), &attention_png(&mut engine, c)?)?;
                 }
                 if let Some(f) = &args.features_out {
                     let feats = c.motion.features.as_ref().expect("generated motions carry features");
@@ -174,7 +174,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
 }
 
 /// One PNG for a composed motion: a row of cross-attention panels per segment.
-fn write_attention(engine: &mut Engine<crate::backend::GpuBackend>, c: &Composed, path: &Path) -> anyhow::Result<()> {
+pub(crate) fn attention_png(engine: &mut Engine<crate::backend::GpuBackend>, c: &Composed) -> anyhow::Result<Vec<u8>> {
     let mut parts = Vec::with_capacity(c.segments.len());
     for k in 0..c.segments.len() {
         parts.push(engine.segment_attention(c, k)?);
@@ -190,6 +190,5 @@ fn write_attention(engine: &mut Engine<crate::backend::GpuBackend>, c: &Composed
             first_code: s.codes.start,
         })
         .collect();
-    crate::io::attention_map::write_segments_png(path, &panels)?;
-    Ok(())
+    Ok(crate::io::attention_map::render_segments_png(&panels)?)
 }

@@ -1,6 +1,6 @@
 //! `attt2m generate`: text to motion files (BVH, npy, JSON, GIF), batched over prompts and samples.
 
-use crate::engine::{Engine, EngineOptions, GenerateOptions};
+use crate::engine::{Engine, EngineOptions, GenerateOptions, Length, PromptOptions};
 use crate::io::motion::export;
 use crate::model::sampler::SampleOptions;
 use anyhow::{bail, Context};
@@ -91,6 +91,13 @@ pub struct GenerateArgs {
     /// At most this many codes (50 = the official cap, 200 frames).
     #[arg(long)]
     pub max_tokens: Option<usize>,
+    /// An exact length in seconds for every prompt (END masked before it, forced at it; rounded
+    /// to whole codes at the dataset's frame rate).
+    #[arg(long, conflicts_with_all = ["codes", "min_tokens", "max_tokens", "compose", "compose_file", "continue_from"])]
+    pub seconds: Option<f32>,
+    /// An exact length in codes for every prompt (4 frames each for the released VQ-VAE).
+    #[arg(long, conflicts_with_all = ["min_tokens", "max_tokens", "compose", "compose_file", "continue_from"])]
+    pub codes: Option<usize>,
     /// Store weights as f16 on the device: `--dtype f16`.
     #[arg(long)]
     pub f16: bool,
@@ -258,7 +265,12 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     check_outputs(args, texts.len())?;
     let mut engine = open_engine(args)?;
     let sampling = sampling(args);
-    let opts = GenerateOptions { sampling, samples: args.samples, batch_size: args.batch_size, per_prompt: Vec::new() };
+    let length = args.seconds.map(Length::Seconds).or(args.codes.map(Length::Codes));
+    let per_prompt = match length {
+        Some(length) => vec![PromptOptions { length: Some(length), ..PromptOptions::default() }; texts.len()],
+        None => Vec::new(),
+    };
+    let opts = GenerateOptions { sampling, samples: args.samples, batch_size: args.batch_size, per_prompt };
     let batches = engine.batches(texts.len(), &opts)?;
     let rows = batches.last().map_or(0, |b| b.end);
     let many = rows > 1;

@@ -13,6 +13,8 @@ pub mod plan;
 pub mod sample;
 pub mod seams;
 pub mod selftest;
+#[cfg(feature = "serve")]
+pub mod serve;
 pub mod signals;
 pub mod synth;
 pub mod tune;
@@ -74,6 +76,10 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// List the adapters wgpu can see.
     Adapters,
+    /// Serve the model over HTTP: a JSON API (batched, streamed progress, metrics) and a page
+    /// that plays the motion in 3D.
+    #[cfg(feature = "serve")]
+    Serve(serve::ServeArgs),
 }
 
 /// Parses a count argument in `lo..=hi` (clap value parser): sizes from the command line are
@@ -161,6 +167,8 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => selftest::run_bench(&a),
         Command::Tune(a) => tune::run(&a),
         Command::Generate(a) => generate::run(&a),
+        #[cfg(feature = "serve")]
+        Command::Serve(a) => serve::run(&a),
         Command::Tokenize(a) => clip::run_tokenize(&a),
         Command::EmbedText(a) => clip::run_embed_text(&a),
         Command::Sample(a) => sample::run(&a),

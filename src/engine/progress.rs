@@ -84,6 +84,9 @@ pub struct Progress<'a> {
 /// A per-step callback: `false` cancels.
 pub type StepCallback<'a> = Box<dyn FnMut(&Progress<'_>) -> bool + Send + 'a>;
 
+/// Which request rows to end now ([`Hooks::end_rows`]).
+pub type RowFilter<'a> = Box<dyn Fn(usize) -> bool + Send + 'a>;
+
 /// What a generation reports to and obeys from its caller.
 #[derive(Default)]
 pub struct Hooks<'a> {
@@ -91,16 +94,21 @@ pub struct Hooks<'a> {
     pub on_step: Option<StepCallback<'a>>,
     /// Cancels when set.
     pub cancel: Option<CancelToken>,
+    /// Request rows (prompt × samples + sample) to end before the next sampling step (a server's
+    /// client gone): an ended row no longer holds its batch open and is left out of the result;
+    /// [`Error::Cancelled`](crate::Error::Cancelled) when every row of a batch has ended.
+    /// [`super::Engine::generate_with`] only.
+    pub end_rows: Option<RowFilter<'a>>,
 }
 
 impl<'a> Hooks<'a> {
     /// Hooks with a progress callback.
     pub fn progress(f: impl FnMut(&Progress<'_>) -> bool + Send + 'a) -> Self {
-        Hooks { on_step: Some(Box::new(f)), cancel: None }
+        Hooks { on_step: Some(Box::new(f)), ..Hooks::default() }
     }
     /// Hooks with a cancel token.
     pub fn cancellable(token: &CancelToken) -> Self {
-        Hooks { on_step: None, cancel: Some(token.clone()) }
+        Hooks { cancel: Some(token.clone()), ..Hooks::default() }
     }
     pub(super) fn cancelled(&self) -> bool {
         self.cancel.as_ref().is_some_and(CancelToken::is_cancelled)

@@ -117,7 +117,7 @@ pub fn generate_sequences<B: Backend>(
     step_done: &mut Vec<Duration>,
     on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
 ) -> Result<Vec<Vec<u32>>> {
-    generate_window(b, t, conds, seqs, &Window::default(), step_done, on_step)
+    generate_window_ending(b, t, conds, seqs, &Window::default(), step_done, on_step, &|_| false)
 }
 
 /// Where in a longer motion a call to [`generate_window`] samples: after `prefix` (the same
@@ -142,6 +142,23 @@ pub fn generate_window<B: Backend>(
     window: &Window,
     step_done: &mut Vec<Duration>,
     on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
+) -> Result<Vec<Vec<u32>>> {
+    generate_window_ending(b, t, conds, seqs, window, step_done, on_step, &|_| false)
+}
+
+/// [`generate_window`] where `ended(row)`, asked before each step of every live row, ends that
+/// row where it is (its requester has gone): it keeps the codes it has and no longer holds the
+/// batch open, which ends when every row has finished or ended.
+#[allow(clippy::too_many_arguments)]
+pub fn generate_window_ending<B: Backend>(
+    b: &mut B,
+    t: &Transformer<B>,
+    conds: &[(Tensor, Tensor)],
+    seqs: &[SequenceDraw],
+    window: &Window,
+    step_done: &mut Vec<Duration>,
+    on_step: &mut dyn FnMut(usize, &[Vec<u32>]) -> bool,
+    ended: &dyn Fn(usize) -> bool,
 ) -> Result<Vec<Vec<u32>>> {
     let start = Instant::now();
     step_done.clear();
@@ -205,6 +222,7 @@ pub fn generate_window<B: Backend>(
             };
             let ids = b.finish_read_ids(pending)?;
             step_done.push(start.elapsed());
+            codes.end_rows(ended);
             let finished = codes.take(&ids, first + step)?;
             let go_on = on_step(step as usize, &codes.out);
             if finished || !go_on {
@@ -224,6 +242,7 @@ pub fn generate_window<B: Backend>(
         let ids = b.sample(&logits, batch, cfg.classes(), 0, cfg.classes(), &spec_at(step));
         let ids = b.read_ids(&ids)?;
         step_done.push(start.elapsed());
+        codes.end_rows(ended);
         let finished = codes.take(&ids, first + step)?;
         if !on_step(step as usize, &codes.out) && !finished {
             return Err(Error::Cancelled);
@@ -246,6 +265,15 @@ struct Codes {
 }
 
 impl Codes {
+    /// Ends the live rows `ended` names.
+    fn end_rows(&mut self, ended: &dyn Fn(usize) -> bool) {
+        for (r, done) in self.done.iter_mut().enumerate() {
+            if !*done && ended(r) {
+                *done = true;
+            }
+        }
+    }
+
     /// Takes one sampled id per sequence (drawn at `step` of the stream); true when every
     /// sequence is done. A live row whose logits were not finite is an error naming the step.
     fn take(&mut self, ids: &[u32], step: u32) -> Result<bool> {

@@ -27,25 +27,35 @@ pub const SUPPORTED_EXTENSIONS: [&str; 4] = ["bvh", "npy", "json", "gif"];
 /// caption), `.gif` (stick figure with the caption). The file is written atomically, so a failure
 /// never leaves a half-written output; an unknown extension is an error listing the supported ones.
 pub fn export(motion: &Motion, path: &Path, caption: &str) -> Result<()> {
-    if motion.joints.shape.first() == Some(&0) {
-        return Err(Error::invalid(format!("{}: the motion has no frames; nothing to write (its features had 0 rows)", path.display())));
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    if !SUPPORTED_EXTENSIONS.contains(&ext.as_str()) {
+        return Err(check_format(path, "the output").err().unwrap_or_else(|| Error::invalid(format!("{}: no writer for this format", path.display()))));
     }
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    match ext.as_deref() {
-        Some("bvh") => bvh::write_bvh(motion, path),
-        Some("npy") => {
+    let bytes = encode(motion, &ext, caption).map_err(|e| match e {
+        Error::Invalid(msg) if msg.starts_with("the motion has no frames") => Error::invalid(format!("{}: {msg}", path.display())),
+        e => e,
+    })?;
+    crate::io::write_atomic(path, &bytes)
+}
+
+/// The bytes [`export`] writes for a file of extension `ext` (`bvh`, `npy`, `json`, `gif`;
+/// lower case), in memory (a server's answer is the file's bytes exactly).
+pub fn encode(motion: &Motion, ext: &str, caption: &str) -> Result<Vec<u8>> {
+    if motion.joints.shape.first() == Some(&0) {
+        return Err(Error::invalid("the motion has no frames; nothing to write (its features had 0 rows)"));
+    }
+    match ext {
+        "bvh" => Ok(bvh::encode_bvh(motion, &bvh::BvhOptions::default())?.into_bytes()),
+        "npy" => {
             motion.validate()?;
-            crate::io::npy::write_npy_f32(path, &motion.joints)
+            crate::io::npy::encode_npy_f32(&motion.joints)
         }
-        Some("json") => json::write_json(motion, path, caption),
+        "json" => Ok(json::encode_json(motion, caption)?.into_bytes()),
         #[cfg(feature = "gif")]
-        Some("gif") => gif::write_gif(motion, path, caption, &gif::GifOptions::default()),
+        "gif" => gif::render_gif(motion, caption, &gif::GifOptions::default()),
         #[cfg(not(feature = "gif"))]
-        Some("gif") => Err(Error::invalid(format!("{}: GIF export is not built in (the `gif` feature)", path.display()))),
-        _ => Err(check_format(path, "the output").err().unwrap_or_else(|| Error::invalid(format!("{}: no writer for this format", path.display())))),
+        "gif" => Err(Error::invalid("GIF export is not built in (the `gif` feature)")),
+        _ => Err(Error::invalid(format!("no writer for `.{ext}` (supported: {})", SUPPORTED_EXTENSIONS.map(|e| format!(".{e}")).join(", ")))),
     }
 }
 
