@@ -64,10 +64,17 @@ impl Stored {
     }
 }
 
-/// The kept results, oldest first.
+#[derive(Default)]
+struct Kept {
+    /// Ids, oldest first.
+    order: VecDeque<String>,
+    by_id: HashMap<String, Arc<Stored>>,
+}
+
+/// The kept results.
 pub struct Results {
     cap: usize,
-    kept: Mutex<(VecDeque<String>, HashMap<String, Arc<Stored>>)>,
+    kept: Mutex<Kept>,
     ids: std::collections::hash_map::RandomState,
     next: std::sync::atomic::AtomicU64,
 }
@@ -88,16 +95,16 @@ impl Results {
             return stored;
         }
         let mut k = self.kept.lock().unwrap_or_else(|p| p.into_inner());
-        k.0.push_back(id.clone());
-        k.1.insert(id, stored.clone());
-        while k.0.len() > self.cap {
-            if let Some(old) = k.0.pop_front() {
-                k.1.remove(&old);
+        k.order.push_back(id.clone());
+        k.by_id.insert(id, stored.clone());
+        while k.order.len() > self.cap {
+            if let Some(old) = k.order.pop_front() {
+                k.by_id.remove(&old);
             }
         }
         stored
     }
     pub fn get(&self, id: &str) -> Option<Arc<Stored>> {
-        self.kept.lock().unwrap_or_else(|p| p.into_inner()).1.get(id).cloned()
+        self.kept.lock().unwrap_or_else(|p| p.into_inner()).by_id.get(id).cloned()
     }
 }

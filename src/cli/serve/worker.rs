@@ -66,6 +66,10 @@ impl Job {
     }
 }
 
+/// `--max-queue` requests wait already.
+#[derive(Debug)]
+pub struct QueueFull;
+
 /// The requests waiting for the model, in arrival order.
 pub struct Queue {
     jobs: Mutex<VecDeque<Job>>,
@@ -81,11 +85,11 @@ impl Queue {
     fn lock(&self) -> std::sync::MutexGuard<'_, VecDeque<Job>> {
         self.jobs.lock().unwrap_or_else(|p| p.into_inner())
     }
-    /// Queues `job`, or gives it back when `--max-queue` requests already wait.
-    pub fn submit(&self, job: Job) -> std::result::Result<(), Job> {
+    /// Queues `job`, or drops it when `--max-queue` requests already wait.
+    pub fn submit(&self, job: Job) -> std::result::Result<(), QueueFull> {
         let mut q = self.lock();
         if q.len() >= self.max {
-            return Err(job);
+            return Err(QueueFull);
         }
         q.push_back(job);
         self.metrics.queued.store(q.len(), Ordering::Relaxed);
