@@ -272,3 +272,43 @@ fn an_f16_bundle_opens_in_f16_by_default() {
     let o = bin().args(["generate", "--quiet", "--weights"]).arg(&f16).args(["--text", "a person walks", "--max-tokens", "2", "--dtype", "f32", "--out"]).arg(&out).output().unwrap();
     assert!(o.status.success() && out.exists(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// `Hooks::end_rows` (a server's client gone): an ended row is left out and stops holding the
+/// batch; the others get what they would without it; every row ended is `Cancelled`.
+#[test]
+fn ended_rows_leave_the_others_unchanged() {
+    use attt2m::engine::{Hooks, PromptOptions};
+    let mut e = Engine::open(bundle(), &attt2m::engine::EngineOptions::default()).unwrap();
+    let texts = ["a person walks", "a person jumps high", "someone waves"];
+    let per_prompt = (0..3).map(|i| PromptOptions { seed: Some(i), max_tokens: Some(12), ..Default::default() }).collect();
+    let opts = GenerateOptions { per_prompt, batch_size: Some(3), ..Default::default() };
+    let all = e.generate(&texts, &opts).unwrap();
+    let mut hooks = Hooks { end_rows: Some(Box::new(|row| row == 1)), ..Hooks::default() };
+    let some = e.generate_with(&texts, &opts, &mut hooks).unwrap();
+    assert_eq!(some.motions.iter().map(|g| g.prompt).collect::<Vec<_>>(), [0, 2]);
+    for g in &some.motions {
+        let want = &all.motions[g.prompt];
+        assert_eq!((&g.codes, &g.motion.joints.data), (&want.codes, &want.motion.joints.data), "prompt {}", g.prompt);
+    }
+    let mut hooks = Hooks { end_rows: Some(Box::new(|_| true)), ..Hooks::default() };
+    assert!(matches!(e.generate_with(&texts, &opts, &mut hooks), Err(attt2m::Error::Cancelled)));
+    // And the context is as good as before.
+    assert_eq!(e.generate(&texts, &opts).unwrap().motions[1].codes, all.motions[1].codes);
+}
+
+#[test]
+fn an_exact_length_is_seconds_or_codes_and_not_min_or_max() {
+    let d = tmp("exact-length");
+    let o = bin().args(["generate", "--quiet", "--weights"]).arg(bundle()).args(["--text", "a person walks", "--codes", "7", "--out", "m.npy", "--codes-out", "c.json"]).current_dir(&d).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let codes: Vec<u32> = serde_json::from_slice(&std::fs::read(d.join("c.json")).unwrap()).unwrap();
+    assert_eq!(codes.len(), 7);
+    for extra in [&["--seconds", "2", "--max-tokens", "3"][..], &["--seconds", "2", "--codes", "3"], &["--codes", "2", "--min-tokens", "3"]] {
+        let o = bin().args(["generate", "--quiet", "--weights"]).arg(bundle()).args(["--text", "a", "--out", "m.npy"]).args(extra).current_dir(&d).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = bin().args(["generate", "--quiet", "--weights"]).arg(bundle()).args(["--text", "a", "--out", "m2.npy", "--seconds", "99"]).current_dir(&d).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--seconds") && err.contains("1 to 50"), "{err}");
+    assert!(!d.join("m2.npy").exists());
+}

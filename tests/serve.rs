@@ -224,6 +224,7 @@ fn timeouts_and_disconnects_cancel_and_free_the_model() {
     let body = long_script(60).replace(r#""format": "npy""#, r#""stream": true"#);
     let mut c = TcpStream::connect(addr).unwrap();
     write!(c, "POST /v1/compose HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}", body.len()).unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
     let mut seen = Vec::new();
     let mut buf = [0u8; 4096];
     while !String::from_utf8_lossy(&seen).contains("\"phase\":\"sampling\"") {

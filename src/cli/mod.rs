@@ -124,7 +124,7 @@ fn dtype_flag(dtype: Option<DeviceDtype>, f16: bool) -> crate::engine::Dtype {
 }
 
 /// The flag of each library option (the library's messages name its own options).
-const FLAGS: [(&str, &str); 8] = [
+const FLAGS: [(&str, &str); 9] = [
     ("temperature", "--temperature"),
     ("max_tokens", "--max-tokens"),
     ("min_tokens", "--min-tokens"),
@@ -133,6 +133,8 @@ const FLAGS: [(&str, &str); 8] = [
     ("keep", "--keep"),
     ("samples", "--samples"),
     ("batch_size", "--batch-size"),
+    // generate's exact length (a long motion's segments say `--compose` themselves).
+    ("length", "--seconds / --codes"),
 ];
 
 /// A library error as the command line says it: a bad option led by its flag, running out of
