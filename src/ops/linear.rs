@@ -12,8 +12,9 @@ use crate::gpu::{groups_for, Bind, GTensor, GpuWeight, Graph, Kernel};
 /// Which kind of kernel a caller asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LinearKernel {
-    /// By row count: a GEMV for one row, a tiled matmul from two (the tiled matmuls beat the
-    /// GEMVs from two rows up, measured on llvmpipe).
+    /// By row count: a GEMV for one row, and for up to [`GEMV_WIDE_MAX_ROWS`] where the wide GEMV
+    /// runs (it reads each weight once for several rows); a tiled matmul otherwise (the other
+    /// GEMVs re-read the weights per row, and the tiles beat them from two rows up on llvmpipe).
     Auto,
     /// A tiled matmul even for one row (the codebook search).
     Matmul,
@@ -78,6 +79,22 @@ pub fn interleavable(g: &Graph, k: usize) -> bool {
     g.lanes != 0 && k.is_multiple_of(32) && k.is_multiple_of(gemv_wide_chunk(g))
 }
 
+/// Most rows the wide GEMV takes (2 rows in one pass over the weights, 3 or 4 in one pass of 4);
+/// from GEMV_WIDE_MAX_ROWS + 1 rows the subgroup tiles. Measured on llvmpipe at 8 lanes (full-size
+/// decode step, f16 texture weights, 1024->4096): one row 0.55 ms, 2 rows 0.68, 4 rows 0.96; the
+/// 8-row tiles (which pad fewer rows to 8) 1.40-1.50 ms at 2 to 8 rows, and 8 rows in two passes
+/// of 4 take 1.83.
+pub const GEMV_WIDE_MAX_ROWS: usize = 4;
+
+/// Rows per pass of the wide GEMV for `m` rows, and its define.
+fn gemv_wide_rows(m: usize) -> Option<&'static str> {
+    match m {
+        0 | 1 => None,
+        2 => Some("ROWS2"),
+        _ => Some("ROWS4"),
+    }
+}
+
 /// Inputs per chunk of the wide GEMV at this graph's subgroup width (k must be a multiple; with
 /// X8 inputs, of twice this).
 fn gemv_wide_chunk(g: &Graph) -> usize {
@@ -112,6 +129,9 @@ pub fn linear_into(
         return;
     }
     let gemv = kernel == LinearKernel::Auto && m == 1;
+    // 2 to GEMV_WIDE_MAX_ROWS rows: the wide GEMV's multi-row form where it runs (it reads each
+    // weight once for 2 or 4 rows; the subgroup tiles pad to 8).
+    let rows_gemv = kernel == LinearKernel::Auto && (2..=GEMV_WIDE_MAX_ROWS).contains(&m);
     let xs = if views.x_stride == 0 { k } else { views.x_stride };
     // Before any copy of the input below, so that a refusal names the linear.
     if !g.require("linear", "input rows", Bind::read("x", &x.buf, if w.rows == 0 { 0 } else { view_end(views.x_offset, &[(m, xs)], k) })) {
@@ -123,6 +143,7 @@ pub fn linear_into(
     // into one that is.
     if w.interleaved {
         let x8 = views.x_offset.is_multiple_of(8) && xs % 8 == 0;
+        let gemv = gemv || rows_gemv;
         if !x4 || (!gemv && !x8) {
             let xc = g.temp("linear input", &[m, k]);
             let (src, dst) = (Strides { offset: views.x_offset, row_stride: xs, batch_stride: 0 }, Strides { offset: 0, row_stride: k, batch_stride: 0 });
@@ -138,6 +159,7 @@ pub fn linear_into(
     let wide_blocks = x4 && k.is_multiple_of(16) && w.stride.is_multiple_of(16) && g.int64;
     let wide_fits = wide_blocks && f.subgroups && k.is_multiple_of(gemv_wide_chunk(g));
     let kernel = match (gemv, f.subgroups, f.coalesced) {
+        _ if rows_gemv && f.subgroups && f.wide && wide_fits => Resolved::GemvWide,
         (true, true, _) if f.wide && wide_fits => Resolved::GemvWide,
         (true, true, _) => Resolved::GemvSubgroup,
         (true, false, true) => Resolved::GemvCooperative,
@@ -298,7 +320,8 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     let defines = if super::is_subgroup_kernel(shader) { g.lanes_variant(defines) } else { defines };
     let defines = if shader == "gemv_coop" && g.subgroup_ops { with_defines(defines, &["SG_REDUCE"]) } else { defines };
     // The input ReLU and the epilogue (bias, activation, split output) are compiled in.
-    let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT"), split_tex.then_some("SPLIT_TEX")]
+    let rows = if kernel == Resolved::GemvWide { gemv_wide_rows(m) } else { None };
+    let fixed: Vec<&'static str> = [rows, opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT"), split_tex.then_some("SPLIT_TEX")]
         .into_iter()
         .flatten()
         .collect();

@@ -78,6 +78,13 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     ] {
         v.push(Kernel { shader, entry, defines });
     }
+    // The wide GEMV's multi-row passes (2 to GEMV_WIDE_MAX_ROWS rows) on each of its bases.
+    let rows: Vec<Kernel> = v
+        .iter()
+        .filter(|k| k.shader == "gemv_wide")
+        .flat_map(|k| ["ROWS2", "ROWS4"].map(|r| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &[r]), ..*k }))
+        .collect();
+    v.extend(rows);
     // gemv_coop's subgroup reduction (any subgroup size).
     let sg_reduce: Vec<Kernel> = v.iter().filter(|k| k.shader == "gemv_coop").map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["SG_REDUCE"]), ..*k }).collect();
     v.extend(sg_reduce);

@@ -77,6 +77,48 @@ fn decode_gemv_shapes() {
 }
 
 #[test]
+fn multi_row_gemv_shapes() {
+    // 2 to 4 rows (a small batch's decode step): the wide GEMV's passes of 2 and 4 rows (3 rows: a
+    // pass of 4 with one row computed and never stored), both input forms (k a multiple of 32 or
+    // of 64), n of 1, primes and non-multiples of 8 columns per lane; and 5 rows, the tiles.
+    let shapes = [(2, 32, 1), (3, 64, 9), (4, 96, 13), (2, 160, 67), (3, 224, 130), (4, 512, 61), (2, 48, 5), (5, 64, 33), (4, 1024, 37)];
+    let acts = [Act::None, Act::Relu, Act::Gelu, Act::QuickGelu];
+    for (i, &(m, k, n)) in shapes.iter().enumerate() {
+        for dtype in [WeightDType::F32, WeightDType::F16] {
+            let opts = LinearOpts { act: acts[i % 4], x_relu: i % 3 == 0 };
+            check(m, k, n, dtype, opts, i % 2 == 1, i % 3 != 2, 200 + i as u64);
+        }
+    }
+}
+
+#[test]
+fn a_row_of_a_small_batch_is_the_row_alone_bit_for_bit() {
+    // What makes a server's batched request the bytes of the same request alone: each row's sums
+    // in the wide GEMV's passes of 2 and 4 rows are those of its one-row pass.
+    let mut b = gpu_backend(WeightDType::F16);
+    let mut rng = Rng::new(77);
+    let (k, n) = (1024, 200);
+    let w = b.matrix("w", &rng.tensor(&[n, k], 0.03).rounded_to_f16()).unwrap();
+    let bias = b.constant("b", &rng.tensor(&[n], 0.5)).unwrap();
+    for m in 2..=4 {
+        let x = rng.tensor(&[m, k], 1.0);
+        let xt = b.input(&x);
+        let y = b.linear(&xt, &w, Some(&bias), LinearOpts { act: Act::Gelu, x_relu: false }, None);
+        let plan = b.describe_plan(&[&y]);
+        let all = b.read(&[&y]).unwrap().remove(0);
+        for r in 0..m {
+            let xr = b.input(&Tensor::new(vec![1, k], x.data[r * k..(r + 1) * k].to_vec()).unwrap());
+            let yr = b.linear(&xr, &w, Some(&bias), LinearOpts { act: Act::Gelu, x_relu: false }, None);
+            let one = b.read(&[&yr]).unwrap().remove(0);
+            assert!(one.data.iter().zip(&all.data[r * n..(r + 1) * n]).all(|(a, c)| a.to_bits() == c.to_bits()), "row {r} of {m} differs from the row alone:\n{plan}");
+        }
+        if lavapipe_on_vulkan(&b) && b.gpu.wide && std::env::var_os("ATTT2M_ADAPTER_PROFILE").is_none() {
+            assert!(plan.contains(&format!("gemv_wide {m}x{k}->{n}")), "{m} rows did not take the wide GEMV:\n{plan}");
+        }
+    }
+}
+
+#[test]
 fn strided_input_views() {
     // linear_into with input views that are not 4-aligned (offset 3, row stride 70) or 4- but not
     // 8-aligned (offset 4, row stride 68): the interleaved weights' kernels (in a buffer or a
@@ -224,10 +266,11 @@ fn chain<B: Backend>(b: &mut B, x: &Tensor, w1: &Tensor, w2: &Tensor, w3: &Tenso
 #[test]
 fn matmuls_share_the_input_texture() {
     // Where weights are textures (llvmpipe), a matmul copies its input rows into the device's
-    // input texture and reads them from there; every matmul of a pass uses the same texture.
+    // input texture and reads them from there; every matmul of a pass uses the same texture (from
+    // 5 rows: fewer take the wide GEMV).
     let mut rng = Rng::new(21);
     let (w1, w2, w3) = (rng.tensor(&[96, 64], 0.1).rounded_to_f16(), rng.tensor(&[40, 96], 0.1).rounded_to_f16(), rng.tensor(&[32, 64], 0.1).rounded_to_f16());
-    for m in [2, 5, 37] {
+    for m in [5, 6, 37] {
         let x = rng.tensor(&[m, 64], 1.0);
         let (want_y, want_z) = chain(&mut cpu(), &x, &w1, &w2, &w3);
         let _g = lock();
