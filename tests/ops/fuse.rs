@@ -65,8 +65,9 @@ fn kernels_feeding_a_matmul_write_its_input_texture() {
         ffn1: rng.tensor(&[4 * c, c], s).rounded_to_f16(),
         ffn2: rng.tensor(&[c, 4 * c], 0.5 * s).rounded_to_f16(),
     };
-    // One query per sequence (attention_dec, matmul_sg), 3 (attention_sg) and 9 (matmul_sg16).
-    for (batch, q_len) in [(2, 1), (2, 3), (2, 9)] {
+    // One query per sequence (attention_dec, matmul_sg: 5 rows, as fewer take the wide GEMV), 3
+    // (attention_sg) and 9 (matmul_sg16).
+    for (batch, q_len) in [(5, 1), (2, 3), (2, 9)] {
         let x = rng.tensor(&[batch * q_len, c], 1.0);
         let want = layer(&mut cpu(), &l, &x, batch, q_len, heads);
         let _g = lock();
@@ -101,7 +102,8 @@ fn no_rewrite_where_the_output_is_read_elsewhere_or_the_texture_is_busy() {
     // h's copy cannot go: another matmul uses the input texture between h's layernorm and h's
     // copy (writing h there early would be overwritten). h2's cannot either: h2 is read back.
     // h3's can: the control that the rewrite is on at all.
-    let (m, c) = (4, 64);
+    // 6 rows: the matmuls (up to 4 take the wide GEMV, which reads no input texture).
+    let (m, c) = (6, 64);
     let mut rng = Rng::new(5);
     let (g, bt) = (rng.tensor(&[c], 1.0), rng.tensor(&[c], 0.1));
     let w: Vec<Tensor> = (0..3).map(|_| rng.tensor(&[c, c], 0.1).rounded_to_f16()).collect();
