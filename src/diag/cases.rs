@@ -308,6 +308,9 @@ pub fn full() -> Vec<Case> {
         linear_case(1, 1024, 4096, F16, Act::Gelu),
         linear_case(1, 4096, 1024, F32, Act::None),
         linear_case(1, 4096, 1024, F16, Act::None),
+        // A small batch's decode step: the wide GEMV's passes of 2 and 4 rows.
+        linear_case(2, 1024, 4096, F16, Act::Gelu),
+        linear_case(3, 4096, 1024, F16, Act::None),
         linear_case(8, 1024, 4096, F16, Act::Gelu),
         conv_case(200, 512, 512, spec(3, 1, 9, 9), F32),
         conv_case(200, 512, 512, spec(3, 1, 9, 9), F16),
