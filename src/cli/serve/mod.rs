@@ -36,6 +36,10 @@ pub struct ServeArgs {
     /// Most requests (rows) in one device batch.
     #[arg(long, default_value_t = 16, value_parser = super::batch_size)]
     pub max_batch: usize,
+    /// Most milliseconds the model waits for a burst of requests to finish arriving (each within
+    /// 3 ms of the one before) before it starts their batch; 0: start at once.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(0..=10_000))]
+    pub batch_wait_ms: u64,
     /// Most requests waiting for the model; more are answered 503 with Retry-After.
     #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     pub max_queue: u32,
@@ -109,7 +113,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let max_seconds = (info.max_codes * info.frames_per_code) as f64 / info.fps as f64;
     let metrics = Arc::new(metrics::Metrics::default());
     let queue = Arc::new(worker::Queue::new(args.max_queue as usize, metrics.clone()));
-    worker::spawn(engine, queue.clone(), args.max_batch, metrics.clone())?;
+    worker::spawn(engine, queue.clone(), args.max_batch, Duration::from_millis(args.batch_wait_ms), metrics.clone())?;
     let app = Arc::new(routes::App {
         queue,
         results: results::Results::new(args.keep_results as usize),

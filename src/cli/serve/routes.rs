@@ -188,7 +188,7 @@ fn submit(app: &App, work: Work, attention: bool, stream: bool, arrived: Instant
     };
     let cancel = CancelToken::new();
     let deadline = arrived + app.timeout;
-    let job = Job { work, attention, cancel: cancel.clone(), deadline, progress: progress_tx, reply: reply_tx };
+    let job = Job { work, attention, cancel: cancel.clone(), deadline, progress: progress_tx, reply: reply_tx, queued: Instant::now() };
     if app.queue.submit(job).is_err() {
         let mut e = ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "queue_full", "the server's queue is full (--max-queue); retry later");
         e.retry_after = Some(1);

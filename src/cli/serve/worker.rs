@@ -12,7 +12,7 @@ use crate::{Error, Result};
 use std::collections::VecDeque;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Condvar, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// What a request asks of the model.
 pub enum Work {
@@ -50,6 +50,8 @@ pub struct Job {
     /// Steps, for a streaming client; never waited on (a full channel drops the step).
     pub progress: Option<tokio::sync::mpsc::Sender<Step>>,
     pub reply: tokio::sync::oneshot::Sender<Result<Done>>,
+    /// When it was queued.
+    pub queued: Instant,
 }
 
 impl Job {
@@ -65,6 +67,9 @@ impl Job {
         let _ = self.reply.send(r);
     }
 }
+
+/// How soon after the last request another must arrive to join its batch before the model starts.
+pub const QUIET: Duration = Duration::from_millis(3);
 
 /// `--max-queue` requests wait already.
 #[derive(Debug)]
@@ -97,9 +102,15 @@ impl Queue {
         Ok(())
     }
     /// Waits for work: the first live job, and with a generate job every other generate job
-    /// waiting (up to `max_batch`), in order. A compose passed over is first next time.
-    fn take(&self, max_batch: usize) -> Vec<Job> {
+    /// waiting (up to `max_batch`), in order. A compose passed over is first next time. A generate
+    /// job first waits while others keep arriving (each within [`QUIET`] of the one before, for
+    /// at most `gather` in all): a burst of clients, or the clients of the last batch sending
+    /// their next requests a moment after their answers, then run as one batch, not the first of
+    /// them alone while the others wait for it. A lone client waits [`QUIET`].
+    fn take(&self, max_batch: usize, gather: Duration) -> Vec<Job> {
         let mut q = self.lock();
+        let generates = |q: &VecDeque<Job>| q.iter().filter(|j| matches!(j.work, Work::Generate { .. })).count();
+        let started = Instant::now();
         loop {
             // Requests whose clients left while they waited are answered and dropped.
             let (gone, live): (Vec<Job>, Vec<Job>) = q.drain(..).partition(Job::gone);
@@ -107,11 +118,17 @@ impl Queue {
             for j in gone {
                 j.answer(Err(Error::Cancelled));
             }
-            if !q.is_empty() {
+            self.metrics.queued.store(q.len(), Ordering::Relaxed);
+            let Some(newest) = q.iter().map(|j| j.queued).max() else {
+                q = self.ready.wait(q).unwrap_or_else(|p| p.into_inner());
+                continue;
+            };
+            let (quiet_for, waited) = (newest.elapsed(), started.elapsed());
+            let gathering = matches!(q.front().map(|j| &j.work), Some(Work::Generate { .. })) && generates(&q) < max_batch && quiet_for < QUIET && waited < gather;
+            if !gathering {
                 break;
             }
-            self.metrics.queued.store(0, Ordering::Relaxed);
-            q = self.ready.wait(q).unwrap_or_else(|p| p.into_inner());
+            q = self.ready.wait_timeout(q, (QUIET - quiet_for).min(gather - waited)).unwrap_or_else(|p| p.into_inner()).0;
         }
         let first = q.pop_front().expect("not empty");
         let mut batch = vec![first];
@@ -132,9 +149,9 @@ impl Queue {
 }
 
 /// Runs the model's context on its own thread until the process ends.
-pub fn spawn(mut engine: Engine<GpuBackend>, queue: Arc<Queue>, max_batch: usize, metrics: Arc<Metrics>) -> std::io::Result<std::thread::JoinHandle<()>> {
+pub fn spawn(mut engine: Engine<GpuBackend>, queue: Arc<Queue>, max_batch: usize, gather: Duration, metrics: Arc<Metrics>) -> std::io::Result<std::thread::JoinHandle<()>> {
     std::thread::Builder::new().name("model".into()).spawn(move || loop {
-        let jobs = queue.take(max_batch);
+        let jobs = queue.take(max_batch, gather);
         metrics.running.store(jobs.len(), Ordering::Relaxed);
         match jobs[0].work {
             Work::Generate { .. } => generate_batch(&mut engine, jobs, &metrics),
