@@ -465,7 +465,7 @@ fn hd64_greedy_ids_every_kernel_family() {
             assert_eq!(hd64_greedy(&mut b, &f), f.ids, "{label} {dtype:?}");
             runs += 1;
         }
-        let mut b = attt2m::diag::tune::backend(gpu(), dtype).unwrap();
+        let mut b = attt2m::backend::GpuBackend::tuned(gpu(), dtype).unwrap();
         b.pipelined = true;
         assert_eq!(hd64_greedy(&mut b, &f), f.ids, "the default choices, pipelined, {dtype:?}");
     }

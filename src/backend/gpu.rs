@@ -48,6 +48,16 @@ pub struct GpuTensor {
 }
 
 impl GpuBackend {
+    /// A backend on `gpu` running the kernels [`crate::gpu::tuned::choices_for`] picks (the tune
+    /// cache's, else the adapter profile's): what opening a model, `generate` and the stage
+    /// commands use.
+    pub fn tuned(gpu: Arc<Gpu>, dtype: WeightDType) -> crate::Result<Self> {
+        let choices = crate::gpu::tuned::choices_for(&gpu, None)?;
+        let mut b = GpuBackend::new(gpu, dtype);
+        b.use_choices(&choices);
+        Ok(b)
+    }
+
     /// A backend on `gpu`.
     pub fn new(gpu: Arc<Gpu>, dtype: WeightDType) -> Self {
         let graph = Graph::for_gpu(&gpu);

@@ -101,7 +101,7 @@ pub fn run_embed_text(args: &EmbedTextArgs) -> anyhow::Result<()> {
     } else {
         let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
         let dtype = if args.f16 { WeightDType::F16 } else { WeightDType::F32 };
-        embed(&mut crate::diag::tune::backend(gpu, dtype)?, &store, &rows)?
+        embed(&mut crate::backend::GpuBackend::tuned(gpu, dtype)?, &store, &rows)?
     };
     let ids: Vec<i32> = rows.iter().flatten().map(|&i| i as i32).collect();
     let mut tensors = BTreeMap::new();

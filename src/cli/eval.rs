@@ -312,7 +312,7 @@ pub fn run_eval_embed(args: &EvalEmbedArgs) -> anyhow::Result<()> {
         e.co_embeddings(&mut b, &x)
     } else {
         let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
-        let mut b = crate::diag::tune::backend(gpu, WeightDType::F32)?;
+        let mut b = crate::backend::GpuBackend::tuned(gpu, WeightDType::F32)?;
         let e = load_evaluator_on(&mut b, &args.evaluator)?;
         e.co_embeddings(&mut b, &x)
     }

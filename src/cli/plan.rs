@@ -65,7 +65,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     };
     let gpu = Arc::new(Gpu::new(args.adapter.as_deref())?);
     let dtype = if args.f16 { WeightDType::F16 } else { WeightDType::F32 };
-    let mut b = crate::diag::tune::backend(gpu, dtype)?;
+    let mut b = crate::backend::GpuBackend::tuned(gpu, dtype)?;
     let batch = args.batch.max(1);
     let text = match args.stage {
         Stage::Clip => {

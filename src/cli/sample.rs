@@ -92,7 +92,7 @@ pub fn run(args: &SampleArgs) -> anyhow::Result<()> {
     } else {
         let gpu = std::sync::Arc::new(Gpu::new(args.adapter.as_deref())?);
         let dtype = if args.f16 { WeightDType::F16 } else { WeightDType::F32 };
-        let mut b = crate::diag::tune::backend(gpu, dtype)?;
+        let mut b = crate::backend::GpuBackend::tuned(gpu, dtype)?;
         let (word, sentence) = conditioning(&mut b, args)?;
         sample_on(&mut b, &store, args, word, sentence)?
     };

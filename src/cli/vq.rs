@@ -230,7 +230,7 @@ fn dispatch<J: Job>(dev: &DeviceArgs, weights: &Path, job: J) -> anyhow::Result<
     } else {
         let gpu = Arc::new(Gpu::new(dev.adapter.as_deref())?);
         let dtype = if dev.f16 { WeightDType::F16 } else { WeightDType::F32 };
-        job.run(&mut crate::diag::tune::backend(gpu, dtype)?, &store)
+        job.run(&mut crate::backend::GpuBackend::tuned(gpu, dtype)?, &store)
     }
 }
 

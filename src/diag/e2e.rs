@@ -63,7 +63,7 @@ pub fn run(gpu: &Arc<Gpu>, f16: bool, codes: usize, batches: &[usize], print: bo
     let synth_s = t.elapsed().as_secs_f64();
     let dtype = if f16 { WeightDType::F16 } else { WeightDType::F32 };
     let t = Instant::now();
-    let mut engine = Engine::load(crate::diag::tune::backend(gpu.clone(), dtype)?, &store, ClipTokenizer::embedded()?)?;
+    let mut engine = Engine::load(crate::backend::GpuBackend::tuned(gpu.clone(), dtype)?, &store, ClipTokenizer::embedded()?)?;
     gpu.wait()?;
     let load_s = t.elapsed().as_secs_f64();
     let weight_bytes = engine.backend.persistent_bytes;

@@ -302,7 +302,7 @@ impl Model<GpuBackend> {
             None => ClipTokenizer::embedded()?,
         };
         // The kernels `attt2m tune` measured fastest on this adapter and build, else its profile's.
-        let mut m = Model::load_checked(crate::diag::tune::backend(gpu.clone(), dtype)?, store, tokenizer)?;
+        let mut m = Model::load_checked(crate::backend::GpuBackend::tuned(gpu.clone(), dtype)?, store, tokenizer)?;
         m.dtype = dtype;
         gpu.wait()?;
         m.load_time = t.elapsed();

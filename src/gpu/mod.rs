@@ -17,6 +17,7 @@ mod pool;
 mod probe;
 pub use pool::{PASS_CACHE_BYTES, PASS_CACHE_ENTRIES};
 pub mod shaders;
+pub mod tuned;
 mod textures;
 pub mod weights;
 

@@ -1,8 +1,8 @@
 //! `attt2m serve`: the model loaded once behind HTTP/1.1 (tokio + hyper + axum). Requests queue
-//! for the one thread that owns the model's context ([`worker`]), which batches the generate
+//! for the one thread that owns the model's context (`worker`), which batches the generate
 //! requests that wait together; answers are the bytes `attt2m generate` writes for the same
-//! options ([`routes`]); requests and their errors are in [`api`]. Nothing a request says names
-//! a file on the server, and results live in memory only ([`results`]).
+//! options (`routes`); requests and their errors are in `api`. Nothing a request says names
+//! a file on the server, and results live in memory only (`results`).
 
 mod api;
 mod metrics;
