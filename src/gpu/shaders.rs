@@ -41,7 +41,6 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("workgroup_tile", include_str!("../../shaders/workgroup_tile.wgsl")),
     ("matmul", include_str!("../../shaders/matmul.wgsl")),
     ("matmul_sg", include_str!("../../shaders/matmul_sg.wgsl")),
-    ("matmul_sg16", include_str!("../../shaders/matmul_sg16.wgsl")),
     ("matmul_wg", include_str!("../../shaders/matmul_wg.wgsl")),
     ("gemv", include_str!("../../shaders/gemv.wgsl")),
     ("gemv_sg", include_str!("../../shaders/gemv_sg.wgsl")),
@@ -135,8 +134,8 @@ static SHADER_DIR: std::sync::OnceLock<ShaderDir> = std::sync::OnceLock::new();
 /// map the launcher checks on the host but the kernel reads from device memory, and the per-query attention kernel
 /// (`attention.wgsl`), which llvmpipe runs 1.4-2.8x faster with the checks than without
 /// (docs/performance.md, "Bounds checks"). A new shader is checked until it is listed here.
-pub const UNCHECKED_SHADERS: [&str; 24] = [
-    "matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop",
+pub const UNCHECKED_SHADERS: [&str; 23] = [
+    "matmul", "matmul_sg", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop",
     "conv1d", "conv1d_sg", "conv1d_wg", "layernorm", "layernorm_sg", "layernorm_coop",
     "attention_sg", "attention_dec", "copy", "sample", "codebook", "embedding",
     "elementwise", "activation", "softmax", "upsample",

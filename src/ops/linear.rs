@@ -103,9 +103,7 @@ fn gemv_wide_chunk(g: &Graph) -> usize {
 
 /// Output columns of a subgroup matmul tile at this graph's subgroup width (2 per lane).
 fn subgroup_tile_cols(g: &Graph) -> usize {
-    let tn = const_u32_for("matmul_sg", "MMS_TN", g.lanes_variant(&[])) as usize;
-    debug_assert_eq!(tn, const_u32_for("matmul_sg16", "MMS16_TN", g.lanes_variant(&[])) as usize);
-    tn
+    const_u32_for("matmul_sg", "MMS_TN", g.lanes_variant(&[])) as usize
 }
 
 /// Records `out = act(x W^T + b) (+ residual)` for `m` rows of `x`, writing into `out`.
@@ -286,6 +284,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         _ => Bind::unused("out2", &out.buf, Access::Write),
     });
     let lanes = g.lanes as usize;
+    let tm16 = kernel == Resolved::MatmulSubgroup && m > const_u32_for("matmul_sg", "MMS_TM", g.lanes_variant(&[])) as usize;
     let (shader, invocations) = match kernel {
         Resolved::GemvColumns => ("gemv", n.div_ceil(const_u32("gemv", "GEMV_COLS") as usize)),
         Resolved::GemvSubgroup => ("gemv_sg", n.div_ceil(const_u32("gemv_sg", "GEMV_SG_COLS") as usize)),
@@ -297,11 +296,10 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
             let (tm, tn) = (const_u32("matmul_wg", "MMW_TM") as usize, const_u32("matmul_wg", "MMW_TN") as usize);
             ("matmul_wg", m.div_ceil(tm) * n.div_ceil(tn) * crate::gpu::WG as usize)
         }
-        // One subgroup per tile.
-        Resolved::MatmulSubgroup if m <= const_u32("matmul_sg", "MMS_TM") as usize => ("matmul_sg", n.div_ceil(subgroup_tile_cols(g)) * lanes),
+        // One subgroup per tile (of 16 rows past 8: TM16).
         Resolved::MatmulSubgroup => {
-            let tm = const_u32("matmul_sg16", "MMS16_TM") as usize;
-            ("matmul_sg16", m.div_ceil(tm) * n.div_ceil(subgroup_tile_cols(g)) * lanes)
+            let tm = const_u32_for("matmul_sg", "MMS_TM", g.lanes_variant(if tm16 { &["TM16"] } else { &[] })) as usize;
+            ("matmul_sg", m.div_ceil(tm) * n.div_ceil(subgroup_tile_cols(g)) * lanes)
         }
         _ => {
             let (tm, tn) = (const_u32("matmul", "MM_TM") as usize, const_u32("matmul", "MM_TN") as usize);
@@ -321,7 +319,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     let defines = if shader == "gemv_coop" && g.subgroup_ops { with_defines(defines, &["SG_REDUCE"]) } else { defines };
     // The input ReLU and the epilogue (bias, activation, split output) are compiled in.
     let rows = if kernel == Resolved::GemvWide { gemv_wide_rows(m) } else { None };
-    let fixed: Vec<&'static str> = [rows, opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT"), split_tex.then_some("SPLIT_TEX")]
+    let fixed: Vec<&'static str> = [rows, tm16.then_some("TM16"), opts.x_relu.then_some("X_RELU"), bias.map(|_| "BIAS"), opts.act.define(), views.split.map(|_| "SPLIT"), split_tex.then_some("SPLIT_TEX")]
         .into_iter()
         .flatten()
         .collect();

@@ -78,6 +78,9 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     ] {
         v.push(Kernel { shader, entry, defines });
     }
+    // The subgroup matmul's 16-row tiles (TM16) on each of its bases.
+    let tm16: Vec<Kernel> = v.iter().filter(|k| k.shader == "matmul_sg").map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["TM16"]), ..*k }).collect();
+    v.extend(tm16);
     // The wide GEMV's multi-row passes (2 to GEMV_WIDE_MAX_ROWS rows) on each of its bases.
     let rows: Vec<Kernel> = v
         .iter()
@@ -120,11 +123,11 @@ pub use crate::gpu::shaders::{compiled_unchecked, UNCHECKED_SHADERS};
 
 /// Whether a shader is a subgroup kernel, built per subgroup width (`LANES=N`; shaders/lanes.wgsl).
 pub fn is_subgroup_kernel(shader: &str) -> bool {
-    matches!(shader, "gemv_sg" | "gemv_wide" | "matmul_sg" | "matmul_sg16" | "conv1d_sg" | "layernorm_sg" | "attention_sg" | "attention_dec")
+    matches!(shader, "gemv_sg" | "gemv_wide" | "matmul_sg" | "conv1d_sg" | "layernorm_sg" | "attention_sg" | "attention_dec")
 }
 
 /// The shaders that read a weight matrix ([`WeightRead`] variants, compiled-in epilogues).
-pub const WEIGHT_SHADERS: [&str; 11] = ["matmul", "matmul_sg", "matmul_sg16", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop", "conv1d", "conv1d_sg", "conv1d_wg"];
+pub const WEIGHT_SHADERS: [&str; 10] = ["matmul", "matmul_sg", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop", "conv1d", "conv1d_sg", "conv1d_wg"];
 
 /// The defines of a compiled-in epilogue (input ReLU, bias, activation, split output).
 pub const EPILOGUE_DEFINES: [&str; 8] = ["X_RELU", "BIAS", "ACT_RELU", "ACT_GELU", "ACT_QUICK_GELU", "ACT_LEAKY_RELU", "SPLIT", "SPLIT_TEX"];
@@ -135,7 +138,7 @@ pub const EPILOGUE_DEFINES: [&str; 8] = ["X_RELU", "BIAS", "ACT_RELU", "ACT_GELU
 pub fn epilogues(k: &crate::gpu::Kernel) -> Vec<&'static [&'static str]> {
     let conv = k.shader.starts_with("conv1d");
     let residual = k.defines.contains(&"RESIDUAL");
-    let splits = match (conv, residual || k.defines.contains(&"OUT_TEX"), matches!(k.shader, "gemv_wide" | "matmul_sg" | "matmul_sg16")) {
+    let splits = match (conv, residual || k.defines.contains(&"OUT_TEX"), matches!(k.shader, "gemv_wide" | "matmul_sg")) {
         (true, _, _) | (false, true, _) => 1,
         (false, false, false) => 2,
         (false, false, true) => 3,
@@ -160,7 +163,7 @@ pub fn epilogues(k: &crate::gpu::Kernel) -> Vec<&'static [&'static str]> {
 pub fn has_texture_output(k: &crate::gpu::Kernel) -> bool {
     match k.shader {
         "layernorm_sg" => k.defines.contains(&"LN_X8"),
-        "matmul_sg" | "matmul_sg16" => !k.defines.iter().any(|d| matches!(*d, "RESIDUAL" | "SPLIT")),
+        "matmul_sg" => !k.defines.iter().any(|d| matches!(*d, "RESIDUAL" | "SPLIT")),
         "attention_sg" | "attention_dec" => k.entry == "main",
         _ => false,
     }

@@ -128,8 +128,8 @@ impl WeightRead {
             // Texture weights are interleaved for the linear kernels, and only the matmuls read a
             // texture input.
             "gemv_wide" => wide && matches!(self.input, InputRead::Vec4 | InputRead::Word8) && (row_major_buffer || self.interleaved),
-            "matmul_sg" | "matmul_sg16" if wide => (row_major_buffer || self.interleaved) && self.input != InputRead::Texture,
-            "matmul_sg" | "matmul_sg16" => matches!(self.input, InputRead::Scalar | InputRead::Vec4),
+            "matmul_sg" if wide => (row_major_buffer || self.interleaved) && self.input != InputRead::Texture,
+            "matmul_sg" => matches!(self.input, InputRead::Scalar | InputRead::Vec4),
             _ => false,
         }
     }

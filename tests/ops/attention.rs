@@ -89,7 +89,7 @@ fn causal_self_attention_over_cache_offset() {
 /// old rows written by `copy_into`, the new rows' K|V by `linear_split`, then read by the decode
 /// kernel (1 query) and the subgroup kernel (3 and 9 queries), against the same ops on the CPU.
 /// The projection stores its K|V texels itself (SPLIT_TEX) in gemv_wide (1 row, 64 inputs) and
-/// the subgroup matmuls (matmul_sg up to 8 rows, matmul_sg16 above); gemv_sg (1 row, 40 inputs)
+/// the subgroup matmuls (matmul_sg, 8-row tiles up to 8 rows, TM16 above); gemv_sg (1 row, 40 inputs)
 /// writes a pass tensor that is copied in.
 #[test]
 fn kv_cache_in_texture() {

@@ -66,7 +66,7 @@ fn kernels_feeding_a_matmul_write_its_input_texture() {
         ffn2: rng.tensor(&[c, 4 * c], 0.5 * s).rounded_to_f16(),
     };
     // One query per sequence (attention_dec, matmul_sg: 5 rows, as fewer take the wide GEMV), 3
-    // (attention_sg) and 9 (matmul_sg16).
+    // (attention_sg) and 9 (matmul_sg with 16-row tiles).
     for (batch, q_len) in [(5, 1), (2, 3), (2, 9)] {
         let x = rng.tensor(&[batch * q_len, c], 1.0);
         let want = layer(&mut cpu(), &l, &x, batch, q_len, heads);
