@@ -7,11 +7,7 @@
 
 const ATT_MAX_HD4: u32 = 32u; // head dim up to 128
 
-struct Params {
-    batch: u32, q_len: u32, kv_len: u32, heads: u32, hd: u32, scale: f32, mask_mode: u32, q_pos0: u32,
-    q_off: u32, q_rs: u32, q_bs: u32, k_off: u32, k_rs: u32, k_bs: u32, v_off: u32, v_rs: u32, v_bs: u32,
-}
-@group(0) @binding(0) var<uniform> p: Params;
+#include attention_params
 @group(0) @binding(1) var<storage, read> q: array<f32>;
 
 // Keys query row i may see: all, or under the causal rule 0..=q_pos0 + i.

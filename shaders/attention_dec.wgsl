@@ -15,11 +15,7 @@ const ATT_DEC_MAX_Q: u32 = 1u;
 // Lanes per query row.
 const ATT_DEC_ROW_LANES: u32 = $(RL)u;
 
-struct Params {
-    batch: u32, q_len: u32, kv_len: u32, heads: u32, hd: u32, scale: f32, mask_mode: u32, q_pos0: u32,
-    q_off: u32, q_rs: u32, q_bs: u32, k_off: u32, k_rs: u32, k_bs: u32, v_off: u32, v_rs: u32, v_bs: u32,
-}
-@group(0) @binding(0) var<uniform> p: Params;
+#include attention_params
 @group(0) @binding(4) var<storage, read> mask: array<f32>;
 #include attention_out
 #include lanes

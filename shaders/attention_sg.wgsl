@@ -7,11 +7,7 @@
 // but the additive mask (mask_mode 2) is compiled in (ATT_MASK_ADD): llvmpipe would run its
 // masked load for every key otherwise. All offsets and strides are multiples of 4 (vec4 views).
 
-struct Params {
-    batch: u32, q_len: u32, kv_len: u32, heads: u32, hd: u32, scale: f32, mask_mode: u32, q_pos0: u32,
-    q_off: u32, q_rs: u32, q_bs: u32, k_off: u32, k_rs: u32, k_bs: u32, v_off: u32, v_rs: u32, v_bs: u32,
-}
-@group(0) @binding(0) var<uniform> p: Params;
+#include attention_params
 #let RL = min(LANES, 8)
 #let SL = div(8, RL)
 #include lanes

@@ -115,3 +115,26 @@ fn every_kernel_fits_the_required_limits() {
     let stated = (need.max_storage_buffers_per_shader_stage, need.max_storage_textures_per_shader_stage, need.max_compute_invocations_per_workgroup, need.max_compute_workgroup_storage_size);
     assert_eq!(most, stated, "the most any kernel uses (buffers, textures, invocations, workgroup bytes)");
 }
+
+/// Every typed uniform (`attt2m::ops::uniforms`) against naga's reflection of the WGSL `Params`
+/// of every registered variant of its shaders: the same member names at the same offsets, the
+/// same size. A field added, dropped, renamed or reordered on either side fails here.
+#[test]
+fn typed_uniforms_match_the_wgsl_params() {
+    let registered = attt2m::ops::uniforms::registered();
+    let mut checked = std::collections::HashSet::new();
+    for k in attt2m::ops::all_kernels() {
+        let Some((_, fields, size)) = registered.iter().find(|(s, _, _)| *s == k.shader) else { continue };
+        let module = naga::front::wgsl::parse_str(&expand(&k)).unwrap();
+        let p = module.global_variables.iter().find(|(_, g)| g.space == naga::AddressSpace::Uniform).unwrap_or_else(|| panic!("{k:?} has no uniform block")).1;
+        let naga::TypeInner::Struct { members, span } = &module.types[p.ty].inner else { panic!("{k:?}: the uniform is not a struct") };
+        let wgsl: Vec<(String, usize)> = members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize)).collect();
+        let rust: Vec<(String, usize)> = fields.iter().map(|(n, o)| (n.to_string(), *o)).collect();
+        assert_eq!(rust, wgsl, "{k:?}: the Rust uniform's fields differ from the WGSL Params");
+        assert_eq!(*size, *span as usize, "{k:?}: sizes differ");
+        checked.insert(k.shader);
+    }
+    for (s, _, _) in &registered {
+        assert!(checked.contains(s), "{s}: registered with a uniform but no kernel of it is");
+    }
+}

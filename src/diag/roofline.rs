@@ -3,6 +3,7 @@
 //! where each kernel's run stands against them: the time its bytes need at the copy bandwidth or
 //! its FLOPs at the FMA rate, whichever is longer, over the time it took.
 
+use crate::ops::uniforms::Uniform as _;
 use crate::error::{Error, Result};
 use crate::gpu::{Gpu, Kernel};
 use std::sync::Arc;
@@ -58,7 +59,10 @@ pub fn run_fma(gpu: &Gpu, x: &[f32], iters: usize, reps: usize) -> Result<(Vec<f
         gpu.device.create_buffer(&wgpu::BufferDescriptor { label: Some("fma readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false })
     })?;
     let uniform = gpu.device.create_buffer(&wgpu::BufferDescriptor { label: Some("fma params"), size: 16, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-    gpu.queue.write_buffer(&uniform, 0, bytemuck::cast_slice(&[n32, iters32, 0, 0]));
+    // The uniform block, padded to the 16 bytes a uniform binding takes at least.
+    let mut words = [0u32; 4];
+    words[..2].copy_from_slice(crate::ops::uniforms::FmaParams { n: n32, iters: iters32 }.words());
+    gpu.queue.write_buffer(&uniform, 0, bytemuck::cast_slice(&words));
     let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("fma"),

@@ -33,6 +33,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("weight_io", include_str!("../../shaders/weight_io.wgsl")),
     ("words", include_str!("../../shaders/words.wgsl")),
     ("kv_io", include_str!("../../shaders/kv_io.wgsl")),
+    ("attention_params", include_str!("../../shaders/attention_params.wgsl")),
     ("attention_out", include_str!("../../shaders/attention_out.wgsl")),
     ("lanes", include_str!("../../shaders/lanes.wgsl")),
     ("linear_io", include_str!("../../shaders/linear_io.wgsl")),
@@ -147,7 +148,7 @@ pub fn compiled_unchecked(kernel: &Kernel) -> bool {
 }
 
 /// Snippets that are only ever included (`#include NAME`), never dispatched on their own.
-pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attention_out", "lanes", "linear_io", "conv_io", "subgroup_tile", "workgroup_tile", "layernorm_io"];
+pub const SNIPPETS: &[&str] = &["common", "weight_io", "words", "kv_io", "attention_params", "attention_out", "lanes", "linear_io", "conv_io", "subgroup_tile", "workgroup_tile", "layernorm_io"];
 
 /// The full WGSL of a kernel variant: `common.wgsl` prepended, `#include NAME` inlined,
 /// `#ifdef NAME` / `#ifndef NAME` / `#else` / `#endif` lines resolved against `defines`

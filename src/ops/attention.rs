@@ -1,6 +1,7 @@
 //! Multi-head attention over strided Q/K/V views (`shaders/attention.wgsl`): body-part attention
 //! (additive mask), motion-word cross-attention and causal self-attention over a KV cache.
 
+use super::uniforms::{AttentionParams, Uniform};
 use super::{AttnSpec, MaskKind, Strides};
 use crate::gpu::bounds::view_end;
 use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
@@ -30,19 +31,20 @@ fn mask_reach(spec: &AttnSpec) -> u64 {
     if spec.mask == MaskKind::Additive && spec.batch * spec.heads > 0 { (spec.q_len * spec.kv_len) as u64 } else { 0 }
 }
 
-fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> [u32; 17] {
+fn params(spec: &AttnSpec, qs: Strides, ks: Strides, vs: Strides) -> AttentionParams {
     let mode = match spec.mask {
         MaskKind::None => 0,
         MaskKind::Causal => 1,
         MaskKind::Additive => 2,
     };
-    [
-        spec.batch as u32, spec.q_len as u32, spec.kv_len as u32, spec.heads as u32, spec.head_dim as u32,
-        spec.scale.to_bits(), mode, spec.q_pos0 as u32,
-        qs.offset as u32, qs.row_stride as u32, qs.batch_stride as u32,
-        ks.offset as u32, ks.row_stride as u32, ks.batch_stride as u32,
-        vs.offset as u32, vs.row_stride as u32, vs.batch_stride as u32,
-    ]
+    let u = |v: usize| v as u32;
+    AttentionParams {
+        batch: u(spec.batch), q_len: u(spec.q_len), kv_len: u(spec.kv_len), heads: u(spec.heads), hd: u(spec.head_dim),
+        scale: spec.scale, mask_mode: mode, q_pos0: u(spec.q_pos0),
+        q_off: u(qs.offset), q_rs: u(qs.row_stride), q_bs: u(qs.batch_stride),
+        k_off: u(ks.offset), k_rs: u(ks.row_stride), k_bs: u(ks.batch_stride),
+        v_off: u(vs.offset), v_rs: u(vs.row_stride), v_bs: u(vs.batch_stride),
+    }
 }
 
 /// Whether the attention kernels can read keys and values of head dim `head_dim` from a texture
@@ -108,7 +110,7 @@ pub fn attention(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, ks: Strid
         Bind::write("out", &out.buf, out.numel() as u64),
     ];
     let label = format!("{} b{} q{} kv{} h{}", kern.shader, spec.batch, spec.q_len, spec.kv_len, spec.heads);
-    g.dispatch("attention", label, kern, &params(spec, qs, ks, vs), &binds, groups_for(invocations));
+    g.dispatch("attention", label, kern, params(spec, qs, ks, vs).words(), &binds, groups_for(invocations));
     if super::has_texture_output(&kern) {
         g.texture_output_capable();
     }
@@ -131,6 +133,6 @@ pub fn attention_weights(g: &mut Graph, q: &GTensor, qs: Strides, k: &GTensor, k
         Bind::read("mask", &mask_buf, mask_reach(spec)),
         Bind::write("probs", &out.buf, out.numel() as u64),
     ];
-    g.dispatch("attention_weights", "attention weights", kern, &params(spec, qs, ks, ks), &binds, groups_for(spec.batch * spec.heads * spec.q_len));
+    g.dispatch("attention_weights", "attention weights", kern, params(spec, qs, ks, ks).words(), &binds, groups_for(spec.batch * spec.heads * spec.q_len));
     out
 }

@@ -1,6 +1,7 @@
 //! Codebook nearest neighbour (`shaders/codebook.wgsl`): x.c products by the matmul kernel, row
 //! norms, then a per-row argmin. The codebook is an f32 weight matrix.
 
+use super::uniforms::{CodebookParams, Uniform};
 use super::linear::{linear_into, LinearKernel, RowViews};
 use super::LinearOpts;
 use crate::gpu::bounds::view_end;
@@ -10,7 +11,7 @@ fn norms(g: &mut Graph, m: &BufRef, rows: usize, dim: usize, stride: usize) -> G
     let out = g.temp("norms", &[rows]);
     let k = Kernel { shader: "codebook", entry: "norms_main", defines: &["CB_NORMS"] };
     let binds = [Bind::read("m", m, view_end(0, &[(rows, stride)], dim)), Bind::write("norms", &out.buf, rows as u64)];
-    g.dispatch("nearest_code", format!("norms {rows}x{dim}"), k, &[rows as u32, dim as u32, 0, stride as u32], &binds, groups_for(rows));
+    g.dispatch("nearest_code", format!("norms {rows}x{dim}"), k, CodebookParams { rows: rows as u32, dim: dim as u32, codes: 0, stride: stride as u32 }.words(), &binds, groups_for(rows));
     out
 }
 
@@ -43,6 +44,6 @@ pub fn nearest_code(g: &mut Graph, x: &GTensor, codebook: &GpuWeight) -> GTensor
         Bind::read("cc", &cc.buf, codes as u64),
         Bind::write("ids", &out.buf, rows as u64),
     ];
-    g.dispatch("nearest_code", format!("codebook argmin {rows} of {codes}"), k, &[rows as u32, dim as u32, codes as u32, 0], &binds, groups_for(rows));
+    g.dispatch("nearest_code", format!("codebook argmin {rows} of {codes}"), k, CodebookParams { rows: rows as u32, dim: dim as u32, codes: codes as u32, stride: 0 }.words(), &binds, groups_for(rows));
     out
 }

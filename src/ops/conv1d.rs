@@ -2,6 +2,7 @@
 //! (`conv1d_sg.wgsl`, any fixed subgroup width) or workgroup tiles (`conv1d_wg.wgsl`, the coalesced
 //! family for GPUs).
 
+use super::uniforms::{ConvParams, Uniform};
 use super::variant::{InputRead, WeightRead, WeightWords};
 use super::{ConvOpts, ConvSpec, Strides};
 use crate::gpu::shaders::{const_u32, const_u32_for, with_defines};
@@ -59,10 +60,11 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
         g.refuse("conv1d", why);
         return out;
     }
-    let params = [
-        batch as u32, t_in as u32, t_out as u32, cin as u32, cout as u32, spec.ksize as u32,
-        spec.stride as u32, spec.pad as u32, spec.dil as u32, spec.up as u32, cin4 as u32, (w.stride / 4) as u32,
-    ];
+    let u = |v: usize| v as u32;
+    let params = ConvParams {
+        batch: u(batch), t_in: u(t_in), t_out: u(t_out), cin: u(cin), cout: u(cout), ksize: u(spec.ksize),
+        stride: u(spec.stride), pad: u(spec.pad), dil: u(spec.dil), up: u(spec.up), cin4: u(cin4), w_stride4: u(w.stride / 4),
+    };
     let wbuf = w.binding();
     let texture = w.is_texture();
     // On texture weights the input is read from the device's input texture, copied there first:
@@ -116,6 +118,6 @@ pub fn conv1d(g: &mut Graph, x: &GTensor, cin: usize, w: &GpuWeight, bias: &GTen
     let fixed: Vec<&'static str> = [opts.x_relu.then_some("X_RELU"), opts.act.define()].into_iter().flatten().collect();
     let defines = if shader == "conv1d_sg" { g.lanes_variant(defines) } else { defines };
     let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
-    g.dispatch("conv1d", format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, &params, &binds, groups_for(inv));
+    g.dispatch("conv1d", format!("{shader} {cin}->{cout} k{} d{}", spec.ksize, spec.dil), kern, params.words(), &binds, groups_for(inv));
     out
 }

@@ -1,6 +1,7 @@
 //! Strided block copy into an existing tensor (`shaders/copy.wgsl`): row selection, sampled ids into
 //! their state, inputs realigned for the wide kernels, matmul and conv inputs into the input texture.
 
+use super::uniforms::{CopyParams, Uniform};
 use super::Strides;
 use crate::gpu::bounds::view_end;
 use crate::gpu::shaders::const_u32;
@@ -47,15 +48,16 @@ pub fn copy_strided(g: &mut Graph, src: &GTensor, ss: Strides, dst: &GTensor, ds
     let binds = [Bind::read("src", &src.buf, block_end(ss, batch, rows, cols)), Bind::write("dst", &dst.buf, block_end(ds, batch, rows, cols))];
     let cols = cols / unit;
     let run = run_length(batch * rows, cols);
-    let params = [
-        batch as u32, rows as u32, cols as u32,
-        (ss.offset / unit) as u32, (ss.row_stride / unit) as u32, (ss.batch_stride / unit) as u32,
-        (ds.offset / unit) as u32, (ds.row_stride / unit) as u32, (ds.batch_stride / unit) as u32,
-        run as u32,
-    ];
+    let u = |v: usize| v as u32;
+    let params = CopyParams {
+        batch: u(batch), rows: u(rows), cols: u(cols),
+        src_off: u(ss.offset / unit), src_rs: u(ss.row_stride / unit), src_bs: u(ss.batch_stride / unit),
+        dst_off: u(ds.offset / unit), dst_rs: u(ds.row_stride / unit), dst_bs: u(ds.batch_stride / unit),
+        run: u(run),
+    };
     let k = Kernel { shader: "copy", entry: "main", defines };
     let label = if into_texture { format!("copy to kv texture {batch}x{rows}x{cols}") } else { format!("copy x{unit} {batch}x{rows}x{cols}") };
-    g.dispatch("copy", label, k, &params, &binds, groups_for(batch * rows * cols.div_ceil(run)));
+    g.dispatch("copy", label, k, params.words(), &binds, groups_for(batch * rows * cols.div_ceil(run)));
 }
 
 /// Copies `rows x cols` elements of `src` (at `ss`; 8-aligned) into the device's input texture,
@@ -68,10 +70,11 @@ pub fn copy_to_input_texture(g: &mut Graph, src: &GTensor, ss: Strides, rows: us
     // 32-byte source words, two texels each (textures go with 64-bit integers; see Gpu::textures).
     let cu = cols / 8;
     let run = run_length(rows, cu);
-    let params = [1, rows as u32, cu as u32, (ss.offset / 8) as u32, (ss.row_stride / 8) as u32, 0, 0, cu as u32, 0, run as u32];
+    let u = |v: usize| v as u32;
+    let params = CopyParams { batch: 1, rows: u(rows), cols: u(cu), src_off: u(ss.offset / 8), src_rs: u(ss.row_stride / 8), src_bs: 0, dst_off: 0, dst_rs: u(cu), dst_bs: 0, run: u(run) };
     let k = Kernel { shader: "copy", entry: "main", defines: &["COPY_TEX"] };
     let binds = [Bind::read("src", &src.buf, view_end(ss.offset, &[(rows, ss.row_stride)], cols)), Bind::write("dst", &BufRef::InputTexture(0), (rows * cols) as u64)];
-    g.dispatch("copy", format!("copy to texture {rows}x{cols}"), k, &params, &binds, groups_for(rows * cu.div_ceil(run)));
+    g.dispatch("copy", format!("copy to texture {rows}x{cols}"), k, params.words(), &binds, groups_for(rows * cu.div_ceil(run)));
     if ss.offset == 0 && ss.row_stride == cols {
         g.input_texture_copy_of(src, (rows * cols * 4) as u64);
     }

@@ -1,5 +1,6 @@
 //! `alpha a + beta b` with `b` broadcast (`shaders/elementwise.wgsl`).
 
+use super::uniforms::{ElementwiseParams, Uniform};
 use crate::gpu::{groups_for, Bind, GTensor, Graph, Kernel};
 
 /// `alpha * a[i] + beta * b[i % len(b)]`, shaped like `a`.
@@ -13,6 +14,6 @@ pub fn axpby(g: &mut Graph, a: &GTensor, b: &GTensor, alpha: f32, beta: f32) -> 
     }
     let k = Kernel { shader: "elementwise", entry: "main", defines: &[] };
     let binds = [Bind::read("a", &a.buf, n as u64), Bind::read("b", &b.buf, b.numel().min(n) as u64), Bind::write("out", &out.buf, n as u64)];
-    g.dispatch("axpby", format!("axpby {n}"), k, &[n as u32, b.numel() as u32, alpha.to_bits(), beta.to_bits()], &binds, groups_for(n));
+    g.dispatch("axpby", format!("axpby {n}"), k, ElementwiseParams { n: n as u32, b_len: b.numel() as u32, alpha, beta }.words(), &binds, groups_for(n));
     out
 }

@@ -1,5 +1,6 @@
 //! Embedding lookup from a weight-layout table (`shaders/embedding.wgsl`).
 
+use super::uniforms::{EmbeddingParams, Uniform};
 use crate::gpu::{groups_for, Bind, GTensor, GpuWeight, Graph, Kernel, WeightDType};
 
 /// Rows `ids[ids_offset .. ids_offset + rows]` of `table`; returns `[rows, table.cols]`.
@@ -27,6 +28,6 @@ pub fn embedding(g: &mut Graph, table: &GpuWeight, ids: &GTensor, ids_offset: us
         Bind::read("ids", &ids.buf, if lookups == 0 { 0 } else { (ids_offset as u64).saturating_add(rows as u64) }),
         Bind::write("out", &out.buf, (rows * c) as u64),
     ];
-    g.dispatch("embedding", format!("embedding {rows}x{c}"), k, &[rows as u32, c as u32, table.stride as u32, ids_offset as u32, table.rows as u32], &binds, groups_for(rows * c));
+    g.dispatch("embedding", format!("embedding {rows}x{c}"), k, EmbeddingParams { rows: rows as u32, c: c as u32, stride: table.stride as u32, ids_offset: ids_offset as u32, n_ids: table.rows as u32 }.words(), &binds, groups_for(rows * c));
     out
 }

@@ -3,6 +3,7 @@
 //! (an entry past its source is refused, as on the CPU backend), and bound at the ranges they
 //! name.
 
+use super::uniforms::{GatherParams, Uniform};
 use crate::gpu::{groups_for, Bind, GTensor, Graph, Kernel};
 use crate::reference::gather::{check_map, map_reach};
 
@@ -29,6 +30,6 @@ pub fn gather(g: &mut Graph, sources: &[&GTensor], map: &[u32], shape: &[usize])
         Bind::read("map", &m.buf, n as u64),
         Bind::write("out", &out.buf, n as u64),
     ];
-    g.dispatch("gather", format!("gather {n}"), k, &[n as u32], &binds, groups_for(n));
+    g.dispatch("gather", format!("gather {n}"), k, GatherParams { n: n as u32 }.words(), &binds, groups_for(n));
     out
 }

@@ -3,6 +3,7 @@
 //! have been computed. A bidirectional GRU is two such steps per time step
 //! (`model::evaluator::gru`); the scalar twin is [`crate::reference::gru`].
 
+use super::uniforms::{GruParams, Uniform};
 use crate::gpu::{groups_for, Bind, GTensor, Graph, Kernel};
 
 /// `h' = GRUCell(gi[b, t], gh[b], h[b])` for every sequence `b` with `step < lens[b]` (at time
@@ -46,6 +47,6 @@ pub fn gru_cell(g: &mut Graph, gi: &GTensor, gh: &GTensor, h: &GTensor, lens: &G
         Bind::read("lens", &lens.buf, b),
         Bind::write("out", &out.buf, b * hd),
     ];
-    g.dispatch("gru", format!("gru {dir} step {step} {batch}x{hidden}"), k, &[batch as u32, hidden as u32, t_len as u32, step as u32, reverse as u32], &binds, groups_for(batch * hidden));
+    g.dispatch("gru", format!("gru {dir} step {step} {batch}x{hidden}"), k, GruParams { batch: batch as u32, hidden: hidden as u32, t_len: t_len as u32, step: step as u32, reverse: reverse as u32 }.words(), &binds, groups_for(batch * hidden));
     out
 }

@@ -2,6 +2,7 @@
 //! subgroup per row (`layernorm_sg.wgsl`, any fixed subgroup width), or in the coalesced family one workgroup per
 //! row (`layernorm_coop.wgsl`).
 
+use super::uniforms::{LayernormParams, Uniform};
 use crate::gpu::shaders::const_u32;
 use crate::gpu::{groups_for, groups_of, Bind, GTensor, Graph, Kernel};
 
@@ -10,7 +11,7 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let c = *x.shape.last().unwrap();
     let rows = x.numel() / c.max(1);
     let out = g.temp("layernorm", &x.shape);
-    let params = [rows as u32, c as u32, eps.to_bits(), 0, c as u32];
+    let params = LayernormParams { rows: rows as u32, c: c as u32, eps, x_offset: 0, x_stride: c as u32 };
     // The subgroup variant reads vec4s: channels (and so the contiguous rows) must be 4-aligned.
     let f = g.class(crate::gpu::OpClass::Norm);
     let (shader, groups) = if f.subgroups && c.is_multiple_of(4) {
@@ -31,7 +32,7 @@ pub fn layernorm(g: &mut Graph, x: &GTensor, gamma: &GTensor, beta: &GTensor, ep
     let n = (rows * c) as u64;
     let per_row = if rows == 0 { 0 } else { c as u64 };
     let binds = [Bind::read("x", &x.buf, n), Bind::read("gamma", &gamma.buf, per_row), Bind::read("beta", &beta.buf, per_row), Bind::write("out", &out.buf, n)];
-    g.dispatch("layernorm", format!("{shader} {rows}x{c}"), k, &params, &binds, groups);
+    g.dispatch("layernorm", format!("{shader} {rows}x{c}"), k, params.words(), &binds, groups);
     if super::has_texture_output(&k) {
         g.texture_output_capable();
     }

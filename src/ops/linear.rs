@@ -2,6 +2,7 @@
 //! (`shaders/gemv.wgsl`, `gemv_sg.wgsl` / `gemv_wide.wgsl` with fixed-width subgroups, or
 //! `gemv_coop.wgsl` with coalesced reads on GPUs) for the few rows of a decode step.
 
+use super::uniforms::{LinearParams, Uniform};
 use super::variant::{InputRead, WeightRead, WeightWords};
 use super::{LinearOpts, Strides};
 use crate::gpu::bounds::view_end;
@@ -244,21 +245,21 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
     } else {
         (views.x_offset, xs)
     };
-    let params = [
-        m as u32,
-        n as u32,
-        k as u32,
-        (w.stride / 4) as u32,
-        x_offset as u32,
-        xs_read as u32,
-        views.out_offset as u32,
-        if views.out_stride == 0 { n } else { views.out_stride } as u32,
-        views.split.map_or(n, |s| s.from) as u32,
-        views.split.map_or(0, |s| s.at.offset) as u32,
-        views.split.map_or(0, |s| s.at.row_stride) as u32,
-        views.split.map_or(1, |s| s.rows_per_batch) as u32,
-        views.split.map_or(0, |s| s.at.batch_stride) as u32,
-    ];
+    let params = LinearParams {
+        m: m as u32,
+        n: n as u32,
+        k: k as u32,
+        w_stride4: (w.stride / 4) as u32,
+        x_offset: x_offset as u32,
+        x_stride: xs_read as u32,
+        out_offset: views.out_offset as u32,
+        out_stride: if views.out_stride == 0 { n } else { views.out_stride } as u32,
+        split: views.split.map_or(n, |s| s.from) as u32,
+        out2_offset: views.split.map_or(0, |s| s.at.offset) as u32,
+        out2_stride: views.split.map_or(0, |s| s.at.row_stride) as u32,
+        out2_rows: views.split.map_or(1, |s| s.rows_per_batch) as u32,
+        out2_bstride: views.split.map_or(0, |s| s.at.batch_stride) as u32,
+    };
     let wbuf = w.binding();
     // Without a bias a placeholder fills the (unread) bias binding.
     let bias_ref = bias.map(|b| b.buf.clone()).unwrap_or_else(|| g.placeholder().buf);
@@ -324,7 +325,7 @@ fn record(g: &mut Graph, x: &GTensor, m: usize, w: &GpuWeight, bias: Option<&GTe
         .flatten()
         .collect();
     let kern = Kernel { shader, entry: "main", defines: with_defines(defines, &fixed) };
-    g.dispatch("linear", format!("{shader} {m}x{k}->{n}"), kern, &params, &binds, groups_for(invocations));
+    g.dispatch("linear", format!("{shader} {m}x{k}->{n}"), kern, params.words(), &binds, groups_for(invocations));
     let whole_rows = views.out_offset == 0 && (views.out_stride == 0 || views.out_stride == n) && g.lanes != 0 && n % subgroup_tile_cols(g).max(16) == 0;
     if whole_rows && super::has_texture_output(&kern) {
         g.texture_output_capable();

@@ -16,6 +16,7 @@ pub mod linear;
 pub mod sample;
 pub mod softmax;
 pub mod spec;
+pub mod uniforms;
 pub mod upsample;
 pub mod variant;
 

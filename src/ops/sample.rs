@@ -1,5 +1,6 @@
 //! Token sampling on the device (`shaders/sample.wgsl`).
 
+use super::uniforms::{SampleParams, Uniform};
 use super::SampleSpec;
 use crate::gpu::bounds::view_end;
 use crate::gpu::{groups_for, Bind, GTensor, Graph, Kernel};
@@ -14,7 +15,7 @@ pub fn sample(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset
 /// [`sample`] into `out` (at least `rows` elements; a persistent state for pipelined decoding).
 #[allow(clippy::too_many_arguments)] // an op's operands, views and spec, as its kernel takes them
 pub fn sample_into(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, offset: usize, stride: usize, spec: &SampleSpec, out: &GTensor) {
-    let params = [rows as u32, vocab as u32, offset as u32, stride as u32, spec.step, spec.mask_id.unwrap_or(u32::MAX)];
+    let params = SampleParams { rows: rows as u32, vocab: vocab as u32, offset: offset as u32, stride: stride as u32, step: spec.step, mask_id: spec.mask_id.unwrap_or(u32::MAX) };
     let packed = spec.packed();
     let draws = g.input_u32("sample draws", &[packed.len().max(1)], &packed);
     let k = Kernel { shader: "sample", entry: "main", defines: &[] };
@@ -24,5 +25,5 @@ pub fn sample_into(g: &mut Graph, logits: &GTensor, rows: usize, vocab: usize, o
         Bind::write("ids", &out.buf, rows as u64),
         Bind::read("draws", &draws.buf, rows as u64 * 8),
     ];
-    g.dispatch("sample", format!("sample {rows}x{vocab}"), k, &params, &binds, groups_for(rows));
+    g.dispatch("sample", format!("sample {rows}x{vocab}"), k, params.words(), &binds, groups_for(rows));
 }

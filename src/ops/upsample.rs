@@ -1,5 +1,6 @@
 //! Nearest upsampling in time (`shaders/upsample.wgsl`).
 
+use super::uniforms::{UpsampleParams, Uniform};
 use crate::gpu::{groups_for, Bind, GTensor, Graph, Kernel};
 
 /// `[batch, t, c]` to `[batch, t * factor, c]`.
@@ -10,6 +11,6 @@ pub fn upsample_nearest(g: &mut Graph, x: &GTensor, factor: usize) -> GTensor {
     // Every input row is read (when the factor is not 0), every output row written.
     let reads = if factor == 0 { 0 } else { b * t * c };
     let binds = [Bind::read("x", &x.buf, reads as u64), Bind::write("out", &out.buf, (b * t * factor * c) as u64)];
-    g.dispatch("upsample", format!("upsample x{factor}"), k, &[b as u32, t as u32, c as u32, factor as u32], &binds, groups_for(b * t * factor * c));
+    g.dispatch("upsample", format!("upsample x{factor}"), k, UpsampleParams { batch: b as u32, t_in: t as u32, c: c as u32, factor: factor as u32 }.words(), &binds, groups_for(b * t * factor * c));
     out
 }
