@@ -6,7 +6,7 @@
 /// A kernel family's uniform block.
 pub trait Uniform: bytemuck::Pod {
     /// Field names and byte offsets (what the WGSL struct must have).
-    const FIELDS: &'static [(&'static str, usize)];
+    const FIELDS: Fields;
     /// The words a dispatch uploads.
     fn words(&self) -> &[u32] {
         bytemuck::cast_slice(bytemuck::bytes_of(self))
@@ -20,7 +20,7 @@ macro_rules! uniform {
         #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
         pub struct $name { $($(#[$fm])* pub $f: $t),* }
         impl Uniform for $name {
-            const FIELDS: &'static [(&'static str, usize)] = &[$((stringify!($f), std::mem::offset_of!($name, $f))),*];
+            const FIELDS: Fields = &[$((stringify!($f), std::mem::offset_of!($name, $f))),*];
         }
     };
 }
@@ -127,8 +127,11 @@ uniform! {
     FmaParams { n: u32, iters: u32 }
 }
 
+/// Field names and byte offsets of a uniform struct.
+pub type Fields = &'static [(&'static str, usize)];
+
 /// The shaders whose `Params` each struct is, with its fields and size (for the reflection test).
-pub fn registered() -> Vec<(&'static str, &'static [(&'static str, usize)], usize)> {
+pub fn registered() -> Vec<(&'static str, Fields, usize)> {
     use std::mem::size_of;
     let mut v = Vec::new();
     for s in ["matmul", "matmul_sg", "matmul_wg", "gemv", "gemv_sg", "gemv_wide", "gemv_coop"] {
