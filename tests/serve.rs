@@ -334,6 +334,12 @@ fn api_key_and_cors_are_off_unless_asked() {
     let s = serve(&["--cors", "https://tool.example"]);
     let r = agent().get(format!("{}/v1/model", s.base)).header("origin", "https://tool.example").call().unwrap();
     assert_eq!(r.headers()["access-control-allow-origin"], "https://tool.example");
+    let r = agent().get(format!("{}/v1/model", s.base)).header("origin", "https://other.example").call().unwrap();
+    assert!(r.headers().get("access-control-allow-origin").is_none());
+    drop(s);
+    let s = serve(&["--cors", "*"]);
+    let r = agent().get(format!("{}/v1/model", s.base)).header("origin", "https://any.example").call().unwrap();
+    assert_eq!(r.headers()["access-control-allow-origin"], "*");
     // A short key, and a public address without one (warned about), are told apart.
     let o = bin().args(["serve", "--api-key", "short", "--weights"]).arg(bundle()).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--api-key"), "{}", String::from_utf8_lossy(&o.stderr));

@@ -69,7 +69,12 @@ pub fn router(app: Arc<App>, cors: &[String]) -> Router {
         .layer(axum::middleware::from_fn_with_state(app.clone(), count))
         .with_state(app);
     if !cors.is_empty() {
-        let origins: Vec<HeaderValue> = cors.iter().filter_map(|o| HeaderValue::from_str(o).ok()).collect();
+        // `*` is any origin (tower-http refuses it inside a list).
+        let origins = if cors.iter().any(|o| o == "*") {
+            tower_http::cors::AllowOrigin::any()
+        } else {
+            tower_http::cors::AllowOrigin::list(cors.iter().filter_map(|o| HeaderValue::from_str(o).ok()))
+        };
         r = r.layer(
             tower_http::cors::CorsLayer::new()
                 .allow_origin(origins)
