@@ -280,14 +280,13 @@ fn alone(engine: &mut Engine<GpuBackend>, j: &Job) -> Result<Done> {
             with_picture(engine, j, g)
         }
         Work::Compose { script, sampling, keep } => {
-            if j.attention {
-                engine.check_attention_picture(script)?;
-            }
             let keep = keep.unwrap_or(crate::model::compose::DEFAULT_KEEP);
             let opts = ComposeOptions { sampling: sampling.clone(), samples: 1, keep, decode_chunk: DEFAULT_DECODE_CHUNK, ..ComposeOptions::default() };
             let c = engine.compose_with(script, &opts, &mut hooks)?.motions.pop().ok_or(Error::Cancelled)?;
             drop(hooks);
-            let png = if j.attention { Some(long_picture(engine, &c, script)?) } else { None };
+            // A script whose picture would be too large still gets its motion; the picture's
+            // download then says why there is none.
+            let png = if j.attention && engine.check_attention_picture(script).is_ok() { Some(long_picture(engine, &c, script)?) } else { None };
             Ok(Done::Long(Box::new(c), script.clone(), keep, png))
         }
         Work::Attention(stored) => {
