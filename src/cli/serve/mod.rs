@@ -106,8 +106,9 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let model = crate::engine::Model::open(&weights, &opts)?;
     let info = model.info();
     let mut engine = model.context();
-    // The kernels of a lone request and of a full batch compiled before the first client.
-    let warm = engine.warm_up_rows(&[1, args.max_batch])?;
+    // Kernels are chosen by row count (the GEMV's passes of 1, 2 and 4 rows, 8- and 16-row
+    // tiles): each compiled before the first client.
+    let warm = engine.warm_up_rows(&[1, 2, 4, 8, args.max_batch].map(|r| r.min(args.max_batch)))?;
     note!("loaded {} in {:.2} s on {}, warmed up in {:.2} s", weights.display(), model.load_time.as_secs_f64(), engine.backend.gpu.info.name, warm.as_secs_f64());
 
     let max_seconds = (info.max_codes * info.frames_per_code) as f64 / info.fps as f64;
