@@ -24,6 +24,13 @@ const GEMV_WIDE_CHUNK: u32 = $(4 * LANES)u;
 #endif
 #endif
 
+#ifdef X8
+#let IPL = 8
+#else
+#let IPL = 4
+#endif
+#let BPC = div(IPL * LANES, 16)
+
 #include linear_io
 #include lanes
 
@@ -54,51 +61,30 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         var lo$(J) = vec4<f32>(0.0);
         var hi$(J) = vec4<f32>(0.0);
 #endfor
-#ifdef X8
-        // 8 * LANES-input chunks, 8 inputs per lane in one 32-byte word: half the input loads per
-        // input (on llvmpipe they cost about as much per component as the texel fetches of 2 rows).
-        for (var ch = 0u; ch < p.k / $(8 * LANES)u; ch++) {
+        // Chunks of IPL * LANES inputs, IPL per lane: X8 reads 8 in one 32-byte word (half the
+        // input loads per input; on llvmpipe they cost about as much per component as the texel
+        // fetches of 2 rows), else 4. BPC 16-value blocks per chunk.
+        for (var ch = 0u; ch < p.k / $(IPL * LANES)u; ch++) {
 #for J in 0..R
+#ifdef X8
             let xv$(J) = x8(row$(J), (ch * LANES + lane) * 8u);
+#else
+            let xl$(J) = x4(row$(J), (ch * LANES + lane) * 4u);
+#endif
 #endfor
-            let blk = ch * $(LANES / 2)u;
-            // Unrolled: subgroupBroadcast takes a constant lane. Block b is lanes 2b and 2b + 1.
-#for B in 0..LANES / 2
+            let blk = ch * $(BPC)u;
+            // Unrolled: subgroupBroadcast takes a constant lane. Block b is lanes 2b and 2b + 1
+            // (X8), or lanes 4b..4b + 3.
+#for B in 0..BPC
             {
 #for J in 0..R
+#ifdef X8
                 let xa$(J) = subgroupBroadcast(xv$(J).lo, $(2 * B)u); let xb$(J) = subgroupBroadcast(xv$(J).hi, $(2 * B)u);
                 let xc$(J) = subgroupBroadcast(xv$(J).lo, $(2 * B + 1)u); let xd$(J) = subgroupBroadcast(xv$(J).hi, $(2 * B + 1)u);
-#endfor
-                let o = (blk + $(B)u) * W_BLOCK_STEP;
-                {
-                    let w0 = wload16(lo_rows.x + o); let w1 = wload16(lo_rows.y + o); let w2 = wload16(lo_rows.z + o); let w3 = wload16(lo_rows.w + o);
-#for J in 0..R
-                    lo$(J) += vec4<f32>(d16(xa$(J), xb$(J), xc$(J), xd$(J), w0), d16(xa$(J), xb$(J), xc$(J), xd$(J), w1),
-                                        d16(xa$(J), xb$(J), xc$(J), xd$(J), w2), d16(xa$(J), xb$(J), xc$(J), xd$(J), w3));
-#endfor
-                }
-                {
-                    let w0 = wload16(hi_rows.x + o); let w1 = wload16(hi_rows.y + o); let w2 = wload16(hi_rows.z + o); let w3 = wload16(hi_rows.w + o);
-#for J in 0..R
-                    hi$(J) += vec4<f32>(d16(xa$(J), xb$(J), xc$(J), xd$(J), w0), d16(xa$(J), xb$(J), xc$(J), xd$(J), w1),
-                                        d16(xa$(J), xb$(J), xc$(J), xd$(J), w2), d16(xa$(J), xb$(J), xc$(J), xd$(J), w3));
-#endfor
-                }
-            }
-#endfor
-        }
 #else
-        for (var ch = 0u; ch < p.k / GEMV_WIDE_CHUNK; ch++) {
-#for J in 0..R
-            let xl$(J) = x4(row$(J), (ch * LANES + lane) * 4u);
-#endfor
-            let blk = ch * $(LANES / 4)u;
-            // Unrolled: subgroupBroadcast takes a constant lane. Block b is lanes 4b..4b + 3.
-#for B in 0..LANES / 4
-            {
-#for J in 0..R
                 let xa$(J) = subgroupBroadcast(xl$(J), $(4 * B)u); let xb$(J) = subgroupBroadcast(xl$(J), $(4 * B + 1)u);
                 let xc$(J) = subgroupBroadcast(xl$(J), $(4 * B + 2)u); let xd$(J) = subgroupBroadcast(xl$(J), $(4 * B + 3)u);
+#endif
 #endfor
                 let o = (blk + $(B)u) * W_BLOCK_STEP;
                 {
@@ -118,7 +104,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             }
 #endfor
         }
-#endif
 #for J in 0..R
         if (r0 + $(J)u < p.m) { store8(r0 + $(J)u, col, lo$(J), hi$(J)); }
 #endfor
