@@ -79,19 +79,13 @@ pub fn all_kernels() -> Vec<crate::gpu::Kernel> {
     ] {
         v.push(Kernel { shader, entry, defines });
     }
-    // The subgroup matmul's 16-row tiles (TM16) on each of its bases.
-    let tm16: Vec<Kernel> = v.iter().filter(|k| k.shader == "matmul_sg").map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["TM16"]), ..*k }).collect();
-    v.extend(tm16);
-    // The wide GEMV's multi-row passes (2 to GEMV_WIDE_MAX_ROWS rows) on each of its bases.
-    let rows: Vec<Kernel> = v
-        .iter()
-        .filter(|k| k.shader == "gemv_wide")
-        .flat_map(|k| ["ROWS2", "ROWS4"].map(|r| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &[r]), ..*k }))
-        .collect();
-    v.extend(rows);
-    // gemv_coop's subgroup reduction (any subgroup size).
-    let sg_reduce: Vec<Kernel> = v.iter().filter(|k| k.shader == "gemv_coop").map(|k| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &["SG_REDUCE"]), ..*k }).collect();
-    v.extend(sg_reduce);
+    // The subgroup matmul's 16-row tiles, the wide GEMV's multi-row passes (2 to
+    // GEMV_WIDE_MAX_ROWS rows) and gemv_coop's subgroup reduction (any subgroup size), each on
+    // every base of its shader.
+    for (shader, extra) in [("matmul_sg", &["TM16"][..]), ("gemv_wide", &["ROWS2", "ROWS4"]), ("gemv_coop", &["SG_REDUCE"])] {
+        let twins: Vec<Kernel> = v.iter().filter(|k| k.shader == shader).flat_map(|k| extra.iter().map(move |d| Kernel { defines: crate::gpu::shaders::with_defines(k.defines, &[d]), ..*k })).collect();
+        v.extend(twins);
+    }
     // The compiled-in epilogues: every base with one of them (in turn), and each shader's first
     // base with all of them, so every epilogue define's code is validated on every shader (it does
     // not depend on how the base loads its operands; tests/cli_generate.rs checks what a

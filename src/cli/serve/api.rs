@@ -163,6 +163,13 @@ pub struct Delivery {
     pub attention: bool,
 }
 
+impl Delivery {
+    /// The `format`, `stream` and `attention` fields (json, no stream, no picture by default).
+    fn of(format: Option<&str>, stream: Option<bool>, attention: Option<bool>) -> Result<Self, ApiError> {
+        Ok(Delivery { format: Format::parse(format)?, stream: stream.unwrap_or(false), attention: attention.unwrap_or(false) })
+    }
+}
+
 /// The model's bounds a request is checked against.
 #[derive(Clone, Copy, Debug)]
 pub struct Bounds {
@@ -243,8 +250,7 @@ impl GenerateRequest {
             min_tokens: Some(s.min_tokens),
             max_tokens: s.max_tokens,
         };
-        let d = Delivery { format: Format::parse(self.format.as_deref())?, stream: self.stream.unwrap_or(false), attention: self.attention.unwrap_or(false) };
-        Ok((s, prompt, d))
+        Ok((s, prompt, Delivery::of(self.format.as_deref(), self.stream, self.attention)?))
     }
     /// The field a length error names.
     pub fn length_field(&self) -> &'static str {
@@ -272,8 +278,7 @@ impl ComposeRequest {
             k => k.map(|k| k as usize),
         };
         let s = sampling(self.seed, self.temperature, self.top_k, self.greedy)?;
-        let d = Delivery { format: Format::parse(self.format.as_deref())?, stream: self.stream.unwrap_or(false), attention: self.attention.unwrap_or(false) };
-        Ok((s, script, keep, d))
+        Ok((s, script, keep, Delivery::of(self.format.as_deref(), self.stream, self.attention)?))
     }
 }
 

@@ -257,8 +257,8 @@ fn motion_picture(engine: &mut Engine<GpuBackend>, g: &Generated) -> Result<Vec<
 }
 
 /// `generate --compose … --attention-png` of one composed motion.
-fn long_picture(engine: &mut Engine<GpuBackend>, c: &Composed, script: &[Segment]) -> Result<Vec<u8>> {
-    engine.check_attention_picture(script)?;
+/// The caller has checked its size (`Engine::check_attention_picture`).
+fn long_picture(engine: &mut Engine<GpuBackend>, c: &Composed) -> Result<Vec<u8>> {
     crate::cli::compose::attention_png(engine, c).map_err(|e| Error::invalid(format!("{e:#}")))
 }
 
@@ -286,14 +286,17 @@ fn alone(engine: &mut Engine<GpuBackend>, j: &Job) -> Result<Done> {
             drop(hooks);
             // A script whose picture would be too large still gets its motion; the picture's
             // download then says why there is none.
-            let png = if j.attention && engine.check_attention_picture(script).is_ok() { Some(long_picture(engine, &c, script)?) } else { None };
+            let png = if j.attention && engine.check_attention_picture(script).is_ok() { Some(long_picture(engine, &c)?) } else { None };
             Ok(Done::Long(Box::new(c), script.clone(), keep, png))
         }
         Work::Attention(stored) => {
             drop(hooks);
             let png = match &stored.made {
                 Made::Motion(g) => motion_picture(engine, g)?,
-                Made::Long { composed, script, .. } => long_picture(engine, composed, script)?,
+                Made::Long { composed, script, .. } => {
+                    engine.check_attention_picture(script)?;
+                    long_picture(engine, composed)?
+                }
             };
             Ok(Done::Picture(png))
         }
